@@ -1,0 +1,201 @@
+//! Kinematics of one 7-DoF arm, derived from the robot description: forward kinematics
+//! of the tool frame, its geometric Jacobian, and damped-least-squares inverse kinematics
+//! (used to place the arm at a start pose; the running robot is driven by torques only).
+//!
+//! Everything here is in the robot's base frame (`base_footprint`), f64.
+
+use nalgebra::{Isometry3, Matrix6, SMatrix, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use crate::SimError;
+use crate::urdf::{JointKind, RobotDescription};
+
+/// Number of arm joints.
+pub const ARM_DOF: usize = 7;
+
+/// Joint-space vector of one arm.
+pub type ArmVector = SMatrix<f64, ARM_DOF, 1>;
+
+/// Geometric Jacobian of the tool point: rows 0..3 linear, 3..6 angular, base frame.
+pub type ArmJacobian = SMatrix<f64, 6, ARM_DOF>;
+
+/// Which arm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Arm {
+    /// The right arm (y < 0), the one the operator drives.
+    Right,
+    /// The left arm (y > 0).
+    Left,
+}
+
+impl Arm {
+    /// URDF name prefix of this arm's links and joints.
+    pub fn prefix(self) -> &'static str {
+        match self {
+            Arm::Right => "r_",
+            Arm::Left => "l_",
+        }
+    }
+
+    /// Both arms.
+    pub const BOTH: [Arm; 2] = [Arm::Right, Arm::Left];
+}
+
+/// URDF names of the seven arm joints (without the side prefix), shoulder first.
+pub const ARM_JOINTS: [&str; ARM_DOF] = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "upper_arm_roll_joint",
+    "elbow_flex_joint",
+    "forearm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
+];
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct Segment {
+    /// Fixed transform from the previous joint frame (or the base) to this joint's frame.
+    prev_from_joint: Isometry3<f64>,
+    axis: Vector3<f64>,
+}
+
+/// Limits and effort of one arm joint.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JointSpec {
+    /// Position limits in rad; `None` for continuous joints.
+    pub limits: Option<(f64, f64)>,
+    /// Torque limit in N m.
+    pub effort: f64,
+}
+
+/// Forward/inverse kinematics of one arm from base to tool frame.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ArmKinematics {
+    arm: Arm,
+    segments: Vec<Segment>,
+    last_from_tool: Isometry3<f64>,
+    /// Joint specs, shoulder first.
+    pub joints: [JointSpec; ARM_DOF],
+}
+
+impl ArmKinematics {
+    /// Builds the chain `base_footprint -> <side>gripper_tool_frame` from the description.
+    /// Joints listed in `frozen` (name, value) are treated as fixed at that value.
+    pub fn new(desc: &RobotDescription, arm: Arm, frozen: &[(&str, f64)]) -> Result<Self, SimError> {
+        let p = arm.prefix();
+        let tip = format!("{p}gripper_tool_frame");
+        let chain = desc.chain("base_footprint", &tip)?;
+        let mut segments = Vec::new();
+        let mut acc = Isometry3::identity();
+        let mut joints = Vec::new();
+        for j in chain {
+            let frozen_value = frozen.iter().find(|(n, _)| *n == j.name).map(|(_, v)| *v);
+            let movable = j.kind != JointKind::Fixed && frozen_value.is_none();
+            if movable {
+                let idx = ARM_JOINTS.iter().position(|n| format!("{p}{n}") == j.name);
+                if idx != Some(joints.len()) {
+                    return Err(SimError::Urdf {
+                        file: desc.name.clone(),
+                        msg: format!("unexpected movable joint {} in the {arm:?} arm chain", j.name),
+                    });
+                }
+                segments.push(Segment { prev_from_joint: acc * j.parent_from_joint, axis: j.axis });
+                joints.push(JointSpec { limits: j.limits, effort: j.effort });
+                acc = Isometry3::identity();
+            } else {
+                acc *= j.parent_from_joint * joint_motion(j.kind, &j.axis, frozen_value.unwrap_or(0.0));
+            }
+        }
+        let joints: [JointSpec; ARM_DOF] = joints.try_into().map_err(|_| SimError::Urdf {
+            file: desc.name.clone(),
+            msg: format!("the {arm:?} arm chain does not have {ARM_DOF} movable joints"),
+        })?;
+        Ok(Self { arm, segments, last_from_tool: acc, joints })
+    }
+
+    /// Which arm this is.
+    pub fn arm(&self) -> Arm {
+        self.arm
+    }
+
+    /// `base_from_tool` for joint positions `q`.
+    pub fn forward(&self, q: &ArmVector) -> Isometry3<f64> {
+        let mut t = Isometry3::identity();
+        for (s, &qi) in self.segments.iter().zip(q.iter()) {
+            t = t * s.prev_from_joint * revolute(&s.axis, qi);
+        }
+        t * self.last_from_tool
+    }
+
+    /// Tool pose and the geometric Jacobian of the tool point at `q`.
+    pub fn jacobian(&self, q: &ArmVector) -> (Isometry3<f64>, ArmJacobian) {
+        let mut t = Isometry3::identity();
+        let mut axes = [(Vector3::zeros(), Vector3::zeros()); ARM_DOF];
+        for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
+            t = t * s.prev_from_joint;
+            axes[i] = (t.translation.vector, t.rotation * s.axis);
+            t *= revolute(&s.axis, qi);
+        }
+        let tool = t * self.last_from_tool;
+        let p = tool.translation.vector;
+        let mut j = ArmJacobian::zeros();
+        for (i, (o, a)) in axes.iter().enumerate() {
+            let lin = a.cross(&(p - o));
+            j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+            j.fixed_view_mut::<3, 1>(3, i).copy_from(a);
+        }
+        (tool, j)
+    }
+
+    /// Clamps `q` into the joint limits.
+    pub fn clamp_to_limits(&self, q: &mut ArmVector) {
+        for (qi, spec) in q.iter_mut().zip(self.joints.iter()) {
+            if let Some((lo, hi)) = spec.limits {
+                *qi = qi.clamp(lo, hi);
+            }
+        }
+    }
+
+    /// Damped-least-squares inverse kinematics from `seed`, respecting joint limits.
+    /// Returns the joint positions and the remaining (position, angle) error.
+    pub fn inverse(&self, base_from_tool: &Isometry3<f64>, seed: &ArmVector, iterations: usize) -> (ArmVector, f64, f64) {
+        let mut q = *seed;
+        self.clamp_to_limits(&mut q);
+        let lambda2 = 1e-4;
+        for _ in 0..iterations {
+            let (tool, j) = self.jacobian(&q);
+            let e = pose_error(&tool, base_from_tool);
+            if e.fixed_rows::<3>(0).norm() < 1e-6 && e.fixed_rows::<3>(3).norm() < 1e-6 {
+                break;
+            }
+            let jjt: Matrix6<f64> = j * j.transpose() + Matrix6::identity() * lambda2;
+            let Some(inv) = jjt.try_inverse() else { break };
+            let dq = j.transpose() * (inv * e);
+            let step = dq.amax();
+            let scale = if step > 0.2 { 0.2 / step } else { 1.0 };
+            q += dq * scale;
+            self.clamp_to_limits(&mut q);
+        }
+        let e = pose_error(&self.forward(&q), base_from_tool);
+        (q, e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm())
+    }
+}
+
+/// 6-D error `(position, rotation vector)` that takes `actual` to `target`, base frame.
+pub fn pose_error(actual: &Isometry3<f64>, target: &Isometry3<f64>) -> Vector6<f64> {
+    let dp = target.translation.vector - actual.translation.vector;
+    let dr = (target.rotation * actual.rotation.inverse()).scaled_axis();
+    Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
+
+fn revolute(axis: &Vector3<f64>, angle: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(axis * angle))
+}
+
+/// Motion of a joint of `kind` at `value` (used for frozen joints).
+pub(crate) fn joint_motion(kind: JointKind, axis: &Vector3<f64>, value: f64) -> Isometry3<f64> {
+    match kind {
+        JointKind::Fixed => Isometry3::identity(),
+        JointKind::Prismatic => Isometry3::from_parts(Translation3::from(axis * value), UnitQuaternion::identity()),
+        JointKind::Revolute | JointKind::Continuous => revolute(axis, value),
+    }
+}

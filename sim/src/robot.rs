@@ -1,0 +1,814 @@
+//! The PR2-like robot in rapier: two 7-DoF arms with parallel grippers and a pan/tilt
+//! head, each a multibody rooted at the fixed torso, built from the URDF. The robot owns
+//! its controllers, governors and 10 Hz targets; [`crate::World`] steps it.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+
+use crate::camera::{CameraIntrinsics, HeadCamera};
+use crate::controller::{ArmState, ControllerConfig, Reference, arm_torques};
+use crate::governor::{Governor, GovernorConfig, GovernorStats, Interventions};
+use crate::kinematics::{ARM_DOF, ARM_JOINTS, Arm, ArmKinematics, ArmVector, joint_motion};
+use crate::urdf::{Geometry, JointKind, Link, RobotDescription};
+use crate::workspace::Workspace;
+use crate::{PR2_LIKE_URDF, SimError};
+
+/// Collision group of every robot collider; robot colliders do not collide with each other.
+pub const ROBOT_GROUP: Group = Group::GROUP_1;
+
+/// Number of gripper-point poses kept in the observation history.
+pub const POINT_HISTORY: usize = 5;
+
+/// Gripper settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct GripperConfig {
+    /// Largest force each finger pushes with (N).
+    pub max_force_n: f64,
+    /// Finger position gain (N/m).
+    pub stiffness: f64,
+    /// Finger velocity gain (N s/m).
+    pub damping: f64,
+    /// Friction coefficient of the finger pads.
+    pub pad_friction: f64,
+    /// Offset of the second and third gripper points from the tool point (m).
+    pub point_offset_m: f64,
+}
+
+impl Default for GripperConfig {
+    fn default() -> Self {
+        Self { max_force_n: 40.0, stiffness: 2000.0, damping: 20.0, pad_friction: 1.2, point_offset_m: 0.05 }
+    }
+}
+
+/// Head settings: position control of pan and tilt.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct HeadConfig {
+    /// Initial and default pan (rad).
+    pub pan: f64,
+    /// Initial and default tilt (rad, positive looks down).
+    pub tilt: f64,
+    /// Position gain (N m/rad).
+    pub stiffness: f64,
+    /// Velocity gain (N m s/rad).
+    pub damping: f64,
+}
+
+impl Default for HeadConfig {
+    fn default() -> Self {
+        Self { pan: 0.0, tilt: 0.8, stiffness: 40.0, damping: 4.0 }
+    }
+}
+
+/// A pose as position + roll/pitch/yaw, for configuration files.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PoseConfig {
+    /// Position in the base frame (m).
+    pub position: [f64; 3],
+    /// Fixed-axis roll, pitch, yaw (rad).
+    pub rpy: [f64; 3],
+}
+
+impl PoseConfig {
+    /// As an isometry.
+    pub fn isometry(&self) -> Isometry3<f64> {
+        let [x, y, z] = self.position;
+        let [r, p, w] = self.rpy;
+        Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, w))
+    }
+}
+
+/// Everything that defines the robot.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RobotConfig {
+    /// URDF file; `None` uses the embedded `assets/pr2_like.urdf`.
+    pub urdf_path: Option<String>,
+    /// Fixed value of the PR2's prismatic torso lift (0..0.33 m).
+    pub torso_lift_m: f64,
+    /// Arm controller gains.
+    pub controller: ControllerConfig,
+    /// Safety governor limits.
+    pub governor: GovernorConfig,
+    /// Gripper settings.
+    pub gripper: GripperConfig,
+    /// Head settings.
+    pub head: HeadConfig,
+    /// Start (and rest) pose of the right gripper's tool frame, base frame.
+    pub home_right: PoseConfig,
+    /// Start (and rest) pose of the left gripper's tool frame, base frame.
+    pub home_left: PoseConfig,
+    /// Joint samples used to map the reachable workspace.
+    pub workspace_samples: usize,
+    /// Cell size of the workspace map (m).
+    pub workspace_cell_m: f64,
+}
+
+/// Rotation of a gripper pointing straight down, fingers closing along the base y axis.
+pub const POINTING_DOWN_RPY: [f64; 3] = [0.0, std::f64::consts::FRAC_PI_2, 0.0];
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            urdf_path: None,
+            torso_lift_m: 0.15,
+            controller: ControllerConfig::default(),
+            governor: GovernorConfig::default(),
+            gripper: GripperConfig::default(),
+            head: HeadConfig::default(),
+            home_right: PoseConfig { position: [0.55, -0.25, 0.95], rpy: POINTING_DOWN_RPY },
+            home_left: PoseConfig { position: [0.45, 0.35, 1.0], rpy: POINTING_DOWN_RPY },
+            workspace_samples: 200_000,
+            workspace_cell_m: 0.04,
+        }
+    }
+}
+
+/// The three gripper points of the observation, base frame: the tool point, a point
+/// `point_offset_m` back toward the palm along the gripper's x axis, and a point
+/// `point_offset_m` along its y axis (the closing direction).
+pub type GripperPoints = [Vector3<f64>; 3];
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct JointRig {
+    /// Rigid body of the joint's child link (its frame is the joint frame).
+    child: RigidBodyHandle,
+    /// Rigid body of the parent link.
+    parent: RigidBodyHandle,
+    /// Axis in the child frame.
+    axis: Vector3<f64>,
+    kind: JointKind,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct ArmRig {
+    arm: Arm,
+    kin: ArmKinematics,
+    governor: Governor,
+    joints: Vec<JointRig>,
+    fingers: Vec<JointRig>,
+    palm_from_tool: Isometry3<f64>,
+    reference: Reference,
+    gripper_closed: bool,
+    state: ArmState,
+    finger_q: [f64; 2],
+    finger_qd: [f64; 2],
+    rest: ArmVector,
+    torques: ArmVector,
+    history: VecDeque<GripperPoints>,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct HeadRig {
+    joints: Vec<JointRig>,
+    limits: [(f64, f64); 2],
+    effort: [f64; 2],
+    command: [f64; 2],
+    tilt_from_camera: Isometry3<f64>,
+}
+
+/// The robot: its rapier bodies, controllers and targets.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Robot {
+    config: RobotConfig,
+    arms: Vec<ArmRig>,
+    head: HeadRig,
+    base_body: RigidBodyHandle,
+    intrinsics: CameraIntrinsics,
+    steps_per_tick: u32,
+}
+
+/// Converts a base-frame f64 pose to rapier's f32 pose.
+pub fn to_rapier(p: &Isometry3<f64>) -> Pose {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion().coords;
+    Pose::from_parts(
+        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
+        Rotation::from_xyzw(q.x as f32, q.y as f32, q.z as f32, q.w as f32).normalize(),
+    )
+}
+
+/// Converts rapier's f32 pose to an f64 pose.
+pub fn from_rapier(p: &Pose) -> Isometry3<f64> {
+    let t = p.translation;
+    let q = p.rotation;
+    Isometry3::from_parts(
+        Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
+        UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+            f64::from(q.w),
+            f64::from(q.x),
+            f64::from(q.y),
+            f64::from(q.z),
+        )),
+    )
+}
+
+fn vec3(v: &Vector3<f64>) -> Vec3 {
+    Vec3::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+/// Rotation taking the x axis onto `axis` (rapier joints move along / about their x).
+fn align_x(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::x(), axis)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI))
+}
+
+fn shape_of(g: &Geometry) -> (SharedShape, Isometry3<f64>) {
+    match g {
+        Geometry::Box { size } => (
+            SharedShape::cuboid(size.x as f32 / 2.0, size.y as f32 / 2.0, size.z as f32 / 2.0),
+            Isometry3::identity(),
+        ),
+        // parry cylinders run along y; URDF cylinders along z.
+        Geometry::Cylinder { radius, length } => (
+            SharedShape::cylinder(*length as f32 / 2.0, *radius as f32),
+            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        ),
+        Geometry::Sphere { radius } => (SharedShape::ball(*radius as f32), Isometry3::identity()),
+    }
+}
+
+fn robot_collider(shape: SharedShape, pose: Pose, friction: f32) -> Collider {
+    ColliderBuilder::new(shape)
+        .position(pose)
+        .density(0.0)
+        .friction(friction)
+        .collision_groups(InteractionGroups::new(ROBOT_GROUP, Group::ALL ^ ROBOT_GROUP, InteractionTestMode::And))
+        .build()
+}
+
+fn add_link_colliders(
+    colliders: &mut ColliderSet,
+    bodies: &mut RigidBodySet,
+    body: RigidBodyHandle,
+    link: &Link,
+    body_from_link: &Isometry3<f64>,
+    friction: f32,
+) {
+    for c in &link.collisions {
+        let (shape, shape_fix) = shape_of(&c.geometry);
+        let pose = to_rapier(&(body_from_link * c.link_from_shape * shape_fix));
+        colliders.insert_with_parent(robot_collider(shape, pose, friction), body, bodies);
+    }
+}
+
+fn link_body(link: &Link, world_from_link: &Isometry3<f64>) -> RigidBody {
+    let mut b = RigidBodyBuilder::dynamic().pose(to_rapier(world_from_link)).gravity_scale(0.0).can_sleep(false);
+    if let Some(i) = &link.inertial {
+        let pi = &i.principal_inertia;
+        b = b.additional_mass_properties(MassProperties::new(
+            vec3(&i.center_of_mass),
+            i.mass as f32,
+            Vec3::new(pi.x as f32, pi.y as f32, pi.z as f32),
+        ));
+    } else {
+        b = b.additional_mass(1e-3);
+    }
+    b.build()
+}
+
+struct ChainBuilder<'a> {
+    desc: &'a RobotDescription,
+    physics: &'a mut PhysicsWorld,
+}
+
+impl ChainBuilder<'_> {
+    /// Adds the movable joint `name` (with its child link) under `parent`. Fixed children
+    /// of the child link are merged into its body.
+    fn add_joint(
+        &mut self,
+        name: &str,
+        parent: RigidBodyHandle,
+        world_from_parent: &Isometry3<f64>,
+        q: f64,
+        friction: f32,
+    ) -> Result<(JointRig, Isometry3<f64>), SimError> {
+        let j = self
+            .desc
+            .joint(name)
+            .ok_or_else(|| SimError::Urdf { file: self.desc.name.clone(), msg: format!("no joint {name}") })?;
+        let link = self.desc.link(&j.child).ok_or_else(|| SimError::Urdf {
+            file: self.desc.name.clone(),
+            msg: format!("no link {}", j.child),
+        })?;
+        let world_from_child = world_from_parent * j.parent_from_joint * joint_motion(j.kind, &j.axis, q);
+        let child = self.physics.bodies.insert(link_body(link, &world_from_child));
+        add_link_colliders(
+            &mut self.physics.colliders,
+            &mut self.physics.bodies,
+            child,
+            link,
+            &Isometry3::identity(),
+            friction,
+        );
+        let align = align_x(&j.axis);
+        let frame1 = j.parent_from_joint * Isometry3::from_parts(Translation3::identity(), align);
+        let frame2 = Isometry3::from_parts(Translation3::identity(), align);
+        let (mask, axis) = match j.kind {
+            JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+            JointKind::Revolute | JointKind::Continuous => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+            JointKind::Fixed => {
+                return Err(SimError::Urdf {
+                    file: self.desc.name.clone(),
+                    msg: format!("joint {name} is fixed, expected movable"),
+                });
+            }
+        };
+        let mut data = GenericJointBuilder::new(mask)
+            .local_frame1(to_rapier(&frame1))
+            .local_frame2(to_rapier(&frame2))
+            .contacts_enabled(false);
+        if let Some((lo, hi)) = j.limits {
+            data = data.limits(axis, [lo as f32, hi as f32]);
+        }
+        self.physics
+            .multibody_joints
+            .insert(parent, child, data.build(), true)
+            .ok_or_else(|| SimError::Build(format!("rapier refused multibody joint {name}")))?;
+        Ok((JointRig { child, parent, axis: j.axis, kind: j.kind }, world_from_child))
+    }
+}
+
+/// Reads the coordinate and velocity of a one-DoF multibody joint.
+fn joint_coord(physics: &PhysicsWorld, rig: &JointRig) -> (f64, f64) {
+    let Some(link_id) = physics.multibody_joints.rigid_body_link(rig.child) else { return (0.0, 0.0) };
+    let Some(mb) = physics.multibody_joints.get_multibody(link_id.multibody) else { return (0.0, 0.0) };
+    let Some(link) = mb.link(link_id.id) else { return (0.0, 0.0) };
+    let coord_index = if rig.kind == JointKind::Prismatic { 0 } else { 3 };
+    let q = link.joint().coords()[coord_index];
+    let qd = mb.joint_velocity(link).get(0).copied().unwrap_or(0.0);
+    (f64::from(q), f64::from(qd))
+}
+
+/// Applies a generalized force to a one-DoF joint as an equal and opposite pair on the
+/// child and parent bodies (a torque pair for revolute joints, a force pair acting at
+/// one point for prismatic joints), so no other joint feels it.
+fn apply_joint_effort(bodies: &mut RigidBodySet, rig: &JointRig, effort: f64) {
+    let Some(child) = bodies.get(rig.child) else { return };
+    let axis_world = child.position().rotation * vec3(&rig.axis);
+    let point = child.center_of_mass();
+    let e = effort as f32;
+    let prismatic = rig.kind == JointKind::Prismatic;
+    for (handle, sign) in [(rig.child, 1.0f32), (rig.parent, -1.0)] {
+        if let Some(b) = bodies.get_mut(handle) {
+            if !b.is_dynamic() {
+                continue;
+            }
+            if prismatic {
+                b.add_force_at_point(axis_world * (sign * e), point, false);
+            } else {
+                b.add_torque(axis_world * (sign * e), false);
+            }
+        }
+    }
+}
+
+fn set_multibody_coords(
+    physics: &mut PhysicsWorld,
+    rigs: &[&JointRig],
+    values: &[f64],
+    damping: &[f64],
+    armature: &[f64],
+) {
+    let mut per_mb: Vec<(MultibodyIndex, Vec<(usize, f64, f64, f64)>)> = Vec::new();
+    for (k, rig) in rigs.iter().enumerate() {
+        if let Some(id) = physics.multibody_joints.rigid_body_link(rig.child).copied() {
+            let entry = match per_mb.iter_mut().position(|(m, _)| *m == id.multibody) {
+                Some(i) => &mut per_mb[i].1,
+                None => {
+                    per_mb.push((id.multibody, Vec::new()));
+                    let last = per_mb.len() - 1;
+                    &mut per_mb[last].1
+                }
+            };
+            entry.push((id.id, values[k], damping[k], armature[k]));
+        }
+    }
+    for (index, links) in per_mb {
+        let Some(mb) = physics.multibody_joints.get_multibody_mut(index) else { continue };
+        let mut disp = vec![0.0f32; mb.ndofs()];
+        for (link_id, q, d, a) in links {
+            if let Some(link) = mb.link(link_id) {
+                let dof = link.assembly_id();
+                disp[dof] = q as f32;
+                mb.damping_mut()[dof] = d as f32;
+                mb.armature_mut()[dof] = a as f32;
+            }
+        }
+        mb.apply_displacements(&disp);
+        mb.forward_kinematics(&physics.bodies, true);
+        mb.update_rigid_bodies(&mut physics.bodies, true);
+    }
+}
+
+impl Robot {
+    /// Builds the robot into `physics` with its base at the world origin.
+    pub fn new(physics: &mut PhysicsWorld, config: RobotConfig, steps_per_tick: u32) -> Result<Self, SimError> {
+        if !(0.0..=0.33).contains(&config.torso_lift_m) {
+            return Err(SimError::Config(format!(
+                "torso_lift_m = {} is outside the PR2's 0..0.33 m",
+                config.torso_lift_m
+            )));
+        }
+        let text = match &config.urdf_path {
+            None => PR2_LIKE_URDF.to_owned(),
+            Some(p) => std::fs::read_to_string(p).map_err(|source| SimError::Io { path: p.clone(), source })?,
+        };
+        let source = config.urdf_path.clone().unwrap_or_else(|| "assets/pr2_like.urdf (embedded)".into());
+        let desc = RobotDescription::parse(&text, &source)?;
+        let frozen = [("torso_lift_joint", config.torso_lift_m)];
+
+        // Fixed base: base_link and the torso, one fixed body at the world origin.
+        let base_body = physics.bodies.insert(RigidBodyBuilder::fixed().build());
+        let torso_joint = desc.joint("torso_lift_joint").ok_or_else(|| SimError::Urdf {
+            file: source.clone(),
+            msg: "no torso_lift_joint".into(),
+        })?;
+        let base_from_torso = torso_joint.parent_from_joint
+            * joint_motion(torso_joint.kind, &torso_joint.axis, config.torso_lift_m);
+        for (link_name, base_from_link) in
+            [("base_link", Isometry3::identity()), ("torso_lift_link", base_from_torso)]
+        {
+            if let Some(link) = desc.link(link_name) {
+                add_link_colliders(
+                    &mut physics.colliders,
+                    &mut physics.bodies,
+                    base_body,
+                    link,
+                    &base_from_link,
+                    0.5,
+                );
+            }
+        }
+
+        let mut arms = Vec::new();
+        for arm in Arm::BOTH {
+            let kin = ArmKinematics::new(&desc, arm, &frozen)?;
+            let home = match arm {
+                Arm::Right => config.home_right.isometry(),
+                Arm::Left => config.home_left.isometry(),
+            };
+            let s = if arm == Arm::Right { 1.0 } else { -1.0 };
+            // A few deterministic seeds; the best solution wins.
+            let mut best = (ArmVector::zeros(), f64::INFINITY, f64::INFINITY);
+            for (roll, elbow) in [(-0.5, -1.6), (0.0, -1.2), (-1.5, -1.8), (0.5, -0.8)] {
+                let seed = ArmVector::from_column_slice(&[-0.3 * s, 0.3, roll * s, elbow, 0.0, -1.2, 0.0]);
+                let sol = kin.inverse(&home, &seed, 500);
+                if sol.1 + 0.1 * sol.2 < best.1 + 0.1 * best.2 {
+                    best = sol;
+                }
+            }
+            let (q0, pos_err, rot_err) = best;
+            if pos_err > 1e-3 || rot_err > 1e-3 {
+                return Err(SimError::Config(format!(
+                    "{arm:?} home pose {:?} is not reachable (IK error {pos_err:.3} m, {rot_err:.3} rad)",
+                    home.translation.vector.as_slice()
+                )));
+            }
+            let workspace = Workspace::from_kinematics(&kin, config.workspace_samples, config.workspace_cell_m);
+            let governor = Governor::new(arm, config.governor.clone(), workspace);
+
+            let p = arm.prefix();
+            let mount = physics.bodies.insert(RigidBodyBuilder::fixed().pose(to_rapier(&base_from_torso)).build());
+            let mut b = ChainBuilder { desc: &desc, physics: &mut *physics };
+            let mut parent = mount;
+            let mut world_from_parent = base_from_torso;
+            let mut joints = Vec::new();
+            for (i, name) in ARM_JOINTS.iter().enumerate() {
+                let (rig, pose) = b.add_joint(&format!("{p}{name}"), parent, &world_from_parent, q0[i], 0.8)?;
+                parent = rig.child;
+                world_from_parent = pose;
+                joints.push(rig);
+            }
+            let open = 0.045;
+            let mut fingers = Vec::new();
+            for side in ["l", "r"] {
+                let (rig, _) = b.add_joint(
+                    &format!("{p}gripper_{side}_finger_joint"),
+                    parent,
+                    &world_from_parent,
+                    open,
+                    config.gripper.pad_friction as f32,
+                )?;
+                fingers.push(rig);
+            }
+            let tool_joint = desc.joint(&format!("{p}gripper_tool_joint")).ok_or_else(|| SimError::Urdf {
+                file: source.clone(),
+                msg: format!("no {p}gripper_tool_joint"),
+            })?;
+            let palm_from_tool = tool_joint.parent_from_joint;
+
+            let all: Vec<&JointRig> = joints.iter().chain(fingers.iter()).collect();
+            let mut values: Vec<f64> = q0.iter().copied().collect();
+            values.extend([open, open]);
+            let mut damping = config.controller.joint_damping.to_vec();
+            damping.extend([0.0, 0.0]);
+            let mut armature = config.controller.armature.to_vec();
+            armature.extend([0.0, 0.0]);
+            set_multibody_coords(physics, &all, &values, &damping, &armature);
+
+            let state = ArmState::new(&kin, q0, ArmVector::zeros());
+            let points = gripper_points(&state.tool, config.gripper.point_offset_m);
+            arms.push(ArmRig {
+                arm,
+                kin,
+                governor,
+                joints,
+                fingers,
+                palm_from_tool,
+                reference: Reference::at(home, steps_per_tick),
+                gripper_closed: false,
+                state,
+                finger_q: [open; 2],
+                finger_qd: [0.0; 2],
+                rest: q0,
+                torques: ArmVector::zeros(),
+                history: std::iter::repeat_n(points, POINT_HISTORY).collect(),
+            });
+        }
+
+        // Head: pan and tilt, a multibody of its own.
+        let mount = physics.bodies.insert(RigidBodyBuilder::fixed().pose(to_rapier(&base_from_torso)).build());
+        let mut b = ChainBuilder { desc: &desc, physics: &mut *physics };
+        let (pan, pan_pose) = b.add_joint("head_pan_joint", mount, &base_from_torso, config.head.pan, 0.5)?;
+        let (tilt, _) = b.add_joint("head_tilt_joint", pan.child, &pan_pose, config.head.tilt, 0.5)?;
+        let mut limits = [(0.0, 0.0); 2];
+        let mut effort = [0.0; 2];
+        for (k, name) in ["head_pan_joint", "head_tilt_joint"].iter().enumerate() {
+            let j = desc.joint(name).ok_or_else(|| SimError::Urdf { file: source.clone(), msg: format!("no {name}") })?;
+            limits[k] = j.limits.unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+            effort[k] = j.effort;
+        }
+        let command = [
+            config.head.pan.clamp(limits[0].0, limits[0].1),
+            config.head.tilt.clamp(limits[1].0, limits[1].1),
+        ];
+        set_multibody_coords(physics, &[&pan, &tilt], &command, &[0.5, 0.5], &[0.05, 0.05]);
+        let mut tilt_from_camera = Isometry3::identity();
+        for name in ["head_camera_joint", "head_camera_optical_joint"] {
+            let j = desc.joint(name).ok_or_else(|| SimError::Urdf { file: source.clone(), msg: format!("no {name}") })?;
+            tilt_from_camera *= j.parent_from_joint;
+        }
+        let head = HeadRig { joints: vec![pan, tilt], limits, effort, command, tilt_from_camera };
+
+        Ok(Self {
+            config,
+            arms,
+            head,
+            base_body,
+            intrinsics: CameraIntrinsics::carmine_1_09(),
+            steps_per_tick,
+        })
+    }
+
+    fn rig(&self, arm: Arm) -> &ArmRig {
+        // Invariant: `arms` holds Right then Left (built from Arm::BOTH in `new`).
+        &self.arms[usize::from(arm == Arm::Left)]
+    }
+
+    fn rig_mut(&mut self, arm: Arm) -> &mut ArmRig {
+        &mut self.arms[usize::from(arm == Arm::Left)]
+    }
+
+    /// The configuration the robot was built from.
+    pub fn config(&self) -> &RobotConfig {
+        &self.config
+    }
+
+    /// Sets the gripper target of `arm` (base frame) and its open/close command for the
+    /// next 10 Hz tick. The governor checks and limits it first: a non-finite pose is an
+    /// error and leaves the previous target in place; otherwise the interventions made
+    /// are returned (and counted in [`Robot::governor_stats`]).
+    pub fn set_target(
+        &mut self,
+        arm: Arm,
+        base_from_target: &Isometry3<f64>,
+        gripper_closed: bool,
+    ) -> Result<Interventions, SimError> {
+        let rig = self.rig_mut(arm);
+        let previous = *rig.reference.target();
+        let (target, interventions) = rig.governor.govern(&previous, base_from_target)?;
+        rig.reference.retarget(target);
+        rig.gripper_closed = gripper_closed;
+        Ok(interventions)
+    }
+
+    /// The last accepted target of `arm` (base frame).
+    pub fn target(&self, arm: Arm) -> Isometry3<f64> {
+        *self.rig(arm).reference.target()
+    }
+
+    /// Whether `arm`'s gripper is commanded closed.
+    pub fn gripper_closed(&self, arm: Arm) -> bool {
+        self.rig(arm).gripper_closed
+    }
+
+    /// Governor counts of `arm`.
+    pub fn governor_stats(&self, arm: Arm) -> GovernorStats {
+        self.rig(arm).governor.stats()
+    }
+
+    /// The reachable workspace of `arm`'s tool point.
+    pub fn workspace(&self, arm: Arm) -> &Workspace {
+        self.rig(arm).governor.workspace()
+    }
+
+    /// Kinematic model of `arm`.
+    pub fn kinematics(&self, arm: Arm) -> &ArmKinematics {
+        &self.rig(arm).kin
+    }
+
+    /// Measured joint positions of `arm` (rad), shoulder first.
+    pub fn joint_positions(&self, arm: Arm) -> ArmVector {
+        self.rig(arm).state.q
+    }
+
+    /// Measured joint velocities of `arm` (rad/s).
+    pub fn joint_velocities(&self, arm: Arm) -> ArmVector {
+        self.rig(arm).state.qd
+    }
+
+    /// Joint torques the controller applied at the last physics step (N m).
+    pub fn joint_torques(&self, arm: Arm) -> ArmVector {
+        self.rig(arm).torques
+    }
+
+    /// Measured `base_from_tool` of `arm`'s gripper.
+    pub fn tool_pose(&self, arm: Arm) -> Isometry3<f64> {
+        self.rig(arm).state.tool
+    }
+
+    /// Measured gap between the finger pads (m).
+    pub fn gripper_gap(&self, arm: Arm) -> f64 {
+        let r = self.rig(arm);
+        r.finger_q[0] + r.finger_q[1]
+    }
+
+    /// The three gripper points `p_t` of `arm` now (base frame).
+    pub fn gripper_points(&self, arm: Arm) -> GripperPoints {
+        gripper_points(&self.rig(arm).state.tool, self.config.gripper.point_offset_m)
+    }
+
+    /// `p_t` and the four before it at the 10 Hz rate, newest first: 5 x 3 points = 45
+    /// numbers, as the policy observes them.
+    pub fn gripper_point_history(&self, arm: Arm) -> [f64; 45] {
+        let mut out = [0.0; 45];
+        for (k, pts) in self.rig(arm).history.iter().enumerate().take(POINT_HISTORY) {
+            for (m, p) in pts.iter().enumerate() {
+                out[k * 9 + m * 3..k * 9 + m * 3 + 3].copy_from_slice(p.as_slice());
+            }
+        }
+        out
+    }
+
+    /// Commands the head pan and tilt (rad); values outside the joint limits are clamped,
+    /// non-finite values rejected.
+    pub fn set_head(&mut self, pan: f64, tilt: f64) -> Result<(), SimError> {
+        if !pan.is_finite() || !tilt.is_finite() {
+            return Err(SimError::InvalidHeadCommand(format!("pan {pan}, tilt {tilt} must be finite")));
+        }
+        let l = self.head.limits;
+        self.head.command = [pan.clamp(l[0].0, l[0].1), tilt.clamp(l[1].0, l[1].1)];
+        Ok(())
+    }
+
+    /// Measured head (pan, tilt) in rad.
+    pub fn head_angles(&self, physics: &PhysicsWorld) -> (f64, f64) {
+        (joint_coord(physics, &self.head.joints[0]).0, joint_coord(physics, &self.head.joints[1]).0)
+    }
+
+    /// The head camera's optical-frame pose and intrinsics.
+    pub fn head_camera(&self, physics: &PhysicsWorld) -> HeadCamera {
+        let tilt = physics
+            .bodies
+            .get(self.head.joints[1].child)
+            .map_or_else(Isometry3::identity, |b| from_rapier(b.position()));
+        HeadCamera { world_from_camera: tilt * self.head.tilt_from_camera, intrinsics: self.intrinsics }
+    }
+
+    /// `base_from_tool` of `arm` read from the simulated bodies (not from the model):
+    /// used to check that the controller's kinematics match the physics.
+    pub fn tool_pose_from_bodies(&self, physics: &PhysicsWorld, arm: Arm) -> Isometry3<f64> {
+        let r = self.rig(arm);
+        let palm = r.joints[ARM_DOF - 1].child;
+        physics.bodies.get(palm).map_or_else(Isometry3::identity, |b| from_rapier(b.position())) * r.palm_from_tool
+    }
+
+    /// Rigid bodies of the robot's moving links (arms, fingers, head).
+    pub fn link_bodies(&self) -> Vec<RigidBodyHandle> {
+        let mut v: Vec<_> = self.arms.iter().flat_map(|a| a.joints.iter().chain(a.fingers.iter()).map(|j| j.child)).collect();
+        v.extend(self.head.joints.iter().map(|j| j.child));
+        v
+    }
+
+    /// Colliders of `arm`'s finger pads.
+    pub fn finger_colliders(&self, physics: &PhysicsWorld, arm: Arm) -> Vec<ColliderHandle> {
+        self.rig(arm)
+            .fingers
+            .iter()
+            .filter_map(|f| physics.bodies.get(f.child))
+            .flat_map(|b| b.colliders().iter().copied())
+            .collect()
+    }
+
+    /// The fixed body carrying the base and torso colliders.
+    pub fn base_body(&self) -> RigidBodyHandle {
+        self.base_body
+    }
+
+    /// Reads joint states from the physics (call after each physics step).
+    pub(crate) fn sense(&mut self, physics: &PhysicsWorld) {
+        for rig in &mut self.arms {
+            let mut q = ArmVector::zeros();
+            let mut qd = ArmVector::zeros();
+            for (i, j) in rig.joints.iter().enumerate() {
+                (q[i], qd[i]) = joint_coord(physics, j);
+            }
+            rig.state = ArmState::new(&rig.kin, q, qd);
+            for (k, f) in rig.fingers.iter().enumerate() {
+                (rig.finger_q[k], rig.finger_qd[k]) = joint_coord(physics, f);
+            }
+        }
+    }
+
+    /// Computes and applies all joint efforts for one physics step.
+    pub(crate) fn actuate(&mut self, physics: &mut PhysicsWorld) {
+        for h in self.link_bodies() {
+            if let Some(b) = physics.bodies.get_mut(h) {
+                b.reset_forces(false);
+                b.reset_torques(false);
+            }
+        }
+        let tick_s = crate::CONTROL_PERIOD_S;
+        let cfg = &self.config;
+        for rig in &mut self.arms {
+            let reference = rig.reference.pose();
+            let twist = rig.reference.twist(tick_s);
+            rig.torques = arm_torques(&cfg.controller, &rig.kin, &rig.state, &reference, &twist, &rig.rest);
+            for (j, &tau) in rig.joints.iter().zip(rig.torques.iter()) {
+                apply_joint_effort(&mut physics.bodies, j, tau);
+            }
+            let g = &cfg.gripper;
+            let target = if rig.gripper_closed { 0.0 } else { 0.045 };
+            for (k, f) in rig.fingers.iter().enumerate() {
+                let force = (g.stiffness * (target - rig.finger_q[k]) - g.damping * rig.finger_qd[k])
+                    .clamp(-g.max_force_n, g.max_force_n);
+                apply_joint_effort(&mut physics.bodies, f, force);
+            }
+            rig.reference.advance();
+        }
+        let h = &cfg.head;
+        for (k, j) in self.head.joints.iter().enumerate() {
+            let (q, qd) = joint_coord(physics, j);
+            let tau = (h.stiffness * (self.head.command[k] - q) - h.damping * qd)
+                .clamp(-self.head.effort[k], self.head.effort[k]);
+            apply_joint_effort(&mut physics.bodies, j, tau);
+        }
+    }
+
+    /// Records the gripper points of this 10 Hz tick into the history.
+    pub(crate) fn record_tick(&mut self) {
+        let offset = self.config.gripper.point_offset_m;
+        for rig in &mut self.arms {
+            let pts = gripper_points(&rig.state.tool, offset);
+            rig.history.push_front(pts);
+            rig.history.truncate(POINT_HISTORY);
+        }
+    }
+
+    /// Physics steps per 10 Hz control tick.
+    pub fn steps_per_tick(&self) -> u32 {
+        self.steps_per_tick
+    }
+}
+
+fn gripper_points(tool: &Isometry3<f64>, offset: f64) -> GripperPoints {
+    let p = tool.translation.vector;
+    [p, p - tool.rotation * Vector3::x() * offset, p + tool.rotation * Vector3::y() * offset]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rapier_pose_round_trip_is_close() {
+        let p = Isometry3::from_parts(
+            Translation3::new(0.3, -0.2, 1.1),
+            UnitQuaternion::from_euler_angles(0.3, -0.7, 2.0),
+        );
+        let back = from_rapier(&to_rapier(&p));
+        assert!((back.translation.vector - p.translation.vector).norm() < 1e-6);
+        assert!(back.rotation.angle_to(&p.rotation) < 1e-6);
+    }
+
+    #[test]
+    fn align_x_maps_x_onto_axis() {
+        for a in [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y(), Vector3::z()] {
+            assert!((align_x(&a) * Vector3::x() - a).norm() < 1e-12);
+        }
+    }
+}

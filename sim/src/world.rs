@@ -1,0 +1,348 @@
+//! The simulated world: rapier's physics, the robot, a table in front of it and loose
+//! objects. Time is a count of 1 kHz physics ticks; one [`World::step`] is one 100 ms
+//! control tick.
+
+use nalgebra::{Isometry3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use rapier3d::prelude::*;
+
+use crate::SimError;
+use crate::kinematics::Arm;
+use crate::robot::{Robot, RobotConfig, from_rapier, to_rapier};
+
+/// The table in front of the robot.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct TableConfig {
+    /// Height of the top surface above the floor (m).
+    pub height_m: f64,
+    /// Distance from the robot base origin to the table's near edge, along x (m).
+    pub near_edge_x_m: f64,
+    /// Depth along x (m).
+    pub depth_m: f64,
+    /// Width along y (m).
+    pub width_m: f64,
+    /// Friction coefficient of the top.
+    pub friction: f64,
+}
+
+impl Default for TableConfig {
+    fn default() -> Self {
+        Self { height_m: 0.72, near_edge_x_m: 0.4, depth_m: 0.7, width_m: 1.4, friction: 0.7 }
+    }
+}
+
+/// Everything that defines a world.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct WorldConfig {
+    /// The robot.
+    pub robot: RobotConfig,
+    /// The table.
+    pub table: TableConfig,
+    /// Physics rate (Hz); the controller runs at this rate too.
+    pub physics_hz: u32,
+    /// Velocity-solver iterations per physics step.
+    pub solver_iterations: usize,
+    /// Seed of everything random in the world (object placement).
+    pub seed: u64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            robot: RobotConfig::default(),
+            table: TableConfig::default(),
+            physics_hz: 1000,
+            solver_iterations: 4,
+            seed: 0,
+        }
+    }
+}
+
+/// Index of an object in the world.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct ObjectId(pub usize);
+
+/// A named body of the scene that is not part of the robot.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Object {
+    /// Name, for reports and the renderer.
+    pub name: String,
+    /// Its rigid body.
+    pub body: RigidBodyHandle,
+    /// Its colliders.
+    pub colliders: Vec<ColliderHandle>,
+    /// RGBA colour.
+    pub colour: [f32; 4],
+}
+
+/// The simulated world.
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct World {
+    config: WorldConfig,
+    physics: PhysicsWorld,
+    robot: Robot,
+    table: ObjectId,
+    objects: Vec<Object>,
+    tick: u64,
+    rng: Pcg64Mcg,
+}
+
+const SNAPSHOT_MAGIC: &[u8; 8] = b"VRILSNP1";
+
+impl World {
+    /// A world with the robot and its table.
+    pub fn new(config: WorldConfig) -> Result<Self, SimError> {
+        if config.physics_hz < 100 || config.physics_hz % 10 != 0 {
+            return Err(SimError::Config(format!(
+                "physics_hz = {} must be a multiple of 10 and at least 100",
+                config.physics_hz
+            )));
+        }
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vec3::new(0.0, 0.0, -9.81);
+        physics.integration_parameters.dt = 1.0 / config.physics_hz as f32;
+        physics.integration_parameters.num_solver_iterations = config.solver_iterations.max(1);
+        let steps_per_tick = config.physics_hz / 10;
+        let robot = Robot::new(&mut physics, config.robot.clone(), steps_per_tick)?;
+        let mut world = Self {
+            rng: Pcg64Mcg::seed_from_u64(config.seed),
+            config,
+            physics,
+            robot,
+            table: ObjectId(0),
+            objects: Vec::new(),
+            tick: 0,
+        };
+        let t = world.config.table.clone();
+        let centre = Vector3::new(t.near_edge_x_m + t.depth_m / 2.0, 0.0, t.height_m / 2.0);
+        world.table = world.add_fixed_box(
+            "table",
+            Vector3::new(t.depth_m / 2.0, t.width_m / 2.0, t.height_m / 2.0),
+            &Isometry3::translation(centre.x, centre.y, centre.z),
+            t.friction,
+            [0.55, 0.38, 0.22, 1.0],
+        );
+        let floor = world.physics.bodies.insert(RigidBodyBuilder::fixed().build());
+        let floor_collider = world.physics.colliders.insert_with_parent(
+            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vec3::Z)).friction(0.7).build(),
+            floor,
+            &mut world.physics.bodies,
+        );
+        world.objects.push(Object {
+            name: "floor".into(),
+            body: floor,
+            colliders: vec![floor_collider],
+            colour: [0.5, 0.5, 0.5, 1.0],
+        });
+        world.robot.sense(&world.physics);
+        Ok(world)
+    }
+
+    /// The configuration this world was built from.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The robot, to set targets.
+    pub fn robot_mut(&mut self) -> &mut Robot {
+        &mut self.robot
+    }
+
+    /// rapier's state, read-only.
+    pub fn physics(&self) -> &PhysicsWorld {
+        &self.physics
+    }
+
+    /// Physics ticks since the start.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated seconds since the start (tick count / physics rate).
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 / f64::from(self.config.physics_hz)
+    }
+
+    /// The seeded generator of this world (object placement, noise).
+    pub fn rng(&mut self) -> &mut Pcg64Mcg {
+        &mut self.rng
+    }
+
+    /// The table's object id.
+    pub fn table(&self) -> ObjectId {
+        self.table
+    }
+
+    /// Height of the table top (m).
+    pub fn table_height(&self) -> f64 {
+        self.config.table.height_m
+    }
+
+    /// All objects (table and floor included).
+    pub fn objects(&self) -> &[Object] {
+        &self.objects
+    }
+
+    /// One object.
+    pub fn object(&self, id: ObjectId) -> Option<&Object> {
+        self.objects.get(id.0)
+    }
+
+    /// Pose of an object's body in the world.
+    pub fn object_pose(&self, id: ObjectId) -> Option<Isometry3<f64>> {
+        let o = self.objects.get(id.0)?;
+        self.physics.bodies.get(o.body).map(|b| from_rapier(b.position()))
+    }
+
+    /// Linear velocity of an object (m/s).
+    pub fn object_velocity(&self, id: ObjectId) -> Option<Vector3<f64>> {
+        let o = self.objects.get(id.0)?;
+        self.physics.bodies.get(o.body).map(|b| {
+            let v = b.linvel();
+            Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
+        })
+    }
+
+    /// Adds a loose box of the given half extents and mass.
+    pub fn add_box(
+        &mut self,
+        name: &str,
+        half_extents: Vector3<f64>,
+        pose: &Isometry3<f64>,
+        mass_kg: f64,
+        friction: f64,
+        colour: [f32; 4],
+    ) -> ObjectId {
+        let body = self.physics.bodies.insert(RigidBodyBuilder::dynamic().pose(to_rapier(pose)).build());
+        let volume = 8.0 * half_extents.x * half_extents.y * half_extents.z;
+        let collider = ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32, half_extents.z as f32)
+            .density((mass_kg / volume) as f32)
+            .friction(friction as f32)
+            .build();
+        let c = self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies);
+        self.objects.push(Object { name: name.into(), body, colliders: vec![c], colour });
+        ObjectId(self.objects.len() - 1)
+    }
+
+    /// Adds a fixed box (a wall, the table).
+    pub fn add_fixed_box(
+        &mut self,
+        name: &str,
+        half_extents: Vector3<f64>,
+        pose: &Isometry3<f64>,
+        friction: f64,
+        colour: [f32; 4],
+    ) -> ObjectId {
+        let body = self.physics.bodies.insert(RigidBodyBuilder::fixed().pose(to_rapier(pose)).build());
+        let collider = ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32, half_extents.z as f32)
+            .friction(friction as f32)
+            .build();
+        let c = self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies);
+        self.objects.push(Object { name: name.into(), body, colliders: vec![c], colour });
+        ObjectId(self.objects.len() - 1)
+    }
+
+    /// Scatters `count` small boxes (3..6 cm) on the table, seeded by the world's seed.
+    pub fn scatter_boxes(&mut self, count: usize) -> Vec<ObjectId> {
+        let t = self.config.table.clone();
+        (0..count)
+            .map(|i| {
+                let s = self.rng.random_range(0.015..0.03);
+                let x = self.rng.random_range(t.near_edge_x_m + 0.05..t.near_edge_x_m + t.depth_m - 0.05);
+                let y = self.rng.random_range(-t.width_m / 2.0 + 0.05..t.width_m / 2.0 - 0.05);
+                // Stacked in layers so they start apart and settle.
+                let z = t.height_m + s + 0.07 * (i / 25) as f64 + 0.01;
+                let colour = [self.rng.random(), self.rng.random(), self.rng.random(), 1.0];
+                self.add_box(
+                    &format!("box{i}"),
+                    Vector3::repeat(s),
+                    &Isometry3::translation(x, y, z),
+                    0.05,
+                    0.6,
+                    colour,
+                )
+            })
+            .collect()
+    }
+
+    /// One physics tick (1 ms at the default rate): controller, then physics.
+    pub fn step_physics(&mut self) {
+        self.robot.actuate(&mut self.physics);
+        self.physics.step();
+        self.robot.sense(&self.physics);
+        self.tick += 1;
+    }
+
+    /// One 100 ms control tick: the physics ticks of one period, then the gripper
+    /// points are recorded into the observation history.
+    pub fn step(&mut self) {
+        for _ in 0..self.robot.steps_per_tick() {
+            self.step_physics();
+        }
+        self.robot.record_tick();
+    }
+
+    /// Sum of the contact forces (N) between the colliders of `object` and anything
+    /// else, from the last physics step's impulses.
+    pub fn contact_force_on(&self, object: ObjectId) -> Vector3<f64> {
+        let Some(o) = self.objects.get(object.0) else { return Vector3::zeros() };
+        let dt = f64::from(self.physics.integration_parameters.dt);
+        let mut total = Vector3::zeros();
+        for &c in &o.colliders {
+            for pair in self.physics.narrow_phase.contact_pairs_with(c) {
+                let imp = pair.total_impulse();
+                let sign = if pair.collider1 == c { -1.0 } else { 1.0 };
+                total += Vector3::new(f64::from(imp.x), f64::from(imp.y), f64::from(imp.z)) * (sign / dt);
+            }
+        }
+        total
+    }
+
+    /// Whether the colliders of `object` touch any of `others`.
+    pub fn touching(&self, object: ObjectId, others: &[ColliderHandle]) -> bool {
+        let Some(o) = self.objects.get(object.0) else { return false };
+        o.colliders.iter().any(|&c| {
+            self.physics
+                .narrow_phase
+                .contact_pairs_with(c)
+                .any(|p| p.has_any_active_contact() && (others.contains(&p.collider1) || others.contains(&p.collider2)))
+        })
+    }
+
+    /// Whether both finger pads of `arm` touch `object`.
+    pub fn grasped_by(&self, object: ObjectId, arm: Arm) -> bool {
+        let pads = self.robot.finger_colliders(&self.physics, arm);
+        pads.iter().all(|p| self.touching(object, std::slice::from_ref(p)))
+    }
+
+    /// The whole state as bytes: physics, robot (controller, governor, targets), objects,
+    /// tick and generator. [`World::restore`] continues bit-identically.
+    pub fn snapshot(&self) -> Result<Vec<u8>, SimError> {
+        let mut out = SNAPSHOT_MAGIC.to_vec();
+        let body = bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .map_err(|e| SimError::Snapshot(format!("encoding: {e}")))?;
+        out.extend(body);
+        Ok(out)
+    }
+
+    /// A world from [`World::snapshot`] bytes.
+    pub fn restore(bytes: &[u8]) -> Result<Self, SimError> {
+        let Some(body) = bytes.strip_prefix(SNAPSHOT_MAGIC.as_slice()) else {
+            return Err(SimError::Snapshot("not a vril world snapshot (bad magic)".into()));
+        };
+        let (world, used): (World, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
+            .map_err(|e| SimError::Snapshot(format!("decoding: {e}")))?;
+        if used != body.len() {
+            return Err(SimError::Snapshot(format!("{} trailing bytes", body.len() - used)));
+        }
+        Ok(world)
+    }
+}
