@@ -46,13 +46,13 @@ impl Default for ControllerConfig {
         Self {
             stiffness_translation: 800.0,
             stiffness_rotation: 40.0,
-            damping_translation: 60.0,
-            damping_rotation: 2.0,
-            joint_damping: [0.5, 0.5, 0.3, 0.3, 0.1, 0.1, 0.1],
+            damping_translation: 160.0,
+            damping_rotation: 4.0,
+            joint_damping: [4.0, 4.0, 1.5, 1.5, 0.3, 0.3, 0.3],
             posture_stiffness: 3.0,
             posture_damping: 0.6,
-            limit_margin_rad: 0.15,
-            limit_stiffness: 60.0,
+            limit_margin_rad: 0.1,
+            limit_stiffness: 30.0,
             armature: [0.15, 0.15, 0.06, 0.06, 0.03, 0.03, 0.03],
         }
     }
@@ -165,6 +165,12 @@ pub fn arm_torques(
         }
         let projected = posture - j.transpose() * (inv * (j * posture));
         tau += projected;
+        // The joints' own damping would resist commanded motion too: feed forward the
+        // joint velocities the reference asks for, so it damps only deviations.
+        let qd_ref = j.transpose() * (inv * reference_twist);
+        for i in 0..ARM_DOF {
+            tau[i] += config.joint_damping[i] * qd_ref[i];
+        }
     }
 
     for i in 0..ARM_DOF {

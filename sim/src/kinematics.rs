@@ -169,7 +169,17 @@ impl ArmKinematics {
             }
             let jjt: Matrix6<f64> = j * j.transpose() + Matrix6::identity() * lambda2;
             let Some(inv) = jjt.try_inverse() else { break };
-            let dq = j.transpose() * (inv * e);
+            let j_pinv = j.transpose() * inv;
+            // Null-space motion toward the middle of the joint ranges keeps the solution
+            // away from limits (the controller's rest posture comes from here).
+            let mut centre = ArmVector::zeros();
+            for (i, spec) in self.joints.iter().enumerate() {
+                if let Some((lo, hi)) = spec.limits {
+                    centre[i] = 0.1 * ((lo + hi) / 2.0 - q[i]) / (hi - lo).max(1e-3);
+                }
+            }
+            let null = centre - j_pinv * (j * centre);
+            let dq = j_pinv * e + null;
             let step = dq.amax();
             let scale = if step > 0.2 { 0.2 / step } else { 1.0 };
             q += dq * scale;

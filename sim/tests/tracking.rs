@@ -1,0 +1,105 @@
+//! The gripper goes where the operator points: step targets, a moving target stream.
+
+mod common;
+
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
+
+use common::{error_to, pose, world};
+use vril_sim::Arm;
+
+#[test]
+fn step_targets_across_the_workspace_are_reached_within_a_second() {
+    let mut w = world();
+    let mut targets = Vec::new();
+    for (i, &x) in [0.45, 0.57, 0.69].iter().enumerate() {
+        for (j, &y) in [-0.4, -0.25, -0.1].iter().enumerate() {
+            for (k, &z) in [0.78, 0.9, 1.02].iter().enumerate() {
+                // Orientation varies with the cell: straight down, tilted forward, yawed.
+                let pitch = if (i + j + k) % 2 == 0 { FRAC_PI_2 } else { FRAC_PI_4 };
+                let yaw = [-0.4, 0.0, 0.4][(i + 2 * j + k) % 3];
+                let t = pose(x, y, z, 0.0, pitch, yaw);
+                // Keep targets the arm reaches without stretching straight: Jacobian-
+                // transpose control converges slowly at the straight-arm singularity.
+                // The wrist must lie within 0.62 m (86 % of upper arm + forearm) of the
+                // shoulder lift joint, which sits 0.1 m out from the pan axis.
+                let wrist = t.translation.vector - t.rotation * nalgebra::Vector3::x() * 0.18;
+                let pan_axis = nalgebra::Vector3::new(-0.05, -0.188, 0.94);
+                if (wrist - pan_axis).norm() <= 0.72 {
+                    targets.push(t);
+                }
+            }
+        }
+    }
+    assert!(targets.len() >= 20, "only {} targets in the comfortable workspace", targets.len());
+    let home = w.robot().tool_pose(Arm::Right);
+    let mut worst_settle = 0.0f64;
+    for target in &targets {
+        // Each step starts from the rest pose, as an operator's reach would.
+        common::hold(&mut w, Arm::Right, &home, false, 15);
+        let start = w.time_s();
+        let mut last_outside = start;
+        for _ in 0..15 {
+            w.robot_mut().set_target(Arm::Right, target, false).unwrap();
+            for _ in 0..w.robot().steps_per_tick() {
+                w.step_physics();
+                let (d, a) = error_to(&w, target);
+                if d > 0.01 || a > 3.0 {
+                    last_outside = w.time_s();
+                }
+            }
+        }
+        let settle = last_outside - start;
+        worst_settle = worst_settle.max(settle);
+        assert!(
+            settle <= 1.0,
+            "target {:?} settled only after {settle:.3} s (error now {:?}, table contact {:?} N, q {:?})",
+            target.translation.vector.as_slice(),
+            error_to(&w, target), w.contact_force_on(w.table()).as_slice(), w.robot().joint_positions(Arm::Right).as_slice()
+        );
+    }
+    println!("worst settling time over {} targets: {worst_settle:.3} s", targets.len());
+}
+
+#[test]
+fn a_figure_eight_stream_is_tracked_within_a_centimetre_rms() {
+    let mut w = world();
+    // Lissajous figure eight in a tilted plane, 0.2 m/s mean speed, changing orientation.
+    let (ay, az) = (0.15, 0.06);
+    let path = |s: f64| (0.6 + 0.05 * (2.0 * s).sin(), -0.25 + ay * s.sin(), 0.92 + az * (2.0 * s).sin());
+    // Mean speed: integrate the path length numerically to choose the rate.
+    let n = 10_000;
+    let length: f64 = (0..n)
+        .map(|i| {
+            let (s0, s1) = (TAU * i as f64 / n as f64, TAU * (i + 1) as f64 / n as f64);
+            let (a, b) = (path(s0), path(s1));
+            ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2) + (b.2 - a.2).powi(2)).sqrt()
+        })
+        .sum();
+    let period_s = length / 0.2;
+    let target_at = |t: f64| {
+        let s = TAU * t / period_s;
+        let (x, y, z) = path(s);
+        pose(x, y, z, 0.2 * s.sin(), FRAC_PI_2 - 0.3 * (0.5 * s).sin().abs(), 0.3 * s.cos())
+    };
+    // Start on the path.
+    for _ in 0..15 {
+        common::hold(&mut w, Arm::Right, &target_at(0.0), false, 1);
+    }
+    let mut sq = 0.0;
+    let mut count = 0;
+    let ticks = (2.0 * period_s / 0.1).ceil() as usize;
+    for k in 0..ticks {
+        let t = k as f64 * 0.1;
+        let target = target_at(t);
+        w.robot_mut().set_target(Arm::Right, &target, false).unwrap();
+        w.step();
+        if t >= 1.0 {
+            let (d, _) = error_to(&w, &target);
+            sq += d * d;
+            count += 1;
+        }
+    }
+    let rms = (sq / count as f64).sqrt();
+    println!("figure eight: period {period_s:.2} s, RMS position error {:.2} mm", rms * 1000.0);
+    assert!(rms <= 0.01, "RMS tracking error {rms:.4} m exceeds 1 cm");
+}
