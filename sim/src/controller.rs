@@ -1,6 +1,7 @@
 //! The 1 kHz Jacobian-transpose torque controller of one arm.
 //!
-//! `tau = J^T F + N tau_posture + tau_limits` (plus joint damping `-D q'` in the joints), clamped to the joint torque limits,
+//! `tau = J^T F + N tau_posture + tau_limits + tau_overspeed` (plus joint damping
+//! `-D q'` in the joints), clamped to the joint torque limits,
 //! with the Cartesian wrench `F = K e + C (v_ref - v)` from the 6-D error `e` between the
 //! gripper's tool frame and its reference pose. Gravity is compensated exactly by the
 //! simulation (the PR2's arms are spring-counterbalanced), so `F` is all the arm pushes
@@ -37,6 +38,8 @@ pub struct ControllerConfig {
     pub limit_margin_rad: f64,
     /// Stiffness of the avoidance torque inside the margin (N m/rad).
     pub limit_stiffness: f64,
+    /// Damping applied to joint speed above the URDF velocity limit (N m s/rad).
+    pub overspeed_damping: f64,
     /// Motor rotor inertia reflected through the gears (kg m^2), shoulder first.
     pub armature: [f64; ARM_DOF],
 }
@@ -53,6 +56,7 @@ impl Default for ControllerConfig {
             posture_damping: 0.6,
             limit_margin_rad: 0.1,
             limit_stiffness: 30.0,
+            overspeed_damping: 6.0,
             armature: [0.15, 0.15, 0.06, 0.06, 0.03, 0.03, 0.03],
         }
     }
@@ -184,6 +188,9 @@ pub fn arm_torques(
                 tau[i] -= config.limit_stiffness * (q - (hi - m)) + (2.0 * state.qd[i].max(0.0));
             }
         }
+        let vmax = kin.joints[i].velocity;
+        let qd = state.qd[i];
+        tau[i] -= config.overspeed_damping * (qd - qd.clamp(-vmax, vmax));
         let limit = kin.joints[i].effort;
         tau[i] = tau[i].clamp(-limit, limit);
     }

@@ -15,13 +15,14 @@ use crate::workspace::Workspace;
 pub struct GovernorConfig {
     /// Largest translation of the target in one 10 Hz tick (m); 0.1 m = 1 m/s.
     pub max_translation_per_tick_m: f64,
-    /// Largest rotation of the target in one 10 Hz tick (rad); 0.5 rad = 5 rad/s.
+    /// Largest rotation of the target in one 10 Hz tick (rad); 0.3 rad = 3 rad/s, below
+    /// the PR2's wrist velocity limits.
     pub max_rotation_per_tick_rad: f64,
 }
 
 impl Default for GovernorConfig {
     fn default() -> Self {
-        Self { max_translation_per_tick_m: 0.1, max_rotation_per_tick_rad: 0.5 }
+        Self { max_translation_per_tick_m: 0.1, max_rotation_per_tick_rad: 0.3 }
     }
 }
 

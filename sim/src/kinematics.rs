@@ -65,6 +65,8 @@ pub struct JointSpec {
     pub limits: Option<(f64, f64)>,
     /// Torque limit in N m.
     pub effort: f64,
+    /// Velocity limit in rad/s.
+    pub velocity: f64,
 }
 
 /// Forward/inverse kinematics of one arm from base to tool frame.
@@ -99,7 +101,7 @@ impl ArmKinematics {
                     });
                 }
                 segments.push(Segment { prev_from_joint: acc * j.parent_from_joint, axis: j.axis });
-                joints.push(JointSpec { limits: j.limits, effort: j.effort });
+                joints.push(JointSpec { limits: j.limits, effort: j.effort, velocity: j.velocity });
                 acc = Isometry3::identity();
             } else {
                 acc *= j.parent_from_joint * joint_motion(j.kind, &j.axis, frozen_value.unwrap_or(0.0));

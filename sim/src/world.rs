@@ -45,6 +45,11 @@ pub struct WorldConfig {
     pub physics_hz: u32,
     /// Velocity-solver iterations per physics step.
     pub solver_iterations: usize,
+    /// Natural frequency of contacts between moving bodies (Hz). rapier's 30 Hz default
+    /// lets the light finger pads sink centimetres into a squeezed object.
+    pub contact_frequency_hz: f64,
+    /// Natural frequency of contacts with fixed bodies (Hz).
+    pub static_contact_frequency_hz: f64,
     /// Seed of everything random in the world (object placement).
     pub seed: u64,
 }
@@ -55,7 +60,9 @@ impl Default for WorldConfig {
             robot: RobotConfig::default(),
             table: TableConfig::default(),
             physics_hz: 1000,
-            solver_iterations: 4,
+            solver_iterations: 1,
+            contact_frequency_hz: 150.0,
+            static_contact_frequency_hz: 150.0,
             seed: 0,
         }
     }
@@ -64,6 +71,12 @@ impl Default for WorldConfig {
 /// Index of an object in the world.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct ObjectId(pub usize);
+
+impl From<usize> for ObjectId {
+    fn from(i: usize) -> Self {
+        Self(i)
+    }
+}
 
 /// A named body of the scene that is not part of the robot.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -105,6 +118,9 @@ impl World {
         physics.gravity = Vec3::new(0.0, 0.0, -9.81);
         physics.integration_parameters.dt = 1.0 / config.physics_hz as f32;
         physics.integration_parameters.num_solver_iterations = config.solver_iterations.max(1);
+        physics.integration_parameters.contact_softness.natural_frequency = config.contact_frequency_hz as f32;
+        physics.integration_parameters.static_contact_softness.natural_frequency =
+            config.static_contact_frequency_hz as f32;
         let steps_per_tick = config.physics_hz / 10;
         let robot = Robot::new(&mut physics, config.robot.clone(), steps_per_tick)?;
         let mut world = Self {
