@@ -50,3 +50,54 @@ pub fn integrate_control(target_t: &Isometry3<f64>, u: &Control) -> (Isometry3<f
     let r = UnitQuaternion::from_scaled_axis(u.omega * CONTROL_PERIOD_S) * target_t.rotation;
     (Isometry3::from_parts(Translation3::from(x), r), u.g >= 0.5)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64Mcg;
+
+    #[test]
+    fn integrate_inverts_compute_to_1e_9() {
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let mut target = Isometry3::from_parts(
+            Translation3::new(0.5, -0.2, 0.9),
+            UnitQuaternion::from_euler_angles(0.1, 1.2, -0.3),
+        );
+        let mut targets = vec![target];
+        for _ in 0..500 {
+            let dp = Vector3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1));
+            let dr = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            target = Isometry3::from_parts(
+                Translation3::from(target.translation.vector + dp),
+                UnitQuaternion::from_scaled_axis(dr) * target.rotation,
+            );
+            targets.push(target);
+        }
+        // Integrate the whole stream from the first target, as a replayed policy would.
+        let mut replayed = targets[0];
+        for (k, pair) in targets.windows(2).enumerate() {
+            let closed = k % 3 == 0;
+            let u = compute_control(&pair[0], &pair[1], closed);
+            assert_eq!(Control::from_array(u.to_array()), u);
+            let (next, g) = integrate_control(&pair[0], &u);
+            assert_eq!(g, closed);
+            assert!((next.translation.vector - pair[1].translation.vector).norm() < 1e-9);
+            assert!(next.rotation.angle_to(&pair[1].rotation) < 1e-9);
+            replayed = integrate_control(&replayed, &u).0;
+        }
+        let last = targets[targets.len() - 1];
+        assert!((replayed.translation.vector - last.translation.vector).norm() < 1e-9);
+        assert!(replayed.rotation.angle_to(&last.rotation) < 1e-9);
+    }
+
+    #[test]
+    fn control_is_in_the_base_frame_and_per_second() {
+        let a = Isometry3::translation(0.5, 0.0, 1.0);
+        let b = Isometry3::from_parts(Translation3::new(0.52, 0.0, 1.0), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1));
+        let u = compute_control(&a, &b, true);
+        assert!((u.v - Vector3::new(0.2, 0.0, 0.0)).norm() < 1e-12);
+        assert!((u.omega - Vector3::new(0.0, 0.0, 1.0)).norm() < 1e-12);
+        assert_eq!(u.g, 1.0);
+    }
+}

@@ -211,3 +211,54 @@ pub(crate) fn joint_motion(kind: JointKind, axis: &Vector3<f64>, value: f64) -> 
         JointKind::Revolute | JointKind::Continuous => revolute(axis, value),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PR2_LIKE_URDF;
+
+    fn kin(arm: Arm) -> ArmKinematics {
+        let desc = RobotDescription::parse(PR2_LIKE_URDF, "embedded").unwrap();
+        ArmKinematics::new(&desc, arm, &[("torso_lift_joint", 0.15)]).unwrap()
+    }
+
+    #[test]
+    fn zero_configuration_matches_the_pr2_link_lengths() {
+        // Torso at (-0.05, 0, 0.79 + 0.15); shoulder pan 0.188 m to the side; then
+        // 0.1 + 0.4 + 0.321 + 0.18 m straight forward to the tool point.
+        for (arm, y) in [(Arm::Right, -0.188), (Arm::Left, 0.188)] {
+            let tool = kin(arm).forward(&ArmVector::zeros());
+            let expect = Vector3::new(-0.05 + 0.1 + 0.4 + 0.321 + 0.18, y, 0.94);
+            assert!((tool.translation.vector - expect).norm() < 1e-9, "{arm:?}: {:?}", tool.translation.vector);
+            assert!(tool.rotation.angle() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let k = kin(Arm::Right);
+        let q = ArmVector::from_column_slice(&[-0.4, 0.3, -1.0, -1.2, 0.5, -0.9, 0.7]);
+        let (tool, j) = k.jacobian(&q);
+        let h = 1e-6;
+        for i in 0..ARM_DOF {
+            let mut q2 = q;
+            q2[i] += h;
+            let d = pose_error(&tool, &k.forward(&q2)) / h;
+            assert!((d - j.column(i)).norm() < 1e-4, "column {i}: {d:?} vs {:?}", j.column(i));
+        }
+    }
+
+    #[test]
+    fn inverse_kinematics_finds_a_reachable_pose_within_limits() {
+        let k = kin(Arm::Right);
+        let q_true = ArmVector::from_column_slice(&[-0.5, 0.2, -1.2, -1.5, -1.0, -1.0, 0.4]);
+        let target = k.forward(&q_true);
+        let (q, dp, dr) = k.inverse(&target, &ArmVector::from_column_slice(&[0.0, 0.3, -0.5, -1.0, 0.0, -1.0, 0.0]), 500);
+        assert!(dp < 1e-5 && dr < 1e-5, "IK error {dp} m {dr} rad");
+        for (i, s) in k.joints.iter().enumerate() {
+            if let Some((lo, hi)) = s.limits {
+                assert!(q[i] >= lo - 1e-12 && q[i] <= hi + 1e-12);
+            }
+        }
+    }
+}

@@ -326,3 +326,39 @@ fn parse_joint(node: roxmltree::Node) -> Result<Joint, String> {
     };
     Ok(Joint { name, kind, parent, child: child_link, parent_from_joint, axis, limits, effort, velocity })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PR2_LIKE_URDF;
+
+    #[test]
+    fn the_shipped_description_has_the_pr2_joints() {
+        let d = RobotDescription::parse(PR2_LIKE_URDF, "embedded").unwrap();
+        let pan = d.joint("r_shoulder_pan_joint").unwrap();
+        assert_eq!(pan.limits, Some((-2.2854, 0.7146)));
+        assert!((pan.parent_from_joint.translation.vector - Vector3::new(0.0, -0.188, 0.0)).norm() < 1e-12);
+        let l_pan = d.joint("l_shoulder_pan_joint").unwrap();
+        assert_eq!(l_pan.limits, Some((-0.7146, 2.2854)));
+        assert_eq!(d.joint("r_forearm_roll_joint").unwrap().kind, JointKind::Continuous);
+        let tilt = d.joint("head_tilt_joint").unwrap();
+        assert_eq!(tilt.limits, Some((-0.471, 1.396)));
+        assert_eq!(d.joint("r_elbow_flex_joint").unwrap().effort, 30.0);
+    }
+
+    #[test]
+    fn corrupt_descriptions_are_errors_that_name_the_problem() {
+        let cases = [
+            ("<robot", "root node"),
+            ("<notrobot/>", "not <robot>"),
+            (r#"<robot name="x"><link name="a"/><joint name="j" type="ball"><parent link="a"/><child link="a"/></joint></robot>"#, "unsupported joint type"),
+            (r#"<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#, "unknown link b"),
+            (r#"<robot name="x"><link name="a"><inertial><mass value="nan"/><inertia ixx="1" iyy="1" izz="1"/></inertial></link></robot>"#, "not a number"),
+        ];
+        for (text, needle) in cases {
+            let e = RobotDescription::parse(text, "bad.urdf").unwrap_err().to_string();
+            assert!(e.contains("bad.urdf"), "error names the file: {e}");
+            assert!(e.to_lowercase().contains(&needle.to_lowercase()), "{e} should mention {needle}");
+        }
+    }
+}

@@ -108,3 +108,11 @@ fn a_rejected_target_leaves_the_previous_target_in_place() {
     assert!(!w.robot().gripper_closed(Arm::Right), "a rejected command does not close the gripper");
     assert!(w.robot_mut().set_head(f64::NAN, 0.3).is_err());
 }
+
+#[test]
+fn a_missing_urdf_file_is_an_error_naming_it() {
+    let mut config = vril_sim::WorldConfig::default();
+    config.robot.urdf_path = Some("/nonexistent/robot.urdf".into());
+    let e = vril_sim::World::new(config).err().expect("must fail").to_string();
+    assert!(e.contains("/nonexistent/robot.urdf"), "{e}");
+}

@@ -1,0 +1,73 @@
+//! The simulated robot is the robot of the URDF: the controller's kinematics match the
+//! rapier bodies, gravity is compensated, the head camera looks at the table.
+
+mod common;
+
+use common::{hold, pose, world};
+use vril_sim::Arm;
+
+#[test]
+fn controller_kinematics_match_the_simulated_bodies_while_moving() {
+    let mut w = world();
+    for k in 0..20 {
+        let s = f64::from(k) * 0.1;
+        let target = pose(0.55 + 0.1 * s.sin(), -0.25, 0.9 + 0.05 * s.cos(), 0.0, 1.3, 0.2 * s);
+        hold(&mut w, Arm::Right, &target, false, 1);
+        for arm in Arm::BOTH {
+            let model = w.robot().tool_pose(arm);
+            let bodies = w.robot().tool_pose_from_bodies(w.physics(), arm);
+            assert!((model.translation.vector - bodies.translation.vector).norm() < 1e-4);
+            assert!(model.rotation.angle_to(&bodies.rotation) < 1e-3);
+        }
+    }
+}
+
+#[test]
+fn arms_hold_still_without_commands_because_gravity_is_compensated() {
+    let mut w = world();
+    let start = [w.robot().tool_pose(Arm::Right), w.robot().tool_pose(Arm::Left)];
+    for _ in 0..30 {
+        w.step();
+    }
+    for (arm, s) in Arm::BOTH.iter().zip(start) {
+        let d = (w.robot().tool_pose(*arm).translation.vector - s.translation.vector).norm();
+        assert!(d < 0.003, "{arm:?} arm drifted {d:.4} m in 3 s");
+    }
+}
+
+#[test]
+fn head_camera_follows_pan_and_tilt_and_sees_the_table() {
+    let mut w = world();
+    let cam = w.robot().head_camera(w.physics());
+    assert_eq!((cam.intrinsics.width, cam.intrinsics.height), (640, 480));
+    assert!((cam.intrinsics.horizontal_fov().to_degrees() - 57.0).abs() < 1e-9);
+    // Optical z (forward) points down toward the table in front of the robot.
+    let fwd = cam.world_from_camera.rotation * nalgebra::Vector3::z();
+    assert!(fwd.x > 0.4 && fwd.z < -0.4, "camera looks at {fwd:?}");
+    let table_centre = nalgebra::Point3::new(0.75, 0.0, w.table_height());
+    let in_cam = cam.world_from_camera.inverse() * table_centre;
+    let u = cam.intrinsics.fx * in_cam.x / in_cam.z + cam.intrinsics.cx;
+    let v = cam.intrinsics.fy * in_cam.y / in_cam.z + cam.intrinsics.cy;
+    assert!(in_cam.z > 0.35 && (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v), "table centre at ({u}, {v})");
+    w.robot_mut().set_head(0.5, 0.3).unwrap();
+    for _ in 0..10 {
+        w.step();
+    }
+    let (pan, tilt) = w.robot().head_angles(w.physics());
+    assert!((pan - 0.5).abs() < 0.02 && (tilt - 0.3).abs() < 0.02, "head at {pan}, {tilt}");
+}
+
+#[test]
+fn gripper_points_and_history_are_the_observation_layout() {
+    let mut w = world();
+    let target = pose(0.6, -0.2, 0.9, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
+    for _ in 0..6 {
+        hold(&mut w, Arm::Right, &target, false, 1);
+    }
+    let h = w.robot().gripper_point_history(Arm::Right);
+    let now = w.robot().gripper_points(Arm::Right);
+    assert_eq!(&h[0..3], now[0].as_slice());
+    // Pointing down: the second point is 5 cm above the tool point.
+    assert!((now[1] - now[0] - nalgebra::Vector3::new(0.0, 0.0, 0.05)).norm() < 2e-3);
+    assert_eq!(h.len(), 45);
+}
