@@ -1,1 +1,7 @@
-//! placeholder
+//! The vril application as a library: the command line's subcommands (`vril bench ...`
+//! today; demonstrations, training, evaluation and the interactive teleoperation app as
+//! later issues land), the machine description printed with every benchmark. `main.rs`
+//! only parses arguments and calls into here.
+
+pub mod bench;
+pub mod machine;

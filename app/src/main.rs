@@ -1,1 +1,56 @@
-fn main() {}
+//! `vril`: the command line.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+/// vril: teach a simulated PR2-like robot manipulation skills from teleoperated
+/// demonstrations.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Benchmarks; each prints a readable report, or JSON with --json.
+    Bench {
+        #[command(subcommand)]
+        area: BenchArea,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchArea {
+    /// Real-time factor of physics + controller at 1 kHz on one thread.
+    Sim {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Simulated seconds per scene.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Bench {
+            area: BenchArea::Sim { json, seconds },
+        } => {
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+                anyhow::bail!("--seconds must be between 0 and 3600, got {seconds}");
+            }
+            let result = vril::bench::sim(seconds, !json).context("running the sim benchmark")?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&result)?);
+            } else {
+                print!("{}", result.report());
+                println!("{}", serde_json::to_string(&result)?);
+            }
+        }
+    }
+    Ok(())
+}

@@ -26,21 +26,42 @@ pub struct Control {
 impl Control {
     /// The seven numbers `(omega, v, g)` in that order.
     pub fn to_array(&self) -> [f64; 7] {
-        [self.omega.x, self.omega.y, self.omega.z, self.v.x, self.v.y, self.v.z, self.g]
+        [
+            self.omega.x,
+            self.omega.y,
+            self.omega.z,
+            self.v.x,
+            self.v.y,
+            self.v.z,
+            self.g,
+        ]
     }
 
     /// Inverse of [`Control::to_array`].
     pub fn from_array(a: [f64; 7]) -> Self {
-        Self { omega: Vector3::new(a[0], a[1], a[2]), v: Vector3::new(a[3], a[4], a[5]), g: a[6] }
+        Self {
+            omega: Vector3::new(a[0], a[1], a[2]),
+            v: Vector3::new(a[3], a[4], a[5]),
+            g: a[6],
+        }
     }
 }
 
 /// `u_t` from consecutive targets `base_from_target_t`, `base_from_target_next` and the
 /// gripper command of step `t`.
-pub fn compute_control(target_t: &Isometry3<f64>, target_next: &Isometry3<f64>, gripper_closed: bool) -> Control {
+pub fn compute_control(
+    target_t: &Isometry3<f64>,
+    target_next: &Isometry3<f64>,
+    gripper_closed: bool,
+) -> Control {
     let v = (target_next.translation.vector - target_t.translation.vector) / CONTROL_PERIOD_S;
-    let omega = (target_next.rotation * target_t.rotation.inverse()).scaled_axis() / CONTROL_PERIOD_S;
-    Control { omega, v, g: if gripper_closed { 1.0 } else { 0.0 } }
+    let omega =
+        (target_next.rotation * target_t.rotation.inverse()).scaled_axis() / CONTROL_PERIOD_S;
+    Control {
+        omega,
+        v,
+        g: if gripper_closed { 1.0 } else { 0.0 },
+    }
 }
 
 /// The next target from the current target and a control: the inverse of
@@ -66,8 +87,16 @@ mod tests {
         );
         let mut targets = vec![target];
         for _ in 0..500 {
-            let dp = Vector3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1));
-            let dr = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let dp = Vector3::new(
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            );
+            let dr = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
             target = Isometry3::from_parts(
                 Translation3::from(target.translation.vector + dp),
                 UnitQuaternion::from_scaled_axis(dr) * target.rotation,
@@ -94,7 +123,10 @@ mod tests {
     #[test]
     fn control_is_in_the_base_frame_and_per_second() {
         let a = Isometry3::translation(0.5, 0.0, 1.0);
-        let b = Isometry3::from_parts(Translation3::new(0.52, 0.0, 1.0), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1));
+        let b = Isometry3::from_parts(
+            Translation3::new(0.52, 0.0, 1.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1),
+        );
         let u = compute_control(&a, &b, true);
         assert!((u.v - Vector3::new(0.2, 0.0, 0.0)).norm() < 1e-12);
         assert!((u.omega - Vector3::new(0.0, 0.0, 1.0)).norm() < 1e-12);

@@ -79,7 +79,12 @@ impl ArmState {
     /// State at `q`, `qd`.
     pub fn new(kin: &ArmKinematics, q: ArmVector, qd: ArmVector) -> Self {
         let (tool, jacobian) = kin.jacobian(&q);
-        Self { q, qd, tool, jacobian }
+        Self {
+            q,
+            qd,
+            tool,
+            jacobian,
+        }
     }
 
     /// Tool twist `(v, omega)` in the base frame.
@@ -101,7 +106,12 @@ pub struct Reference {
 impl Reference {
     /// A reference resting at `pose`.
     pub fn at(pose: Isometry3<f64>, steps_per_tick: u32) -> Self {
-        Self { from: pose, to: pose, step: steps_per_tick, steps_per_tick }
+        Self {
+            from: pose,
+            to: pose,
+            step: steps_per_tick,
+            steps_per_tick,
+        }
     }
 
     /// Starts a tick that moves from the current reference to `target`.
@@ -124,7 +134,11 @@ impl Reference {
     /// Current reference pose.
     pub fn pose(&self) -> Isometry3<f64> {
         let s = f64::from(self.step) / f64::from(self.steps_per_tick);
-        let p = self.from.translation.vector.lerp(&self.to.translation.vector, s);
+        let p = self
+            .from
+            .translation
+            .vector
+            .lerp(&self.to.translation.vector, s);
         let r = self.from.rotation.slerp(&self.to.rotation, s);
         Isometry3::from_parts(Translation3::from(p), r)
     }
@@ -154,7 +168,8 @@ pub fn arm_torques(
     let mut f = Vector6::zeros();
     for k in 0..3 {
         f[k] = config.stiffness_translation * e[k] + config.damping_translation * twist_err[k];
-        f[k + 3] = config.stiffness_rotation * e[k + 3] + config.damping_rotation * twist_err[k + 3];
+        f[k + 3] =
+            config.stiffness_rotation * e[k + 3] + config.damping_rotation * twist_err[k + 3];
     }
     let j = &state.jacobian;
     let mut tau = j.transpose() * f;

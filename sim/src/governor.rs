@@ -22,7 +22,10 @@ pub struct GovernorConfig {
 
 impl Default for GovernorConfig {
     fn default() -> Self {
-        Self { max_translation_per_tick_m: 0.1, max_rotation_per_tick_rad: 0.3 }
+        Self {
+            max_translation_per_tick_m: 0.1,
+            max_rotation_per_tick_rad: 0.3,
+        }
     }
 }
 
@@ -62,7 +65,10 @@ pub struct GovernorStats {
 impl GovernorStats {
     /// Total number of interventions (rejections included).
     pub fn interventions(&self) -> u64 {
-        self.rejected_non_finite + self.clamped_to_workspace + self.limited_translation + self.limited_rotation
+        self.rejected_non_finite
+            + self.clamped_to_workspace
+            + self.limited_translation
+            + self.limited_rotation
     }
 }
 
@@ -78,7 +84,12 @@ pub struct Governor {
 impl Governor {
     /// A governor for `arm` over its reachable `workspace`.
     pub fn new(arm: Arm, config: GovernorConfig, workspace: Workspace) -> Self {
-        Self { arm, config, workspace, stats: GovernorStats::default() }
+        Self {
+            arm,
+            config,
+            workspace,
+            stats: GovernorStats::default(),
+        }
     }
 
     /// The reachable workspace it clamps to.
@@ -106,7 +117,10 @@ impl Governor {
             self.stats.rejected_non_finite += 1;
             return Err(SimError::InvalidTarget {
                 arm: self.arm,
-                msg: format!("target pose has non-finite or degenerate numbers: position {t:?}, quaternion {:?}", q.coords),
+                msg: format!(
+                    "target pose has non-finite or degenerate numbers: position {t:?}, quaternion {:?}",
+                    q.coords
+                ),
             });
         }
         let rotation = UnitQuaternion::new_normalize(Quaternion::from(q.coords));
@@ -127,13 +141,17 @@ impl Governor {
         let angle = delta.angle();
         let max_r = self.config.max_rotation_per_tick_rad;
         if angle > max_r {
-            rot = UnitQuaternion::from_scaled_axis(delta.scaled_axis() * (max_r / angle)) * previous.rotation;
+            rot = UnitQuaternion::from_scaled_axis(delta.scaled_axis() * (max_r / angle))
+                * previous.rotation;
             out.limited_rotation = true;
         }
         self.stats.accepted += 1;
         self.stats.clamped_to_workspace += u64::from(out.clamped_to_workspace);
         self.stats.limited_translation += u64::from(out.limited_translation);
         self.stats.limited_rotation += u64::from(out.limited_rotation);
-        Ok((Isometry3::from_parts(Translation3::from(position), rot), out))
+        Ok((
+            Isometry3::from_parts(Translation3::from(position), rot),
+            out,
+        ))
     }
 }

@@ -82,7 +82,11 @@ pub struct ArmKinematics {
 impl ArmKinematics {
     /// Builds the chain `base_footprint -> <side>gripper_tool_frame` from the description.
     /// Joints listed in `frozen` (name, value) are treated as fixed at that value.
-    pub fn new(desc: &RobotDescription, arm: Arm, frozen: &[(&str, f64)]) -> Result<Self, SimError> {
+    pub fn new(
+        desc: &RobotDescription,
+        arm: Arm,
+        frozen: &[(&str, f64)],
+    ) -> Result<Self, SimError> {
         let p = arm.prefix();
         let tip = format!("{p}gripper_tool_frame");
         let chain = desc.chain("base_footprint", &tip)?;
@@ -97,21 +101,37 @@ impl ArmKinematics {
                 if idx != Some(joints.len()) {
                     return Err(SimError::Urdf {
                         file: desc.name.clone(),
-                        msg: format!("unexpected movable joint {} in the {arm:?} arm chain", j.name),
+                        msg: format!(
+                            "unexpected movable joint {} in the {arm:?} arm chain",
+                            j.name
+                        ),
                     });
                 }
-                segments.push(Segment { prev_from_joint: acc * j.parent_from_joint, axis: j.axis });
-                joints.push(JointSpec { limits: j.limits, effort: j.effort, velocity: j.velocity });
+                segments.push(Segment {
+                    prev_from_joint: acc * j.parent_from_joint,
+                    axis: j.axis,
+                });
+                joints.push(JointSpec {
+                    limits: j.limits,
+                    effort: j.effort,
+                    velocity: j.velocity,
+                });
                 acc = Isometry3::identity();
             } else {
-                acc *= j.parent_from_joint * joint_motion(j.kind, &j.axis, frozen_value.unwrap_or(0.0));
+                acc *= j.parent_from_joint
+                    * joint_motion(j.kind, &j.axis, frozen_value.unwrap_or(0.0));
             }
         }
         let joints: [JointSpec; ARM_DOF] = joints.try_into().map_err(|_| SimError::Urdf {
             file: desc.name.clone(),
             msg: format!("the {arm:?} arm chain does not have {ARM_DOF} movable joints"),
         })?;
-        Ok(Self { arm, segments, last_from_tool: acc, joints })
+        Ok(Self {
+            arm,
+            segments,
+            last_from_tool: acc,
+            joints,
+        })
     }
 
     /// Which arm this is.
@@ -123,7 +143,7 @@ impl ArmKinematics {
     pub fn forward(&self, q: &ArmVector) -> Isometry3<f64> {
         let mut t = Isometry3::identity();
         for (s, &qi) in self.segments.iter().zip(q.iter()) {
-            t = t * s.prev_from_joint * revolute(&s.axis, qi);
+            t *= s.prev_from_joint * revolute(&s.axis, qi);
         }
         t * self.last_from_tool
     }
@@ -133,7 +153,7 @@ impl ArmKinematics {
         let mut t = Isometry3::identity();
         let mut axes = [(Vector3::zeros(), Vector3::zeros()); ARM_DOF];
         for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
-            t = t * s.prev_from_joint;
+            t *= s.prev_from_joint;
             axes[i] = (t.translation.vector, t.rotation * s.axis);
             t *= revolute(&s.axis, qi);
         }
@@ -159,7 +179,12 @@ impl ArmKinematics {
 
     /// Damped-least-squares inverse kinematics from `seed`, respecting joint limits.
     /// Returns the joint positions and the remaining (position, angle) error.
-    pub fn inverse(&self, base_from_tool: &Isometry3<f64>, seed: &ArmVector, iterations: usize) -> (ArmVector, f64, f64) {
+    pub fn inverse(
+        &self,
+        base_from_tool: &Isometry3<f64>,
+        seed: &ArmVector,
+        iterations: usize,
+    ) -> (ArmVector, f64, f64) {
         let mut q = *seed;
         self.clamp_to_limits(&mut q);
         let lambda2 = 1e-4;
@@ -200,14 +225,19 @@ pub fn pose_error(actual: &Isometry3<f64>, target: &Isometry3<f64>) -> Vector6<f
 }
 
 fn revolute(axis: &Vector3<f64>, angle: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(axis * angle))
+    Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_scaled_axis(axis * angle),
+    )
 }
 
 /// Motion of a joint of `kind` at `value` (used for frozen joints).
 pub(crate) fn joint_motion(kind: JointKind, axis: &Vector3<f64>, value: f64) -> Isometry3<f64> {
     match kind {
         JointKind::Fixed => Isometry3::identity(),
-        JointKind::Prismatic => Isometry3::from_parts(Translation3::from(axis * value), UnitQuaternion::identity()),
+        JointKind::Prismatic => {
+            Isometry3::from_parts(Translation3::from(axis * value), UnitQuaternion::identity())
+        }
         JointKind::Revolute | JointKind::Continuous => revolute(axis, value),
     }
 }
@@ -229,7 +259,11 @@ mod tests {
         for (arm, y) in [(Arm::Right, -0.188), (Arm::Left, 0.188)] {
             let tool = kin(arm).forward(&ArmVector::zeros());
             let expect = Vector3::new(-0.05 + 0.1 + 0.4 + 0.321 + 0.18, y, 0.94);
-            assert!((tool.translation.vector - expect).norm() < 1e-9, "{arm:?}: {:?}", tool.translation.vector);
+            assert!(
+                (tool.translation.vector - expect).norm() < 1e-9,
+                "{arm:?}: {:?}",
+                tool.translation.vector
+            );
             assert!(tool.rotation.angle() < 1e-9);
         }
     }
@@ -244,7 +278,11 @@ mod tests {
             let mut q2 = q;
             q2[i] += h;
             let d = pose_error(&tool, &k.forward(&q2)) / h;
-            assert!((d - j.column(i)).norm() < 1e-4, "column {i}: {d:?} vs {:?}", j.column(i));
+            assert!(
+                (d - j.column(i)).norm() < 1e-4,
+                "column {i}: {d:?} vs {:?}",
+                j.column(i)
+            );
         }
     }
 
@@ -253,7 +291,11 @@ mod tests {
         let k = kin(Arm::Right);
         let q_true = ArmVector::from_column_slice(&[-0.5, 0.2, -1.2, -1.5, -1.0, -1.0, 0.4]);
         let target = k.forward(&q_true);
-        let (q, dp, dr) = k.inverse(&target, &ArmVector::from_column_slice(&[0.0, 0.3, -0.5, -1.0, 0.0, -1.0, 0.0]), 500);
+        let (q, dp, dr) = k.inverse(
+            &target,
+            &ArmVector::from_column_slice(&[0.0, 0.3, -0.5, -1.0, 0.0, -1.0, 0.0]),
+            500,
+        );
         assert!(dp < 1e-5 && dr < 1e-5, "IK error {dp} m {dr} rad");
         for (i, s) in k.joints.iter().enumerate() {
             if let Some((lo, hi)) = s.limits {

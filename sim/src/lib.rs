@@ -25,7 +25,7 @@ pub use controller::ControllerConfig;
 pub use governor::{GovernorConfig, GovernorStats, Interventions};
 pub use kinematics::{ARM_DOF, Arm, ArmKinematics, ArmVector};
 pub use robot::{GripperPoints, Robot, RobotConfig};
-pub use world::{ObjectId, World, WorldConfig};
+pub use world::{ObjectId, StepProfile, World, WorldConfig};
 
 use kinematics::Arm as ArmName;
 

@@ -39,7 +39,13 @@ pub struct GripperConfig {
 
 impl Default for GripperConfig {
     fn default() -> Self {
-        Self { max_force_n: 40.0, stiffness: 2000.0, damping: 20.0, pad_friction: 1.2, point_offset_m: 0.05 }
+        Self {
+            max_force_n: 40.0,
+            stiffness: 2000.0,
+            damping: 20.0,
+            pad_friction: 1.2,
+            point_offset_m: 0.05,
+        }
     }
 }
 
@@ -59,7 +65,12 @@ pub struct HeadConfig {
 
 impl Default for HeadConfig {
     fn default() -> Self {
-        Self { pan: 0.0, tilt: 0.8, stiffness: 40.0, damping: 4.0 }
+        Self {
+            pan: 0.0,
+            tilt: 0.8,
+            stiffness: 40.0,
+            damping: 4.0,
+        }
     }
 }
 
@@ -77,7 +88,10 @@ impl PoseConfig {
     pub fn isometry(&self) -> Isometry3<f64> {
         let [x, y, z] = self.position;
         let [r, p, w] = self.rpy;
-        Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, w))
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(r, p, w),
+        )
     }
 }
 
@@ -119,8 +133,14 @@ impl Default for RobotConfig {
             governor: GovernorConfig::default(),
             gripper: GripperConfig::default(),
             head: HeadConfig::default(),
-            home_right: PoseConfig { position: [0.55, -0.25, 0.95], rpy: POINTING_DOWN_RPY },
-            home_left: PoseConfig { position: [0.45, 0.35, 1.0], rpy: POINTING_DOWN_RPY },
+            home_right: PoseConfig {
+                position: [0.55, -0.25, 0.95],
+                rpy: POINTING_DOWN_RPY,
+            },
+            home_left: PoseConfig {
+                position: [0.45, 0.35, 1.0],
+                rpy: POINTING_DOWN_RPY,
+            },
             workspace_samples: 200_000,
             workspace_cell_m: 0.04,
         }
@@ -212,14 +232,19 @@ fn vec3(v: &Vector3<f64>) -> Vec3 {
 
 /// Rotation taking the x axis onto `axis` (rapier joints move along / about their x).
 fn align_x(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
-    UnitQuaternion::rotation_between(&Vector3::x(), axis)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI))
+    UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    })
 }
 
 fn shape_of(g: &Geometry) -> (SharedShape, Isometry3<f64>) {
     match g {
         Geometry::Box { size } => (
-            SharedShape::cuboid(size.x as f32 / 2.0, size.y as f32 / 2.0, size.z as f32 / 2.0),
+            SharedShape::cuboid(
+                size.x as f32 / 2.0,
+                size.y as f32 / 2.0,
+                size.z as f32 / 2.0,
+            ),
             Isometry3::identity(),
         ),
         // parry cylinders run along y; URDF cylinders along z.
@@ -236,7 +261,11 @@ fn robot_collider(shape: SharedShape, pose: Pose, friction: f32) -> Collider {
         .position(pose)
         .density(0.0)
         .friction(friction)
-        .collision_groups(InteractionGroups::new(ROBOT_GROUP, Group::ALL ^ ROBOT_GROUP, InteractionTestMode::And))
+        .collision_groups(InteractionGroups::new(
+            ROBOT_GROUP,
+            Group::ALL ^ ROBOT_GROUP,
+            InteractionTestMode::And,
+        ))
         .build()
 }
 
@@ -256,7 +285,10 @@ fn add_link_colliders(
 }
 
 fn link_body(link: &Link, world_from_link: &Isometry3<f64>) -> RigidBody {
-    let mut b = RigidBodyBuilder::dynamic().pose(to_rapier(world_from_link)).gravity_scale(0.0).can_sleep(false);
+    let mut b = RigidBodyBuilder::dynamic()
+        .pose(to_rapier(world_from_link))
+        .gravity_scale(0.0)
+        .can_sleep(false);
     if let Some(i) = &link.inertial {
         let pi = &i.principal_inertia;
         b = b.additional_mass_properties(MassProperties::new(
@@ -286,16 +318,20 @@ impl ChainBuilder<'_> {
         q: f64,
         friction: f32,
     ) -> Result<(JointRig, Isometry3<f64>), SimError> {
-        let j = self
-            .desc
-            .joint(name)
-            .ok_or_else(|| SimError::Urdf { file: self.desc.name.clone(), msg: format!("no joint {name}") })?;
+        let j = self.desc.joint(name).ok_or_else(|| SimError::Urdf {
+            file: self.desc.name.clone(),
+            msg: format!("no joint {name}"),
+        })?;
         let link = self.desc.link(&j.child).ok_or_else(|| SimError::Urdf {
             file: self.desc.name.clone(),
             msg: format!("no link {}", j.child),
         })?;
-        let world_from_child = world_from_parent * j.parent_from_joint * joint_motion(j.kind, &j.axis, q);
-        let child = self.physics.bodies.insert(link_body(link, &world_from_child));
+        let world_from_child =
+            world_from_parent * j.parent_from_joint * joint_motion(j.kind, &j.axis, q);
+        let child = self
+            .physics
+            .bodies
+            .insert(link_body(link, &world_from_child));
         add_link_colliders(
             &mut self.physics.colliders,
             &mut self.physics.bodies,
@@ -309,7 +345,9 @@ impl ChainBuilder<'_> {
         let frame2 = Isometry3::from_parts(Translation3::identity(), align);
         let (mask, axis) = match j.kind {
             JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
-            JointKind::Revolute | JointKind::Continuous => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+            JointKind::Revolute | JointKind::Continuous => {
+                (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX)
+            }
             JointKind::Fixed => {
                 return Err(SimError::Urdf {
                     file: self.desc.name.clone(),
@@ -328,16 +366,34 @@ impl ChainBuilder<'_> {
             .multibody_joints
             .insert(parent, child, data.build(), true)
             .ok_or_else(|| SimError::Build(format!("rapier refused multibody joint {name}")))?;
-        Ok((JointRig { child, parent, axis: j.axis, kind: j.kind }, world_from_child))
+        Ok((
+            JointRig {
+                child,
+                parent,
+                axis: j.axis,
+                kind: j.kind,
+            },
+            world_from_child,
+        ))
     }
 }
 
 /// Reads the coordinate and velocity of a one-DoF multibody joint.
 fn joint_coord(physics: &PhysicsWorld, rig: &JointRig) -> (f64, f64) {
-    let Some(link_id) = physics.multibody_joints.rigid_body_link(rig.child) else { return (0.0, 0.0) };
-    let Some(mb) = physics.multibody_joints.get_multibody(link_id.multibody) else { return (0.0, 0.0) };
-    let Some(link) = mb.link(link_id.id) else { return (0.0, 0.0) };
-    let coord_index = if rig.kind == JointKind::Prismatic { 0 } else { 3 };
+    let Some(link_id) = physics.multibody_joints.rigid_body_link(rig.child) else {
+        return (0.0, 0.0);
+    };
+    let Some(mb) = physics.multibody_joints.get_multibody(link_id.multibody) else {
+        return (0.0, 0.0);
+    };
+    let Some(link) = mb.link(link_id.id) else {
+        return (0.0, 0.0);
+    };
+    let coord_index = if rig.kind == JointKind::Prismatic {
+        0
+    } else {
+        3
+    };
     let q = link.joint().coords()[coord_index];
     let qd = mb.joint_velocity(link).get(0).copied().unwrap_or(0.0);
     (f64::from(q), f64::from(qd))
@@ -347,7 +403,9 @@ fn joint_coord(physics: &PhysicsWorld, rig: &JointRig) -> (f64, f64) {
 /// child and parent bodies (a torque pair for revolute joints, a force pair acting at
 /// one point for prismatic joints), so no other joint feels it.
 fn apply_joint_effort(bodies: &mut RigidBodySet, rig: &JointRig, effort: f64) {
-    let Some(child) = bodies.get(rig.child) else { return };
+    let Some(child) = bodies.get(rig.child) else {
+        return;
+    };
     let axis_world = child.position().rotation * vec3(&rig.axis);
     let point = child.center_of_mass();
     let e = effort as f32;
@@ -373,7 +431,9 @@ fn set_multibody_coords(
     damping: &[f64],
     armature: &[f64],
 ) {
-    let mut per_mb: Vec<(MultibodyIndex, Vec<(usize, f64, f64, f64)>)> = Vec::new();
+    // Per multibody: (link id, coordinate, damping, armature) of each joint to set.
+    type LinkSettings = (usize, f64, f64, f64);
+    let mut per_mb: Vec<(MultibodyIndex, Vec<LinkSettings>)> = Vec::new();
     for (k, rig) in rigs.iter().enumerate() {
         if let Some(id) = physics.multibody_joints.rigid_body_link(rig.child).copied() {
             let entry = match per_mb.iter_mut().position(|(m, _)| *m == id.multibody) {
@@ -388,7 +448,9 @@ fn set_multibody_coords(
         }
     }
     for (index, links) in per_mb {
-        let Some(mb) = physics.multibody_joints.get_multibody_mut(index) else { continue };
+        let Some(mb) = physics.multibody_joints.get_multibody_mut(index) else {
+            continue;
+        };
         let mut disp = vec![0.0f32; mb.ndofs()];
         for (link_id, q, d, a) in links {
             if let Some(link) = mb.link(link_id) {
@@ -406,7 +468,11 @@ fn set_multibody_coords(
 
 impl Robot {
     /// Builds the robot into `physics` with its base at the world origin.
-    pub fn new(physics: &mut PhysicsWorld, config: RobotConfig, steps_per_tick: u32) -> Result<Self, SimError> {
+    pub fn new(
+        physics: &mut PhysicsWorld,
+        config: RobotConfig,
+        steps_per_tick: u32,
+    ) -> Result<Self, SimError> {
         if !(0.0..=0.33).contains(&config.torso_lift_m) {
             return Err(SimError::Config(format!(
                 "torso_lift_m = {} is outside the PR2's 0..0.33 m",
@@ -415,23 +481,32 @@ impl Robot {
         }
         let text = match &config.urdf_path {
             None => PR2_LIKE_URDF.to_owned(),
-            Some(p) => std::fs::read_to_string(p).map_err(|source| SimError::Io { path: p.clone(), source })?,
+            Some(p) => std::fs::read_to_string(p).map_err(|source| SimError::Io {
+                path: p.clone(),
+                source,
+            })?,
         };
-        let source = config.urdf_path.clone().unwrap_or_else(|| "assets/pr2_like.urdf (embedded)".into());
+        let source = config
+            .urdf_path
+            .clone()
+            .unwrap_or_else(|| "assets/pr2_like.urdf (embedded)".into());
         let desc = RobotDescription::parse(&text, &source)?;
         let frozen = [("torso_lift_joint", config.torso_lift_m)];
 
         // Fixed base: base_link and the torso, one fixed body at the world origin.
         let base_body = physics.bodies.insert(RigidBodyBuilder::fixed().build());
-        let torso_joint = desc.joint("torso_lift_joint").ok_or_else(|| SimError::Urdf {
-            file: source.clone(),
-            msg: "no torso_lift_joint".into(),
-        })?;
+        let torso_joint = desc
+            .joint("torso_lift_joint")
+            .ok_or_else(|| SimError::Urdf {
+                file: source.clone(),
+                msg: "no torso_lift_joint".into(),
+            })?;
         let base_from_torso = torso_joint.parent_from_joint
             * joint_motion(torso_joint.kind, &torso_joint.axis, config.torso_lift_m);
-        for (link_name, base_from_link) in
-            [("base_link", Isometry3::identity()), ("torso_lift_link", base_from_torso)]
-        {
+        for (link_name, base_from_link) in [
+            ("base_link", Isometry3::identity()),
+            ("torso_lift_link", base_from_torso),
+        ] {
             if let Some(link) = desc.link(link_name) {
                 add_link_colliders(
                     &mut physics.colliders,
@@ -455,7 +530,8 @@ impl Robot {
             // A few deterministic seeds; the best solution wins.
             let mut best = (ArmVector::zeros(), f64::INFINITY, f64::INFINITY);
             for (roll, elbow) in [(-0.5, -1.6), (0.0, -1.2), (-1.5, -1.8), (0.5, -0.8)] {
-                let seed = ArmVector::from_column_slice(&[-0.3 * s, 0.3, roll * s, elbow, 0.0, -1.2, 0.0]);
+                let seed =
+                    ArmVector::from_column_slice(&[-0.3 * s, 0.3, roll * s, elbow, 0.0, -1.2, 0.0]);
                 let sol = kin.inverse(&home, &seed, 500);
                 if sol.1 + 0.1 * sol.2 < best.1 + 0.1 * best.2 {
                     best = sol;
@@ -468,17 +544,31 @@ impl Robot {
                     home.translation.vector.as_slice()
                 )));
             }
-            let workspace = Workspace::from_kinematics(&kin, config.workspace_samples, config.workspace_cell_m);
+            let workspace =
+                Workspace::from_kinematics(&kin, config.workspace_samples, config.workspace_cell_m);
             let governor = Governor::new(arm, config.governor.clone(), workspace);
 
             let p = arm.prefix();
-            let mount = physics.bodies.insert(RigidBodyBuilder::fixed().pose(to_rapier(&base_from_torso)).build());
-            let mut b = ChainBuilder { desc: &desc, physics: &mut *physics };
+            let mount = physics.bodies.insert(
+                RigidBodyBuilder::fixed()
+                    .pose(to_rapier(&base_from_torso))
+                    .build(),
+            );
+            let mut b = ChainBuilder {
+                desc: &desc,
+                physics: &mut *physics,
+            };
             let mut parent = mount;
             let mut world_from_parent = base_from_torso;
             let mut joints = Vec::new();
             for (i, name) in ARM_JOINTS.iter().enumerate() {
-                let (rig, pose) = b.add_joint(&format!("{p}{name}"), parent, &world_from_parent, q0[i], 0.8)?;
+                let (rig, pose) = b.add_joint(
+                    &format!("{p}{name}"),
+                    parent,
+                    &world_from_parent,
+                    q0[i],
+                    0.8,
+                )?;
                 parent = rig.child;
                 world_from_parent = pose;
                 joints.push(rig);
@@ -495,10 +585,12 @@ impl Robot {
                 )?;
                 fingers.push(rig);
             }
-            let tool_joint = desc.joint(&format!("{p}gripper_tool_joint")).ok_or_else(|| SimError::Urdf {
-                file: source.clone(),
-                msg: format!("no {p}gripper_tool_joint"),
-            })?;
+            let tool_joint = desc
+                .joint(&format!("{p}gripper_tool_joint"))
+                .ok_or_else(|| SimError::Urdf {
+                    file: source.clone(),
+                    msg: format!("no {p}gripper_tool_joint"),
+                })?;
             let palm_from_tool = tool_joint.parent_from_joint;
 
             let all: Vec<&JointRig> = joints.iter().chain(fingers.iter()).collect();
@@ -531,28 +623,67 @@ impl Robot {
         }
 
         // Head: pan and tilt, a multibody of its own.
-        let mount = physics.bodies.insert(RigidBodyBuilder::fixed().pose(to_rapier(&base_from_torso)).build());
-        let mut b = ChainBuilder { desc: &desc, physics: &mut *physics };
-        let (pan, pan_pose) = b.add_joint("head_pan_joint", mount, &base_from_torso, config.head.pan, 0.5)?;
-        let (tilt, _) = b.add_joint("head_tilt_joint", pan.child, &pan_pose, config.head.tilt, 0.5)?;
+        let mount = physics.bodies.insert(
+            RigidBodyBuilder::fixed()
+                .pose(to_rapier(&base_from_torso))
+                .build(),
+        );
+        let mut b = ChainBuilder {
+            desc: &desc,
+            physics: &mut *physics,
+        };
+        let (pan, pan_pose) = b.add_joint(
+            "head_pan_joint",
+            mount,
+            &base_from_torso,
+            config.head.pan,
+            0.5,
+        )?;
+        let (tilt, _) = b.add_joint(
+            "head_tilt_joint",
+            pan.child,
+            &pan_pose,
+            config.head.tilt,
+            0.5,
+        )?;
         let mut limits = [(0.0, 0.0); 2];
         let mut effort = [0.0; 2];
         for (k, name) in ["head_pan_joint", "head_tilt_joint"].iter().enumerate() {
-            let j = desc.joint(name).ok_or_else(|| SimError::Urdf { file: source.clone(), msg: format!("no {name}") })?;
-            limits[k] = j.limits.unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+            let j = desc.joint(name).ok_or_else(|| SimError::Urdf {
+                file: source.clone(),
+                msg: format!("no {name}"),
+            })?;
+            limits[k] = j
+                .limits
+                .unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
             effort[k] = j.effort;
         }
         let command = [
             config.head.pan.clamp(limits[0].0, limits[0].1),
             config.head.tilt.clamp(limits[1].0, limits[1].1),
         ];
-        set_multibody_coords(physics, &[&pan, &tilt], &command, &[0.5, 0.5], &[0.05, 0.05]);
+        set_multibody_coords(
+            physics,
+            &[&pan, &tilt],
+            &command,
+            &[0.5, 0.5],
+            &[0.05, 0.05],
+        );
         let mut tilt_from_camera = Isometry3::identity();
         for name in ["head_camera_joint", "head_camera_optical_joint"] {
-            let j = desc.joint(name).ok_or_else(|| SimError::Urdf { file: source.clone(), msg: format!("no {name}") })?;
+            let j = desc.joint(name).ok_or_else(|| SimError::Urdf {
+                file: source.clone(),
+                msg: format!("no {name}"),
+            })?;
             tilt_from_camera *= j.parent_from_joint;
         }
-        let head = HeadRig { joints: vec![pan, tilt], limits, effort, command, tilt_from_camera };
+        let head = HeadRig {
+            joints: vec![pan, tilt],
+            limits,
+            effort,
+            command,
+            tilt_from_camera,
+        };
 
         Ok(Self {
             config,
@@ -649,7 +780,10 @@ impl Robot {
 
     /// The three gripper points `p_t` of `arm` now (base frame).
     pub fn gripper_points(&self, arm: Arm) -> GripperPoints {
-        gripper_points(&self.rig(arm).state.tool, self.config.gripper.point_offset_m)
+        gripper_points(
+            &self.rig(arm).state.tool,
+            self.config.gripper.point_offset_m,
+        )
     }
 
     /// `p_t` and the four before it at the 10 Hz rate, newest first: 5 x 3 points = 45
@@ -668,7 +802,9 @@ impl Robot {
     /// non-finite values rejected.
     pub fn set_head(&mut self, pan: f64, tilt: f64) -> Result<(), SimError> {
         if !pan.is_finite() || !tilt.is_finite() {
-            return Err(SimError::InvalidHeadCommand(format!("pan {pan}, tilt {tilt} must be finite")));
+            return Err(SimError::InvalidHeadCommand(format!(
+                "pan {pan}, tilt {tilt} must be finite"
+            )));
         }
         let l = self.head.limits;
         self.head.command = [pan.clamp(l[0].0, l[0].1), tilt.clamp(l[1].0, l[1].1)];
@@ -677,7 +813,10 @@ impl Robot {
 
     /// Measured head (pan, tilt) in rad.
     pub fn head_angles(&self, physics: &PhysicsWorld) -> (f64, f64) {
-        (joint_coord(physics, &self.head.joints[0]).0, joint_coord(physics, &self.head.joints[1]).0)
+        (
+            joint_coord(physics, &self.head.joints[0]).0,
+            joint_coord(physics, &self.head.joints[1]).0,
+        )
     }
 
     /// The head camera's optical-frame pose and intrinsics.
@@ -686,7 +825,10 @@ impl Robot {
             .bodies
             .get(self.head.joints[1].child)
             .map_or_else(Isometry3::identity, |b| from_rapier(b.position()));
-        HeadCamera { world_from_camera: tilt * self.head.tilt_from_camera, intrinsics: self.intrinsics }
+        HeadCamera {
+            world_from_camera: tilt * self.head.tilt_from_camera,
+            intrinsics: self.intrinsics,
+        }
     }
 
     /// `base_from_tool` of `arm` read from the simulated bodies (not from the model):
@@ -694,12 +836,20 @@ impl Robot {
     pub fn tool_pose_from_bodies(&self, physics: &PhysicsWorld, arm: Arm) -> Isometry3<f64> {
         let r = self.rig(arm);
         let palm = r.joints[ARM_DOF - 1].child;
-        physics.bodies.get(palm).map_or_else(Isometry3::identity, |b| from_rapier(b.position())) * r.palm_from_tool
+        physics
+            .bodies
+            .get(palm)
+            .map_or_else(Isometry3::identity, |b| from_rapier(b.position()))
+            * r.palm_from_tool
     }
 
     /// Rigid bodies of the robot's moving links (arms, fingers, head).
     pub fn link_bodies(&self) -> Vec<RigidBodyHandle> {
-        let mut v: Vec<_> = self.arms.iter().flat_map(|a| a.joints.iter().chain(a.fingers.iter()).map(|j| j.child)).collect();
+        let mut v: Vec<_> = self
+            .arms
+            .iter()
+            .flat_map(|a| a.joints.iter().chain(a.fingers.iter()).map(|j| j.child))
+            .collect();
         v.extend(self.head.joints.iter().map(|j| j.child));
         v
     }
@@ -747,14 +897,22 @@ impl Robot {
         for rig in &mut self.arms {
             let reference = rig.reference.pose();
             let twist = rig.reference.twist(tick_s);
-            rig.torques = arm_torques(&cfg.controller, &rig.kin, &rig.state, &reference, &twist, &rig.rest);
+            rig.torques = arm_torques(
+                &cfg.controller,
+                &rig.kin,
+                &rig.state,
+                &reference,
+                &twist,
+                &rig.rest,
+            );
             for (j, &tau) in rig.joints.iter().zip(rig.torques.iter()) {
                 apply_joint_effort(&mut physics.bodies, j, tau);
             }
             let g = &cfg.gripper;
             let target = if rig.gripper_closed { 0.0 } else { 0.045 };
             for (k, f) in rig.fingers.iter().enumerate() {
-                let force = (g.stiffness * (target - rig.finger_q[k]) - g.damping * rig.finger_qd[k])
+                let force = (g.stiffness * (target - rig.finger_q[k])
+                    - g.damping * rig.finger_qd[k])
                     .clamp(-g.max_force_n, g.max_force_n);
                 apply_joint_effort(&mut physics.bodies, f, force);
             }
@@ -787,7 +945,11 @@ impl Robot {
 
 fn gripper_points(tool: &Isometry3<f64>, offset: f64) -> GripperPoints {
     let p = tool.translation.vector;
-    [p, p - tool.rotation * Vector3::x() * offset, p + tool.rotation * Vector3::y() * offset]
+    [
+        p,
+        p - tool.rotation * Vector3::x() * offset,
+        p + tool.rotation * Vector3::y() * offset,
+    ]
 }
 
 #[cfg(test)]
@@ -807,7 +969,13 @@ mod tests {
 
     #[test]
     fn align_x_maps_x_onto_axis() {
-        for a in [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y(), Vector3::z()] {
+        for a in [
+            Vector3::x(),
+            -Vector3::x(),
+            Vector3::y(),
+            -Vector3::y(),
+            Vector3::z(),
+        ] {
             assert!((align_x(&a) * Vector3::x() - a).norm() < 1e-12);
         }
     }

@@ -114,7 +114,10 @@ pub struct RobotDescription {
 impl RobotDescription {
     /// Parses URDF text. `source` names the file in errors.
     pub fn parse(text: &str, source: &str) -> Result<Self, SimError> {
-        let err = |msg: String| SimError::Urdf { file: source.to_owned(), msg };
+        let err = |msg: String| SimError::Urdf {
+            file: source.to_owned(),
+            msg,
+        };
         let doc = roxmltree::Document::parse(text).map_err(|e| err(e.to_string()))?;
         let robot = doc.root_element();
         if robot.tag_name().name() != "robot" {
@@ -129,7 +132,11 @@ impl RobotDescription {
                 _ => {}
             }
         }
-        let desc = Self { name: robot.attribute("name").unwrap_or("robot").to_owned(), links, joints };
+        let desc = Self {
+            name: robot.attribute("name").unwrap_or("robot").to_owned(),
+            links,
+            joints,
+        };
         for j in &desc.joints {
             for l in [&j.parent, &j.child] {
                 if desc.link(l).is_none() {
@@ -187,8 +194,15 @@ fn attr_f64(node: roxmltree::Node, name: &str, default: Option<f64>) -> Result<f
             .parse::<f64>()
             .ok()
             .filter(|x| x.is_finite())
-            .ok_or_else(|| format!("<{}> attribute {name}={s:?} is not a number", node.tag_name().name())),
-        None => default.ok_or_else(|| format!("<{}> lacks attribute {name}", node.tag_name().name())),
+            .ok_or_else(|| {
+                format!(
+                    "<{}> attribute {name}={s:?} is not a number",
+                    node.tag_name().name()
+                )
+            }),
+        None => {
+            default.ok_or_else(|| format!("<{}> lacks attribute {name}", node.tag_name().name()))
+        }
     }
 }
 
@@ -197,48 +211,73 @@ fn child<'a, 'i>(node: roxmltree::Node<'a, 'i>, tag: &str) -> Option<roxmltree::
 }
 
 fn parse_origin(node: roxmltree::Node) -> Result<Isometry3<f64>, String> {
-    let Some(o) = child(node, "origin") else { return Ok(Isometry3::identity()) };
+    let Some(o) = child(node, "origin") else {
+        return Ok(Isometry3::identity());
+    };
     let xyz = num_list(o.attribute("xyz").unwrap_or("0 0 0"), 3, "origin xyz")?;
     let rpy = num_list(o.attribute("rpy").unwrap_or("0 0 0"), 3, "origin rpy")?;
     // URDF rpy: fixed-axis roll about x, then pitch about y, then yaw about z.
     let rot = UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]);
-    Ok(Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), rot))
+    Ok(Isometry3::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        rot,
+    ))
 }
 
 fn parse_geometry(node: roxmltree::Node) -> Result<PlacedGeometry, String> {
     let link_from_shape = parse_origin(node)?;
     let g = child(node, "geometry").ok_or("shape without <geometry>")?;
-    let shape = g.children().find(roxmltree::Node::is_element).ok_or("empty <geometry>")?;
+    let shape = g
+        .children()
+        .find(roxmltree::Node::is_element)
+        .ok_or("empty <geometry>")?;
     let geometry = match shape.tag_name().name() {
         "box" => {
             let s = num_list(shape.attribute("size").unwrap_or(""), 3, "box size")?;
-            Geometry::Box { size: Vector3::new(s[0], s[1], s[2]) }
+            Geometry::Box {
+                size: Vector3::new(s[0], s[1], s[2]),
+            }
         }
         "cylinder" => Geometry::Cylinder {
             radius: attr_f64(shape, "radius", None)?,
             length: attr_f64(shape, "length", None)?,
         },
-        "sphere" => Geometry::Sphere { radius: attr_f64(shape, "radius", None)? },
+        "sphere" => Geometry::Sphere {
+            radius: attr_f64(shape, "radius", None)?,
+        },
         other => return Err(format!("unsupported geometry <{other}>")),
     };
-    Ok(PlacedGeometry { link_from_shape, geometry })
+    Ok(PlacedGeometry {
+        link_from_shape,
+        geometry,
+    })
 }
 
 fn parse_link(node: roxmltree::Node) -> Result<Link, String> {
-    let name = node.attribute("name").ok_or("<link> without name")?.to_owned();
+    let name = node
+        .attribute("name")
+        .ok_or("<link> without name")?
+        .to_owned();
     let ctx = |e: String| format!("link {name}: {e}");
     let inertial = match child(node, "inertial") {
         None => None,
         Some(i) => {
             let origin = parse_origin(i).map_err(ctx)?;
-            let mass = attr_f64(child(i, "mass").ok_or_else(|| ctx("no <mass>".into()))?, "value", None).map_err(ctx)?;
+            let mass = attr_f64(
+                child(i, "mass").ok_or_else(|| ctx("no <mass>".into()))?,
+                "value",
+                None,
+            )
+            .map_err(ctx)?;
             let t = child(i, "inertia").ok_or_else(|| ctx("no <inertia>".into()))?;
             let ixx = attr_f64(t, "ixx", None).map_err(ctx)?;
             let iyy = attr_f64(t, "iyy", None).map_err(ctx)?;
             let izz = attr_f64(t, "izz", None).map_err(ctx)?;
             for p in ["ixy", "ixz", "iyz"] {
                 if attr_f64(t, p, Some(0.0)).map_err(ctx)? != 0.0 {
-                    return Err(ctx(format!("non-zero product of inertia {p} is not supported")));
+                    return Err(ctx(format!(
+                        "non-zero product of inertia {p} is not supported"
+                    )));
                 }
             }
             if mass <= 0.0 {
@@ -264,17 +303,27 @@ fn parse_link(node: roxmltree::Node) -> Result<Link, String> {
                     .map(|s| num_list(s, 4, "rgba"))
                     .transpose()
                     .map_err(ctx)?
-                    .map_or([0.7, 0.7, 0.7, 1.0], |v| [v[0] as f32, v[1] as f32, v[2] as f32, v[3] as f32]);
+                    .map_or([0.7, 0.7, 0.7, 1.0], |v| {
+                        [v[0] as f32, v[1] as f32, v[2] as f32, v[3] as f32]
+                    });
                 visuals.push((g, rgba));
             }
             _ => {}
         }
     }
-    Ok(Link { name, inertial, collisions, visuals })
+    Ok(Link {
+        name,
+        inertial,
+        collisions,
+        visuals,
+    })
 }
 
 fn parse_joint(node: roxmltree::Node) -> Result<Joint, String> {
-    let name = node.attribute("name").ok_or("<joint> without name")?.to_owned();
+    let name = node
+        .attribute("name")
+        .ok_or("<joint> without name")?
+        .to_owned();
     let ctx = |e: String| format!("joint {name}: {e}");
     let kind = match node.attribute("type") {
         Some("fixed") => JointKind::Fixed,
@@ -324,7 +373,17 @@ fn parse_joint(node: roxmltree::Node) -> Result<Joint, String> {
             (limits, effort, velocity)
         }
     };
-    Ok(Joint { name, kind, parent, child: child_link, parent_from_joint, axis, limits, effort, velocity })
+    Ok(Joint {
+        name,
+        kind,
+        parent,
+        child: child_link,
+        parent_from_joint,
+        axis,
+        limits,
+        effort,
+        velocity,
+    })
 }
 
 #[cfg(test)]
@@ -337,10 +396,16 @@ mod tests {
         let d = RobotDescription::parse(PR2_LIKE_URDF, "embedded").unwrap();
         let pan = d.joint("r_shoulder_pan_joint").unwrap();
         assert_eq!(pan.limits, Some((-2.2854, 0.7146)));
-        assert!((pan.parent_from_joint.translation.vector - Vector3::new(0.0, -0.188, 0.0)).norm() < 1e-12);
+        assert!(
+            (pan.parent_from_joint.translation.vector - Vector3::new(0.0, -0.188, 0.0)).norm()
+                < 1e-12
+        );
         let l_pan = d.joint("l_shoulder_pan_joint").unwrap();
         assert_eq!(l_pan.limits, Some((-0.7146, 2.2854)));
-        assert_eq!(d.joint("r_forearm_roll_joint").unwrap().kind, JointKind::Continuous);
+        assert_eq!(
+            d.joint("r_forearm_roll_joint").unwrap().kind,
+            JointKind::Continuous
+        );
         let tilt = d.joint("head_tilt_joint").unwrap();
         assert_eq!(tilt.limits, Some((-0.471, 1.396)));
         assert_eq!(d.joint("r_elbow_flex_joint").unwrap().effort, 30.0);
@@ -351,14 +416,28 @@ mod tests {
         let cases = [
             ("<robot", "root node"),
             ("<notrobot/>", "not <robot>"),
-            (r#"<robot name="x"><link name="a"/><joint name="j" type="ball"><parent link="a"/><child link="a"/></joint></robot>"#, "unsupported joint type"),
-            (r#"<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#, "unknown link b"),
-            (r#"<robot name="x"><link name="a"><inertial><mass value="nan"/><inertia ixx="1" iyy="1" izz="1"/></inertial></link></robot>"#, "not a number"),
+            (
+                r#"<robot name="x"><link name="a"/><joint name="j" type="ball"><parent link="a"/><child link="a"/></joint></robot>"#,
+                "unsupported joint type",
+            ),
+            (
+                r#"<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#,
+                "unknown link b",
+            ),
+            (
+                r#"<robot name="x"><link name="a"><inertial><mass value="nan"/><inertia ixx="1" iyy="1" izz="1"/></inertial></link></robot>"#,
+                "not a number",
+            ),
         ];
         for (text, needle) in cases {
-            let e = RobotDescription::parse(text, "bad.urdf").unwrap_err().to_string();
+            let e = RobotDescription::parse(text, "bad.urdf")
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("bad.urdf"), "error names the file: {e}");
-            assert!(e.to_lowercase().contains(&needle.to_lowercase()), "{e} should mention {needle}");
+            assert!(
+                e.to_lowercase().contains(&needle.to_lowercase()),
+                "{e} should mention {needle}"
+            );
         }
     }
 }

@@ -26,14 +26,16 @@ impl Workspace {
     /// Samples `samples` configurations (seeded, so the map is the same on every run)
     /// and builds the map with cells of `cell` metres.
     pub fn from_kinematics(kin: &ArmKinematics, samples: usize, cell: f64) -> Self {
-        let mut rng = Pcg64Mcg::seed_from_u64(0x5eed_0f_a7a5);
+        let mut rng = Pcg64Mcg::seed_from_u64(0x005e_ed0f_a7a5);
         let mut points = Vec::with_capacity(samples);
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
         for _ in 0..samples {
             let mut q = ArmVector::zeros();
             for i in 0..ARM_DOF {
-                let (a, b) = kin.joints[i].limits.unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+                let (a, b) = kin.joints[i]
+                    .limits
+                    .unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
                 q[i] = rng.random_range(a..=b);
             }
             let p = kin.forward(&q).translation.vector;
@@ -46,7 +48,13 @@ impl Workspace {
         let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell).ceil() as usize).max(1));
         let n = dims[0] * dims[1] * dims[2];
         let mut reachable = vec![false; n];
-        let mut ws = Self { origin: [lo.x, lo.y, lo.z], cell, dims, nearest: vec![u32::MAX; n], reachable: Vec::new() };
+        let mut ws = Self {
+            origin: [lo.x, lo.y, lo.z],
+            cell,
+            dims,
+            nearest: vec![u32::MAX; n],
+            reachable: Vec::new(),
+        };
         for p in &points {
             if let Some(i) = ws.index_of(p) {
                 reachable[i] = true;
@@ -99,9 +107,18 @@ impl Workspace {
             None => {
                 // Outside the grid: clamp into it first.
                 let q = Vector3::new(
-                    p.x.clamp(self.origin[0], self.origin[0] + self.cell * (self.dims[0] as f64 - 1e-6)),
-                    p.y.clamp(self.origin[1], self.origin[1] + self.cell * (self.dims[1] as f64 - 1e-6)),
-                    p.z.clamp(self.origin[2], self.origin[2] + self.cell * (self.dims[2] as f64 - 1e-6)),
+                    p.x.clamp(
+                        self.origin[0],
+                        self.origin[0] + self.cell * (self.dims[0] as f64 - 1e-6),
+                    ),
+                    p.y.clamp(
+                        self.origin[1],
+                        self.origin[1] + self.cell * (self.dims[1] as f64 - 1e-6),
+                    ),
+                    p.z.clamp(
+                        self.origin[2],
+                        self.origin[2] + self.cell * (self.dims[2] as f64 - 1e-6),
+                    ),
                 );
                 match self.index_of(&q) {
                     Some(i) => i,
@@ -131,7 +148,11 @@ impl Workspace {
     }
 
     fn coords(&self, i: usize) -> [usize; 3] {
-        [i % self.dims[0], (i / self.dims[0]) % self.dims[1], i / (self.dims[0] * self.dims[1])]
+        [
+            i % self.dims[0],
+            (i / self.dims[0]) % self.dims[1],
+            i / (self.dims[0] * self.dims[1]),
+        ]
     }
 
     fn centre(&self, i: usize) -> Vector3<f64> {

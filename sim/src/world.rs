@@ -29,7 +29,13 @@ pub struct TableConfig {
 
 impl Default for TableConfig {
     fn default() -> Self {
-        Self { height_m: 0.72, near_edge_x_m: 0.4, depth_m: 0.7, width_m: 1.4, friction: 0.7 }
+        Self {
+            height_m: 0.72,
+            near_edge_x_m: 0.4,
+            depth_m: 0.7,
+            width_m: 1.4,
+            friction: 0.7,
+        }
     }
 }
 
@@ -66,6 +72,17 @@ impl Default for WorldConfig {
             seed: 0,
         }
     }
+}
+
+/// Wall time spent per part of a physics step (benchmarks only; never feeds back).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StepProfile {
+    /// Seconds in the controller: reading joint states, computing and applying torques.
+    pub controller_s: f64,
+    /// Seconds in rapier's step.
+    pub physics_s: f64,
+    /// Physics steps measured.
+    pub steps: u64,
 }
 
 /// Index of an object in the world.
@@ -108,7 +125,7 @@ const SNAPSHOT_MAGIC: &[u8; 8] = b"VRILSNP1";
 impl World {
     /// A world with the robot and its table.
     pub fn new(config: WorldConfig) -> Result<Self, SimError> {
-        if config.physics_hz < 100 || config.physics_hz % 10 != 0 {
+        if config.physics_hz < 100 || !config.physics_hz.is_multiple_of(10) {
             return Err(SimError::Config(format!(
                 "physics_hz = {} must be a multiple of 10 and at least 100",
                 config.physics_hz
@@ -118,9 +135,14 @@ impl World {
         physics.gravity = Vec3::new(0.0, 0.0, -9.81);
         physics.integration_parameters.dt = 1.0 / config.physics_hz as f32;
         physics.integration_parameters.num_solver_iterations = config.solver_iterations.max(1);
-        physics.integration_parameters.contact_softness.natural_frequency = config.contact_frequency_hz as f32;
-        physics.integration_parameters.static_contact_softness.natural_frequency =
-            config.static_contact_frequency_hz as f32;
+        physics
+            .integration_parameters
+            .contact_softness
+            .natural_frequency = config.contact_frequency_hz as f32;
+        physics
+            .integration_parameters
+            .static_contact_softness
+            .natural_frequency = config.static_contact_frequency_hz as f32;
         let steps_per_tick = config.physics_hz / 10;
         let robot = Robot::new(&mut physics, config.robot.clone(), steps_per_tick)?;
         let mut world = Self {
@@ -141,9 +163,14 @@ impl World {
             t.friction,
             [0.55, 0.38, 0.22, 1.0],
         );
-        let floor = world.physics.bodies.insert(RigidBodyBuilder::fixed().build());
+        let floor = world
+            .physics
+            .bodies
+            .insert(RigidBodyBuilder::fixed().build());
         let floor_collider = world.physics.colliders.insert_with_parent(
-            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vec3::Z)).friction(0.7).build(),
+            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vec3::Z))
+                .friction(0.7)
+                .build(),
             floor,
             &mut world.physics.bodies,
         );
@@ -215,7 +242,10 @@ impl World {
     /// Pose of an object's body in the world.
     pub fn object_pose(&self, id: ObjectId) -> Option<Isometry3<f64>> {
         let o = self.objects.get(id.0)?;
-        self.physics.bodies.get(o.body).map(|b| from_rapier(b.position()))
+        self.physics
+            .bodies
+            .get(o.body)
+            .map(|b| from_rapier(b.position()))
     }
 
     /// Linear velocity of an object (m/s).
@@ -237,14 +267,29 @@ impl World {
         friction: f64,
         colour: [f32; 4],
     ) -> ObjectId {
-        let body = self.physics.bodies.insert(RigidBodyBuilder::dynamic().pose(to_rapier(pose)).build());
+        let body = self
+            .physics
+            .bodies
+            .insert(RigidBodyBuilder::dynamic().pose(to_rapier(pose)).build());
         let volume = 8.0 * half_extents.x * half_extents.y * half_extents.z;
-        let collider = ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32, half_extents.z as f32)
-            .density((mass_kg / volume) as f32)
-            .friction(friction as f32)
-            .build();
-        let c = self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies);
-        self.objects.push(Object { name: name.into(), body, colliders: vec![c], colour });
+        let collider = ColliderBuilder::cuboid(
+            half_extents.x as f32,
+            half_extents.y as f32,
+            half_extents.z as f32,
+        )
+        .density((mass_kg / volume) as f32)
+        .friction(friction as f32)
+        .build();
+        let c = self
+            .physics
+            .colliders
+            .insert_with_parent(collider, body, &mut self.physics.bodies);
+        self.objects.push(Object {
+            name: name.into(),
+            body,
+            colliders: vec![c],
+            colour,
+        });
         ObjectId(self.objects.len() - 1)
     }
 
@@ -257,12 +302,27 @@ impl World {
         friction: f64,
         colour: [f32; 4],
     ) -> ObjectId {
-        let body = self.physics.bodies.insert(RigidBodyBuilder::fixed().pose(to_rapier(pose)).build());
-        let collider = ColliderBuilder::cuboid(half_extents.x as f32, half_extents.y as f32, half_extents.z as f32)
-            .friction(friction as f32)
-            .build();
-        let c = self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies);
-        self.objects.push(Object { name: name.into(), body, colliders: vec![c], colour });
+        let body = self
+            .physics
+            .bodies
+            .insert(RigidBodyBuilder::fixed().pose(to_rapier(pose)).build());
+        let collider = ColliderBuilder::cuboid(
+            half_extents.x as f32,
+            half_extents.y as f32,
+            half_extents.z as f32,
+        )
+        .friction(friction as f32)
+        .build();
+        let c = self
+            .physics
+            .colliders
+            .insert_with_parent(collider, body, &mut self.physics.bodies);
+        self.objects.push(Object {
+            name: name.into(),
+            body,
+            colliders: vec![c],
+            colour,
+        });
         ObjectId(self.objects.len() - 1)
     }
 
@@ -272,8 +332,12 @@ impl World {
         (0..count)
             .map(|i| {
                 let s = self.rng.random_range(0.015..0.03);
-                let x = self.rng.random_range(t.near_edge_x_m + 0.05..t.near_edge_x_m + t.depth_m - 0.05);
-                let y = self.rng.random_range(-t.width_m / 2.0 + 0.05..t.width_m / 2.0 - 0.05);
+                let x = self
+                    .rng
+                    .random_range(t.near_edge_x_m + 0.05..t.near_edge_x_m + t.depth_m - 0.05);
+                let y = self
+                    .rng
+                    .random_range(-t.width_m / 2.0 + 0.05..t.width_m / 2.0 - 0.05);
                 // Stacked in layers so they start apart and settle.
                 let z = t.height_m + s + 0.07 * (i / 25) as f64 + 0.01;
                 let colour = [self.rng.random(), self.rng.random(), self.rng.random(), 1.0];
@@ -297,6 +361,22 @@ impl World {
         self.tick += 1;
     }
 
+    /// [`World::step_physics`], adding the wall time spent in the controller (sensing
+    /// and actuation) and in rapier's step to `profile` (for benchmarks).
+    pub fn step_physics_profiled(&mut self, profile: &mut StepProfile) {
+        let t0 = std::time::Instant::now();
+        self.robot.actuate(&mut self.physics);
+        let t1 = std::time::Instant::now();
+        self.physics.step();
+        let t2 = std::time::Instant::now();
+        self.robot.sense(&self.physics);
+        self.tick += 1;
+        let t3 = std::time::Instant::now();
+        profile.controller_s += (t1 - t0).as_secs_f64() + (t3 - t2).as_secs_f64();
+        profile.physics_s += (t2 - t1).as_secs_f64();
+        profile.steps += 1;
+    }
+
     /// One 100 ms control tick: the physics ticks of one period, then the gripper
     /// points are recorded into the observation history.
     pub fn step(&mut self) {
@@ -309,14 +389,17 @@ impl World {
     /// Sum of the contact forces (N) between the colliders of `object` and anything
     /// else, from the last physics step's impulses.
     pub fn contact_force_on(&self, object: ObjectId) -> Vector3<f64> {
-        let Some(o) = self.objects.get(object.0) else { return Vector3::zeros() };
+        let Some(o) = self.objects.get(object.0) else {
+            return Vector3::zeros();
+        };
         let dt = f64::from(self.physics.integration_parameters.dt);
         let mut total = Vector3::zeros();
         for &c in &o.colliders {
             for pair in self.physics.narrow_phase.contact_pairs_with(c) {
                 let imp = pair.total_impulse();
                 let sign = if pair.collider1 == c { -1.0 } else { 1.0 };
-                total += Vector3::new(f64::from(imp.x), f64::from(imp.y), f64::from(imp.z)) * (sign / dt);
+                total += Vector3::new(f64::from(imp.x), f64::from(imp.y), f64::from(imp.z))
+                    * (sign / dt);
             }
         }
         total
@@ -324,19 +407,22 @@ impl World {
 
     /// Whether the colliders of `object` touch any of `others`.
     pub fn touching(&self, object: ObjectId, others: &[ColliderHandle]) -> bool {
-        let Some(o) = self.objects.get(object.0) else { return false };
+        let Some(o) = self.objects.get(object.0) else {
+            return false;
+        };
         o.colliders.iter().any(|&c| {
-            self.physics
-                .narrow_phase
-                .contact_pairs_with(c)
-                .any(|p| p.has_any_active_contact() && (others.contains(&p.collider1) || others.contains(&p.collider2)))
+            self.physics.narrow_phase.contact_pairs_with(c).any(|p| {
+                p.has_any_active_contact()
+                    && (others.contains(&p.collider1) || others.contains(&p.collider2))
+            })
         })
     }
 
     /// Whether both finger pads of `arm` touch `object`.
     pub fn grasped_by(&self, object: ObjectId, arm: Arm) -> bool {
         let pads = self.robot.finger_colliders(&self.physics, arm);
-        pads.iter().all(|p| self.touching(object, std::slice::from_ref(p)))
+        pads.iter()
+            .all(|p| self.touching(object, std::slice::from_ref(p)))
     }
 
     /// The whole state as bytes: physics, robot (controller, governor, targets), objects,
@@ -352,12 +438,18 @@ impl World {
     /// A world from [`World::snapshot`] bytes.
     pub fn restore(bytes: &[u8]) -> Result<Self, SimError> {
         let Some(body) = bytes.strip_prefix(SNAPSHOT_MAGIC.as_slice()) else {
-            return Err(SimError::Snapshot("not a vril world snapshot (bad magic)".into()));
+            return Err(SimError::Snapshot(
+                "not a vril world snapshot (bad magic)".into(),
+            ));
         };
-        let (world, used): (World, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
-            .map_err(|e| SimError::Snapshot(format!("decoding: {e}")))?;
+        let (world, used): (World, usize) =
+            bincode::serde::decode_from_slice(body, bincode::config::standard())
+                .map_err(|e| SimError::Snapshot(format!("decoding: {e}")))?;
         if used != body.len() {
-            return Err(SimError::Snapshot(format!("{} trailing bytes", body.len() - used)));
+            return Err(SimError::Snapshot(format!(
+                "{} trailing bytes",
+                body.len() - used
+            )));
         }
         Ok(world)
     }

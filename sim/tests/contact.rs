@@ -1,5 +1,6 @@
 //! Pushing and holding: the force on a blocked gripper grows with the distance to its
 //! target (how operators push and insert), and a closed gripper holds a cube.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -39,11 +40,24 @@ fn force_on_a_wall_grows_in_proportion_to_the_target_depth_behind_it() {
         forces.push(f / f64::from(samples));
     }
     println!("contact forces at 1, 2, 4 cm: {forces:?} N");
-    assert!(forces[0] > 2.0, "a 1 cm push should press, got {:.2} N", forces[0]);
-    assert!(forces[0] < forces[1] && forces[1] < forces[2], "forces not increasing: {forces:?}");
+    assert!(
+        forces[0] > 2.0,
+        "a 1 cm push should press, got {:.2} N",
+        forces[0]
+    );
+    assert!(
+        forces[0] < forces[1] && forces[1] < forces[2],
+        "forces not increasing: {forces:?}"
+    );
     let (r2, r4) = (forces[1] / forces[0], forces[2] / forces[0]);
-    assert!((1.6..=2.4).contains(&r2), "2 cm / 1 cm force ratio {r2:.2} is not about 2");
-    assert!((3.2..=4.8).contains(&r4), "4 cm / 1 cm force ratio {r4:.2} is not about 4");
+    assert!(
+        (1.6..=2.4).contains(&r2),
+        "2 cm / 1 cm force ratio {r2:.2} is not about 2"
+    );
+    assert!(
+        (3.2..=4.8).contains(&r4),
+        "4 cm / 1 cm force ratio {r4:.2} is not about 4"
+    );
 }
 
 #[test]
@@ -63,21 +77,43 @@ fn closed_gripper_lifts_a_cube_and_holds_it_for_five_seconds() {
     // Above, down around it (tool point at the cube's centre), close, lift 10 cm.
     hold(&mut w, Arm::Right, &down(top + 0.15), false, 10);
     for k in 0..=10 {
-        hold(&mut w, Arm::Right, &down(top + 0.15 - 0.013 * f64::from(k)), false, 1);
+        hold(
+            &mut w,
+            Arm::Right,
+            &down(top + 0.15 - 0.013 * f64::from(k)),
+            false,
+            1,
+        );
     }
     hold(&mut w, Arm::Right, &down(top + 0.02), false, 5);
     hold(&mut w, Arm::Right, &down(top + 0.02), true, 5);
-    assert!(w.grasped_by(cube, Arm::Right), "both pads should touch the cube after closing");
+    assert!(
+        w.grasped_by(cube, Arm::Right),
+        "both pads should touch the cube after closing"
+    );
     let gap = w.robot().gripper_gap(Arm::Right);
-    assert!((gap - 0.04).abs() < 0.005, "closed on a 4 cm cube the gap should be ~4 cm, got {gap:.4}");
+    assert!(
+        (gap - 0.04).abs() < 0.005,
+        "closed on a 4 cm cube the gap should be ~4 cm, got {gap:.4}"
+    );
     for k in 1..=10 {
-        hold(&mut w, Arm::Right, &down(top + 0.02 + 0.01 * f64::from(k)), true, 1);
+        hold(
+            &mut w,
+            Arm::Right,
+            &down(top + 0.02 + 0.01 * f64::from(k)),
+            true,
+            1,
+        );
     }
     let lifted = top + 0.02 + 0.10;
     for _ in 0..50 {
         hold(&mut w, Arm::Right, &down(lifted), true, 1);
         let z = w.object_pose(cube).unwrap().translation.z;
-        assert!(z > lifted - 0.02, "cube slipped: at {z:.3} m, gripper target at {lifted:.3} m, t = {:.1} s", w.time_s());
+        assert!(
+            z > lifted - 0.02,
+            "cube slipped: at {z:.3} m, gripper target at {lifted:.3} m, t = {:.1} s",
+            w.time_s()
+        );
     }
     assert!(w.grasped_by(cube, Arm::Right), "cube still held after 5 s");
 }

@@ -1,4 +1,5 @@
 //! Same inputs, same trajectory, bit for bit: across two runs and across a snapshot.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -8,17 +9,34 @@ use vril_sim::{Arm, World};
 fn drive(w: &mut World, from_tick: usize, ticks: usize, trace: &mut Vec<u64>) {
     for k in from_tick..from_tick + ticks {
         let s = k as f64 * 0.1;
-        let target = pose(0.55 + 0.1 * s.sin(), -0.25 + 0.1 * (0.7 * s).cos(), 0.9, 0.0, 1.4, 0.3 * s.sin());
-        w.robot_mut().set_target(Arm::Right, &target, k % 20 > 10).unwrap();
+        let target = pose(
+            0.55 + 0.1 * s.sin(),
+            -0.25 + 0.1 * (0.7 * s).cos(),
+            0.9,
+            0.0,
+            1.4,
+            0.3 * s.sin(),
+        );
+        w.robot_mut()
+            .set_target(Arm::Right, &target, k % 20 > 10)
+            .unwrap();
         w.robot_mut().set_head(0.2 * s.sin(), 0.8).unwrap();
         w.step();
         for arm in Arm::BOTH {
             trace.extend(w.robot().joint_positions(arm).iter().map(|q| q.to_bits()));
             trace.extend(w.robot().joint_velocities(arm).iter().map(|q| q.to_bits()));
         }
-        trace.extend(w.object_pose(w.objects().len().saturating_sub(1).into()).iter().flat_map(|p| {
-            p.translation.vector.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-        }));
+        trace.extend(
+            w.object_pose(w.objects().len().saturating_sub(1).into())
+                .iter()
+                .flat_map(|p| {
+                    p.translation
+                        .vector
+                        .iter()
+                        .map(|x| x.to_bits())
+                        .collect::<Vec<_>>()
+                }),
+        );
     }
 }
 

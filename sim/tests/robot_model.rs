@@ -1,5 +1,6 @@
 //! The simulated robot is the robot of the URDF: the controller's kinematics match the
 //! rapier bodies, gravity is compensated, the head camera looks at the table.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -11,7 +12,14 @@ fn controller_kinematics_match_the_simulated_bodies_while_moving() {
     let mut w = world();
     for k in 0..20 {
         let s = f64::from(k) * 0.1;
-        let target = pose(0.55 + 0.1 * s.sin(), -0.25, 0.9 + 0.05 * s.cos(), 0.0, 1.3, 0.2 * s);
+        let target = pose(
+            0.55 + 0.1 * s.sin(),
+            -0.25,
+            0.9 + 0.05 * s.cos(),
+            0.0,
+            1.3,
+            0.2 * s,
+        );
         hold(&mut w, Arm::Right, &target, false, 1);
         for arm in Arm::BOTH {
             let model = w.robot().tool_pose(arm);
@@ -25,7 +33,10 @@ fn controller_kinematics_match_the_simulated_bodies_while_moving() {
 #[test]
 fn arms_hold_still_without_commands_because_gravity_is_compensated() {
     let mut w = world();
-    let start = [w.robot().tool_pose(Arm::Right), w.robot().tool_pose(Arm::Left)];
+    let start = [
+        w.robot().tool_pose(Arm::Right),
+        w.robot().tool_pose(Arm::Left),
+    ];
     for _ in 0..30 {
         w.step();
     }
@@ -48,13 +59,19 @@ fn head_camera_follows_pan_and_tilt_and_sees_the_table() {
     let in_cam = cam.world_from_camera.inverse() * table_centre;
     let u = cam.intrinsics.fx * in_cam.x / in_cam.z + cam.intrinsics.cx;
     let v = cam.intrinsics.fy * in_cam.y / in_cam.z + cam.intrinsics.cy;
-    assert!(in_cam.z > 0.35 && (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v), "table centre at ({u}, {v})");
+    assert!(
+        in_cam.z > 0.35 && (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
+        "table centre at ({u}, {v})"
+    );
     w.robot_mut().set_head(0.5, 0.3).unwrap();
     for _ in 0..10 {
         w.step();
     }
     let (pan, tilt) = w.robot().head_angles(w.physics());
-    assert!((pan - 0.5).abs() < 0.02 && (tilt - 0.3).abs() < 0.02, "head at {pan}, {tilt}");
+    assert!(
+        (pan - 0.5).abs() < 0.02 && (tilt - 0.3).abs() < 0.02,
+        "head at {pan}, {tilt}"
+    );
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! Bad input never reaches physics: adversarial target streams keep the arm inside its
 //! joint limits with bounded velocities, and every intervention is reported.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -41,11 +42,19 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
             _ => {
                 sent_non_finite += 1;
                 if tick % 8 == 3 {
-                    Isometry3::from_parts(Translation3::new(f64::NAN, 0.0, 1.0), UnitQuaternion::identity())
+                    Isometry3::from_parts(
+                        Translation3::new(f64::NAN, 0.0, 1.0),
+                        UnitQuaternion::identity(),
+                    )
                 } else {
                     Isometry3::from_parts(
                         Translation3::new(0.5, -0.2, 0.9),
-                        UnitQuaternion::new_unchecked(Quaternion::new(f64::INFINITY, 0.0, 0.0, 0.0)),
+                        UnitQuaternion::new_unchecked(Quaternion::new(
+                            f64::INFINITY,
+                            0.0,
+                            0.0,
+                            0.0,
+                        )),
                     )
                 }
             }
@@ -55,8 +64,14 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
                 clamped += u64::from(iv.clamped_to_workspace);
                 limited += u64::from(iv.limited_translation || iv.limited_rotation);
             }
-            Err(SimError::InvalidTarget { arm: Arm::Right, msg }) => {
-                assert!(msg.contains("non-finite"), "error should say what was wrong: {msg}");
+            Err(SimError::InvalidTarget {
+                arm: Arm::Right,
+                msg,
+            }) => {
+                assert!(
+                    msg.contains("non-finite"),
+                    "error should say what was wrong: {msg}"
+                );
                 rejected += 1;
             }
             Err(e) => panic!("unexpected error {e}"),
@@ -65,7 +80,10 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
             w.step_physics();
             let q = w.robot().joint_positions(Arm::Right);
             let qd = w.robot().joint_velocities(Arm::Right);
-            assert!(q.iter().chain(qd.iter()).all(|x| x.is_finite()), "non-finite joint state at tick {tick}");
+            assert!(
+                q.iter().chain(qd.iter()).all(|x| x.is_finite()),
+                "non-finite joint state at tick {tick}"
+            );
             max_qd = max_qd.max(qd.amax());
             for (i, spec) in kin.joints.iter().enumerate() {
                 worst_speed_ratio = worst_speed_ratio.max(qd[i].abs() / spec.velocity);
@@ -81,12 +99,18 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
     println!(
         "rejected {rejected}, clamped {clamped}, limited {limited}, max |qd| {max_qd:.2} rad/s ({worst_speed_ratio:.2} x limit), worst limit violation {worst_violation:.4} rad; stats {stats:?}"
     );
-    assert_eq!(rejected, sent_non_finite, "every non-finite target is rejected");
+    assert_eq!(
+        rejected, sent_non_finite,
+        "every non-finite target is rejected"
+    );
     assert_eq!(stats.rejected_non_finite, sent_non_finite, "and counted");
     assert_eq!(stats.clamped_to_workspace, clamped);
     assert!(clamped >= 20, "unreachable targets are clamped ({clamped})");
     assert!(limited >= 40, "1 m jumps are rate-limited ({limited})");
-    assert!(worst_violation < 0.02, "joint limits violated by {worst_violation:.4} rad");
+    assert!(
+        worst_violation < 0.02,
+        "joint limits violated by {worst_violation:.4} rad"
+    );
     assert!(
         worst_speed_ratio < 2.0,
         "joint velocities diverge: {worst_speed_ratio:.2} x the URDF limit (max {max_qd:.2} rad/s)"
@@ -95,17 +119,26 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
     let home = pose(0.55, -0.25, 0.95, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
     common::hold(&mut w, Arm::Right, &home, false, 30);
     let (d, a) = common::error_to(&w, &home);
-    assert!(d < 0.01 && a < 3.0, "robot recovers: error {d:.4} m, {a:.2} deg");
+    assert!(
+        d < 0.01 && a < 3.0,
+        "robot recovers: error {d:.4} m, {a:.2} deg"
+    );
 }
 
 #[test]
 fn a_rejected_target_leaves_the_previous_target_in_place() {
     let mut w = world();
     let before = w.robot().target(Arm::Right);
-    let bad = Isometry3::from_parts(Translation3::new(0.5, f64::INFINITY, 0.9), UnitQuaternion::identity());
+    let bad = Isometry3::from_parts(
+        Translation3::new(0.5, f64::INFINITY, 0.9),
+        UnitQuaternion::identity(),
+    );
     assert!(w.robot_mut().set_target(Arm::Right, &bad, true).is_err());
     assert_eq!(w.robot().target(Arm::Right), before);
-    assert!(!w.robot().gripper_closed(Arm::Right), "a rejected command does not close the gripper");
+    assert!(
+        !w.robot().gripper_closed(Arm::Right),
+        "a rejected command does not close the gripper"
+    );
     assert!(w.robot_mut().set_head(f64::NAN, 0.3).is_err());
 }
 
@@ -113,6 +146,9 @@ fn a_rejected_target_leaves_the_previous_target_in_place() {
 fn a_missing_urdf_file_is_an_error_naming_it() {
     let mut config = vril_sim::WorldConfig::default();
     config.robot.urdf_path = Some("/nonexistent/robot.urdf".into());
-    let e = vril_sim::World::new(config).err().expect("must fail").to_string();
+    let e = vril_sim::World::new(config)
+        .err()
+        .expect("must fail")
+        .to_string();
     assert!(e.contains("/nonexistent/robot.urdf"), "{e}");
 }

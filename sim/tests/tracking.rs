@@ -1,4 +1,5 @@
 //! The gripper goes where the operator points: step targets, a moving target stream.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
@@ -15,7 +16,11 @@ fn step_targets_across_the_workspace_are_reached_within_a_second() {
         for (j, &y) in [-0.4, -0.25, -0.1].iter().enumerate() {
             for (k, &z) in [0.78, 0.9, 1.02].iter().enumerate() {
                 // Orientation varies with the cell: straight down, tilted forward, yawed.
-                let pitch = if (i + j + k) % 2 == 0 { FRAC_PI_2 } else { FRAC_PI_4 };
+                let pitch = if (i + j + k) % 2 == 0 {
+                    FRAC_PI_2
+                } else {
+                    FRAC_PI_4
+                };
                 let yaw = [-0.4, 0.0, 0.4][(i + 2 * j + k) % 3];
                 let t = pose(x, y, z, 0.0, pitch, yaw);
                 // Keep targets the arm reaches without stretching straight: Jacobian-
@@ -30,7 +35,11 @@ fn step_targets_across_the_workspace_are_reached_within_a_second() {
             }
         }
     }
-    assert!(targets.len() >= 20, "only {} targets in the comfortable workspace", targets.len());
+    assert!(
+        targets.len() >= 20,
+        "only {} targets in the comfortable workspace",
+        targets.len()
+    );
     let home = w.robot().tool_pose(Arm::Right);
     let mut worst_settle = 0.0f64;
     for target in &targets {
@@ -54,10 +63,15 @@ fn step_targets_across_the_workspace_are_reached_within_a_second() {
             settle <= 1.0,
             "target {:?} settled only after {settle:.3} s (error now {:?}, table contact {:?} N, q {:?})",
             target.translation.vector.as_slice(),
-            error_to(&w, target), w.contact_force_on(w.table()).as_slice(), w.robot().joint_positions(Arm::Right).as_slice()
+            error_to(&w, target),
+            w.contact_force_on(w.table()).as_slice(),
+            w.robot().joint_positions(Arm::Right).as_slice()
         );
     }
-    println!("worst settling time over {} targets: {worst_settle:.3} s", targets.len());
+    println!(
+        "worst settling time over {} targets: {worst_settle:.3} s",
+        targets.len()
+    );
 }
 
 #[test]
@@ -65,7 +79,13 @@ fn a_figure_eight_stream_is_tracked_within_a_centimetre_rms() {
     let mut w = world();
     // Lissajous figure eight in a tilted plane, 0.2 m/s mean speed, changing orientation.
     let (ay, az) = (0.15, 0.06);
-    let path = |s: f64| (0.6 + 0.05 * (2.0 * s).sin(), -0.25 + ay * s.sin(), 0.92 + az * (2.0 * s).sin());
+    let path = |s: f64| {
+        (
+            0.6 + 0.05 * (2.0 * s).sin(),
+            -0.25 + ay * s.sin(),
+            0.92 + az * (2.0 * s).sin(),
+        )
+    };
     // Mean speed: integrate the path length numerically to choose the rate.
     let n = 10_000;
     let length: f64 = (0..n)
@@ -79,7 +99,14 @@ fn a_figure_eight_stream_is_tracked_within_a_centimetre_rms() {
     let target_at = |t: f64| {
         let s = TAU * t / period_s;
         let (x, y, z) = path(s);
-        pose(x, y, z, 0.2 * s.sin(), FRAC_PI_2 - 0.3 * (0.5 * s).sin().abs(), 0.3 * s.cos())
+        pose(
+            x,
+            y,
+            z,
+            0.2 * s.sin(),
+            FRAC_PI_2 - 0.3 * (0.5 * s).sin().abs(),
+            0.3 * s.cos(),
+        )
     };
     // Start on the path.
     for _ in 0..15 {
@@ -91,7 +118,9 @@ fn a_figure_eight_stream_is_tracked_within_a_centimetre_rms() {
     for k in 0..ticks {
         let t = k as f64 * 0.1;
         let target = target_at(t);
-        w.robot_mut().set_target(Arm::Right, &target, false).unwrap();
+        w.robot_mut()
+            .set_target(Arm::Right, &target, false)
+            .unwrap();
         w.step();
         if t >= 1.0 {
             let (d, _) = error_to(&w, &target);
@@ -100,6 +129,9 @@ fn a_figure_eight_stream_is_tracked_within_a_centimetre_rms() {
         }
     }
     let rms = (sq / count as f64).sqrt();
-    println!("figure eight: period {period_s:.2} s, RMS position error {:.2} mm", rms * 1000.0);
+    println!(
+        "figure eight: period {period_s:.2} s, RMS position error {:.2} mm",
+        rms * 1000.0
+    );
     assert!(rms <= 0.01, "RMS tracking error {rms:.4} m exceeds 1 cm");
 }

@@ -1,0 +1,32 @@
+//! The `vril` binary as a user runs it.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+use std::process::Command;
+
+fn vril(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_vril")).args(args).output().expect("vril runs")
+}
+
+#[test]
+fn bench_sim_prints_json_with_the_real_time_factors_and_the_machine() {
+    let out = vril(&["bench", "sim", "--json", "--seconds", "0.3"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+    for key in ["rtf_one_object", "rtf_hundred_objects"] {
+        let rtf = v[key].as_f64().unwrap_or(0.0);
+        assert!(rtf > 0.0 && rtf.is_finite(), "{key} = {rtf}");
+    }
+    assert!(v["machine"]["cores"].as_u64().unwrap_or(0) >= 1);
+    assert_eq!(v["scenes"][1]["objects"], 100);
+}
+
+#[test]
+fn a_wrong_flag_is_a_clear_error() {
+    let out = vril(&["bench", "sim", "--seconds=-3"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--seconds"), "{err}");
+    let out = vril(&["bench", "sim", "--frobnicate"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--frobnicate"));
+}
