@@ -4,13 +4,20 @@
 use std::process::Command;
 
 fn vril(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_vril")).args(args).output().expect("vril runs")
+    Command::new(env!("CARGO_BIN_EXE_vril"))
+        .args(args)
+        .output()
+        .expect("vril runs")
 }
 
 #[test]
 fn bench_sim_prints_json_with_the_real_time_factors_and_the_machine() {
     let out = vril(&["bench", "sim", "--json", "--seconds", "0.3"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
     for key in ["rtf_one_object", "rtf_hundred_objects"] {
         let rtf = v[key].as_f64().unwrap_or(0.0);
