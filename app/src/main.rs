@@ -1,5 +1,7 @@
 //! `vril`: the command line.
 
+use std::io::Write;
+
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
@@ -44,11 +46,13 @@ fn main() -> anyhow::Result<()> {
                 anyhow::bail!("--seconds must be between 0 and 3600, got {seconds}");
             }
             let result = vril::bench::sim(seconds, !json).context("running the sim benchmark")?;
+            // Written with error handling: a closed pipe is an error, not a panic.
+            let mut out = std::io::stdout().lock();
             if json {
-                println!("{}", serde_json::to_string_pretty(&result)?);
+                writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;
             } else {
-                print!("{}", result.report());
-                println!("{}", serde_json::to_string(&result)?);
+                write!(out, "{}", result.report())?;
+                writeln!(out, "{}", serde_json::to_string(&result)?)?;
             }
         }
     }

@@ -11,9 +11,9 @@ fn main() -> Result<(), vril_sim::SimError> {
     };
     let mut w = vril_sim::World::new(config)?;
     let t = std::time::Instant::now();
-    for _ in 0..50 {
+    for _ in 0..200 {
         w.step();
     }
-    println!("substeps {iters}: 5 s simulated in {:?}", t.elapsed());
+    println!("substeps {iters}: 20 s simulated in {:?}", t.elapsed());
     Ok(())
 }

@@ -161,6 +161,20 @@ struct JointRig {
     /// Axis in the child frame.
     axis: Vector3<f64>,
     kind: JointKind,
+    /// Joint frame in the parent link's frame.
+    parent_from_joint: Isometry3<f64>,
+    /// An impulse joint (the fingers) rather than a multibody joint.
+    impulse: bool,
+}
+
+/// How a joint enters rapier.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum JointModel {
+    /// Reduced coordinates: part of the arm's multibody.
+    Multibody,
+    /// A constraint between two bodies: used for the fingers, which keeps the arm's
+    /// multibody at 7 degrees of freedom (its mass matrix is most of a step's cost).
+    Impulse,
 }
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -317,6 +331,7 @@ impl ChainBuilder<'_> {
         world_from_parent: &Isometry3<f64>,
         q: f64,
         friction: f32,
+        model: JointModel,
     ) -> Result<(JointRig, Isometry3<f64>), SimError> {
         let j = self.desc.joint(name).ok_or_else(|| SimError::Urdf {
             file: self.desc.name.clone(),
@@ -362,24 +377,40 @@ impl ChainBuilder<'_> {
         if let Some((lo, hi)) = j.limits {
             data = data.limits(axis, [lo as f32, hi as f32]);
         }
-        self.physics
-            .multibody_joints
-            .insert(parent, child, data.build(), true)
-            .ok_or_else(|| SimError::Build(format!("rapier refused multibody joint {name}")))?;
+        match model {
+            JointModel::Multibody => {
+                self.physics
+                    .multibody_joints
+                    .insert(parent, child, data.build(), true)
+                    .ok_or_else(|| {
+                        SimError::Build(format!("rapier refused multibody joint {name}"))
+                    })?;
+            }
+            JointModel::Impulse => {
+                self.physics
+                    .impulse_joints
+                    .insert(parent, child, data.build(), true);
+            }
+        }
         Ok((
             JointRig {
                 child,
                 parent,
                 axis: j.axis,
                 kind: j.kind,
+                parent_from_joint: j.parent_from_joint,
+                impulse: model == JointModel::Impulse,
             },
             world_from_child,
         ))
     }
 }
 
-/// Reads the coordinate and velocity of a one-DoF multibody joint.
+/// Reads the coordinate and velocity of a one-DoF joint.
 fn joint_coord(physics: &PhysicsWorld, rig: &JointRig) -> (f64, f64) {
+    if rig.impulse {
+        return impulse_joint_coord(physics, rig);
+    }
     let Some(link_id) = physics.multibody_joints.rigid_body_link(rig.child) else {
         return (0.0, 0.0);
     };
@@ -397,6 +428,35 @@ fn joint_coord(physics: &PhysicsWorld, rig: &JointRig) -> (f64, f64) {
     let q = link.joint().coords()[coord_index];
     let qd = mb.joint_velocity(link).get(0).copied().unwrap_or(0.0);
     (f64::from(q), f64::from(qd))
+}
+
+/// Coordinate and velocity of a one-DoF impulse joint, from the two bodies' motion.
+fn impulse_joint_coord(physics: &PhysicsWorld, rig: &JointRig) -> (f64, f64) {
+    let (Some(parent), Some(child)) = (
+        physics.bodies.get(rig.parent),
+        physics.bodies.get(rig.child),
+    ) else {
+        return (0.0, 0.0);
+    };
+    let world_from_joint = from_rapier(parent.position()) * rig.parent_from_joint;
+    let joint_from_child = world_from_joint.inverse() * from_rapier(child.position());
+    let axis_world = world_from_joint.rotation * rig.axis;
+    let origin = child.position().translation;
+    let v_rel = child.velocity_at_point(origin) - parent.velocity_at_point(origin);
+    let v_rel = Vector3::new(f64::from(v_rel.x), f64::from(v_rel.y), f64::from(v_rel.z));
+    if rig.kind == JointKind::Prismatic {
+        (
+            joint_from_child.translation.vector.dot(&rig.axis),
+            v_rel.dot(&axis_world),
+        )
+    } else {
+        let w = child.angvel() - parent.angvel();
+        let w = Vector3::new(f64::from(w.x), f64::from(w.y), f64::from(w.z));
+        (
+            joint_from_child.rotation.scaled_axis().dot(&rig.axis),
+            w.dot(&axis_world),
+        )
+    }
 }
 
 /// Applies a generalized force to a one-DoF joint as an equal and opposite pair on the
@@ -568,6 +628,7 @@ impl Robot {
                     &world_from_parent,
                     q0[i],
                     0.8,
+                    JointModel::Multibody,
                 )?;
                 parent = rig.child;
                 world_from_parent = pose;
@@ -582,6 +643,7 @@ impl Robot {
                     &world_from_parent,
                     open,
                     config.gripper.pad_friction as f32,
+                    JointModel::Impulse,
                 )?;
                 fingers.push(rig);
             }
@@ -638,6 +700,7 @@ impl Robot {
             &base_from_torso,
             config.head.pan,
             0.5,
+            JointModel::Multibody,
         )?;
         let (tilt, _) = b.add_joint(
             "head_tilt_joint",
@@ -645,6 +708,7 @@ impl Robot {
             &pan_pose,
             config.head.tilt,
             0.5,
+            JointModel::Multibody,
         )?;
         let mut limits = [(0.0, 0.0); 2];
         let mut effort = [0.0; 2];

@@ -163,23 +163,15 @@ impl World {
             t.friction,
             [0.55, 0.38, 0.22, 1.0],
         );
-        let floor = world
-            .physics
-            .bodies
-            .insert(RigidBodyBuilder::fixed().build());
-        let floor_collider = world.physics.colliders.insert_with_parent(
-            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vec3::Z))
-                .friction(0.7)
-                .build(),
-            floor,
-            &mut world.physics.bodies,
+        // The floor: a 10 m slab under z = 0 (a half-space's unbounded box would pair with
+        // every moving collider in the broad phase and cost a contact test per step each).
+        world.add_fixed_box(
+            "floor",
+            Vector3::new(5.0, 5.0, 0.05),
+            &Isometry3::translation(0.0, 0.0, -0.05),
+            0.7,
+            [0.5, 0.5, 0.5, 1.0],
         );
-        world.objects.push(Object {
-            name: "floor".into(),
-            body: floor,
-            colliders: vec![floor_collider],
-            colour: [0.5, 0.5, 0.5, 1.0],
-        });
         world.robot.sense(&world.physics);
         Ok(world)
     }
