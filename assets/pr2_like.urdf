@@ -39,6 +39,7 @@
   <link name="r_shoulder_lift_link">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="2.75"/><inertia ixx="0.00704" ixy="0" ixz="0" iyy="0.00704" iyz="0" izz="0.00704"/></inertial>
     <visual><geometry><sphere radius="0.08"/></geometry><material name="r_shoulder_lift_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><geometry><sphere radius="0.08"/></geometry></collision>
   </link>
   <joint name="r_shoulder_lift_joint" type="revolute">
     <parent link="r_shoulder_pan_link"/><child link="r_shoulder_lift_link"/>
@@ -60,6 +61,7 @@
   <link name="r_elbow_flex_link">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1.9"/><inertia ixx="0.0019" ixy="0" ixz="0" iyy="0.0019" iyz="0" izz="0.0019"/></inertial>
     <visual><geometry><sphere radius="0.05"/></geometry><material name="r_elbow_flex_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><geometry><sphere radius="0.05"/></geometry></collision>
   </link>
   <joint name="r_elbow_flex_joint" type="revolute">
     <parent link="r_upper_arm_roll_link"/><child link="r_elbow_flex_link"/>
@@ -81,6 +83,7 @@
   <link name="r_wrist_flex_link">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.61"/><inertia ixx="0.0002989" ixy="0" ixz="0" iyy="0.0002989" iyz="0" izz="0.0002989"/></inertial>
     <visual><geometry><sphere radius="0.035"/></geometry><material name="r_wrist_flex_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><geometry><sphere radius="0.035"/></geometry></collision>
   </link>
   <joint name="r_wrist_flex_joint" type="revolute">
     <parent link="r_forearm_roll_link"/><child link="r_wrist_flex_link"/>
@@ -140,6 +143,7 @@
   <link name="l_shoulder_lift_link">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="2.75"/><inertia ixx="0.00704" ixy="0" ixz="0" iyy="0.00704" iyz="0" izz="0.00704"/></inertial>
     <visual><geometry><sphere radius="0.08"/></geometry><material name="l_shoulder_lift_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><geometry><sphere radius="0.08"/></geometry></collision>
   </link>
   <joint name="l_shoulder_lift_joint" type="revolute">
     <parent link="l_shoulder_pan_link"/><child link="l_shoulder_lift_link"/>
@@ -161,6 +165,7 @@
   <link name="l_elbow_flex_link">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1.9"/><inertia ixx="0.0019" ixy="0" ixz="0" iyy="0.0019" iyz="0" izz="0.0019"/></inertial>
     <visual><geometry><sphere radius="0.05"/></geometry><material name="l_elbow_flex_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><geometry><sphere radius="0.05"/></geometry></collision>
   </link>
   <joint name="l_elbow_flex_joint" type="revolute">
     <parent link="l_upper_arm_roll_link"/><child link="l_elbow_flex_link"/>
@@ -182,6 +187,7 @@
   <link name="l_wrist_flex_link">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.61"/><inertia ixx="0.0002989" ixy="0" ixz="0" iyy="0.0002989" iyz="0" izz="0.0002989"/></inertial>
     <visual><geometry><sphere radius="0.035"/></geometry><material name="l_wrist_flex_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><geometry><sphere radius="0.035"/></geometry></collision>
   </link>
   <joint name="l_wrist_flex_joint" type="revolute">
     <parent link="l_forearm_roll_link"/><child link="l_wrist_flex_link"/>

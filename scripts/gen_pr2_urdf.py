@@ -55,7 +55,8 @@ def sphere_link(name, m, r, rgba="0.3 0.3 0.3 1"):
     i = 2 * m * r * r / 5
     geo = f'<geometry><sphere radius="{r}"/></geometry>'
     return (f'  <link name="{name}">\n{inertial(m, (0, 0, 0), (i, i, i))}\n'
-            f'    <visual>{geo}<material name="{name}_mat"><color rgba="{rgba}"/></material></visual>\n  </link>')
+            f'    <visual>{geo}<material name="{name}_mat"><color rgba="{rgba}"/></material></visual>\n'
+            f'    <collision>{geo}</collision>\n  </link>')
 
 
 def joint(name, kind, parent, child, xyz, axis=None, lo=None, hi=None, effort=None, vel=None, rpy=(0, 0, 0)):

@@ -15,6 +15,7 @@ pub mod controller;
 pub mod governor;
 pub mod kinematics;
 pub mod robot;
+pub mod scene;
 pub mod urdf;
 pub mod workspace;
 pub mod world;
@@ -25,6 +26,7 @@ pub use controller::ControllerConfig;
 pub use governor::{GovernorConfig, GovernorStats, Interventions};
 pub use kinematics::{ARM_DOF, Arm, ArmKinematics, ArmVector};
 pub use robot::{GripperPoints, Robot, RobotConfig};
+pub use scene::Scene;
 pub use world::{ObjectId, StepProfile, World, WorldConfig};
 
 use kinematics::Arm as ArmName;

@@ -270,9 +270,10 @@ fn shape_of(g: &Geometry) -> (SharedShape, Isometry3<f64>) {
     }
 }
 
-fn robot_collider(shape: SharedShape, pose: Pose, friction: f32) -> Collider {
+fn robot_collider(shape: SharedShape, pose: Pose, friction: f32, colour: [f32; 4]) -> Collider {
     ColliderBuilder::new(shape)
         .position(pose)
+        .user_data(crate::scene::colour_user_data(colour))
         .density(0.0)
         .friction(friction)
         .collision_groups(InteractionGroups::new(
@@ -291,10 +292,11 @@ fn add_link_colliders(
     body_from_link: &Isometry3<f64>,
     friction: f32,
 ) {
+    let colour = link.visuals.first().map_or([0.7, 0.7, 0.7, 1.0], |v| v.1);
     for c in &link.collisions {
         let (shape, shape_fix) = shape_of(&c.geometry);
         let pose = to_rapier(&(body_from_link * c.link_from_shape * shape_fix));
-        colliders.insert_with_parent(robot_collider(shape, pose, friction), body, bodies);
+        colliders.insert_with_parent(robot_collider(shape, pose, friction, colour), body, bodies);
     }
 }
 

@@ -10,6 +10,7 @@ use rapier3d::prelude::*;
 use crate::SimError;
 use crate::kinematics::Arm;
 use crate::robot::{Robot, RobotConfig, from_rapier, to_rapier};
+use crate::scene::{ClothMesh, Marker, colour_user_data};
 
 /// The table in front of the robot.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -116,8 +117,25 @@ pub struct World {
     robot: Robot,
     table: ObjectId,
     objects: Vec<Object>,
+    markers: Vec<Marker>,
+    cloths: Vec<Cloth>,
     tick: u64,
     rng: Pcg64Mcg,
+}
+
+/// A cloth: a grid of small linked bodies.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Cloth {
+    /// Particles per row.
+    pub cols: usize,
+    /// Rows.
+    pub rows: usize,
+    /// Particle bodies, row-major.
+    pub bodies: Vec<RigidBodyHandle>,
+    /// Particle colliders.
+    pub colliders: Vec<ColliderHandle>,
+    /// Colour.
+    pub colour: [f32; 4],
 }
 
 const SNAPSHOT_MAGIC: &[u8; 8] = b"VRILSNP1";
@@ -152,6 +170,8 @@ impl World {
             robot,
             table: ObjectId(0),
             objects: Vec::new(),
+            markers: Vec::new(),
+            cloths: Vec::new(),
             tick: 0,
         };
         let t = world.config.table.clone();
@@ -226,6 +246,66 @@ impl World {
         &self.objects
     }
 
+    /// Placement markers for the renderer's overlays.
+    pub fn markers(&self) -> &[Marker] {
+        &self.markers
+    }
+
+    /// Replaces the placement markers.
+    pub fn set_markers(&mut self, markers: Vec<Marker>) {
+        self.markers = markers;
+    }
+
+    /// Cloths in the world.
+    pub fn cloths(&self) -> &[Cloth] {
+        &self.cloths
+    }
+
+    /// Adds a cloth (its bodies and colliders already in the physics).
+    pub fn add_cloth(&mut self, cloth: Cloth) -> usize {
+        self.cloths.push(cloth);
+        self.cloths.len() - 1
+    }
+
+    /// rapier's state, to build objects (tasks). Changing the robot's bodies through it
+    /// is outside the robot's contract.
+    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.physics
+    }
+
+    /// Registers an object whose body and colliders are already in the physics.
+    pub fn register_object(&mut self, object: Object) -> ObjectId {
+        self.objects.push(object);
+        ObjectId(self.objects.len() - 1)
+    }
+
+    pub(crate) fn cloth_colliders(&self) -> std::collections::HashSet<ColliderHandle> {
+        self.cloths
+            .iter()
+            .flat_map(|c| c.colliders.iter().copied())
+            .collect()
+    }
+
+    pub(crate) fn cloth_meshes(&self) -> Vec<ClothMesh> {
+        self.cloths
+            .iter()
+            .map(|c| ClothMesh {
+                cols: c.cols,
+                rows: c.rows,
+                positions: c
+                    .bodies
+                    .iter()
+                    .filter_map(|b| self.physics.bodies.get(*b))
+                    .map(|b| {
+                        let t = b.position().translation;
+                        [t.x, t.y, t.z]
+                    })
+                    .collect(),
+                colour: c.colour,
+            })
+            .collect()
+    }
+
     /// One object.
     pub fn object(&self, id: ObjectId) -> Option<&Object> {
         self.objects.get(id.0)
@@ -271,6 +351,7 @@ impl World {
         )
         .density((mass_kg / volume) as f32)
         .friction(friction as f32)
+        .user_data(colour_user_data(colour))
         .build();
         let c = self
             .physics
@@ -304,6 +385,7 @@ impl World {
             half_extents.z as f32,
         )
         .friction(friction as f32)
+        .user_data(colour_user_data(colour))
         .build();
         let c = self
             .physics

@@ -88,3 +88,32 @@ fn gripper_points_and_history_are_the_observation_layout() {
     assert!((now[1] - now[0] - nalgebra::Vector3::new(0.0, 0.0, 0.05)).norm() < 2e-3);
     assert_eq!(h.len(), 45);
 }
+
+#[test]
+fn the_scene_snapshot_holds_robot_table_and_objects_with_their_colours() {
+    let mut w = world();
+    let cube = w.add_box(
+        "cube",
+        nalgebra::Vector3::repeat(0.02),
+        &nalgebra::Isometry3::translation(0.6, -0.2, w.table_height() + 0.02),
+        0.1,
+        0.8,
+        [0.9, 0.2, 0.2, 1.0],
+    );
+    let scene = w.scene();
+    let robot = scene
+        .shapes
+        .iter()
+        .filter(|s| s.part == vril_sim::scene::Part::Robot)
+        .count();
+    assert!(robot >= 20, "robot links drawn: {robot}");
+    let c = scene
+        .shapes
+        .iter()
+        .find(|s| s.part == vril_sim::scene::Part::Object(cube))
+        .expect("cube in scene");
+    assert!((c.colour[0] - 0.9).abs() < 0.01 && (c.colour[1] - 0.2).abs() < 0.01);
+    assert!((c.world_from_shape.translation.z - (w.table_height() + 0.02)).abs() < 1e-3);
+    assert_eq!(scene.grippers.len(), 2);
+    assert_eq!(scene.head_camera, w.robot().head_camera(w.physics()));
+}
