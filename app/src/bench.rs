@@ -37,6 +37,9 @@ pub struct SimBench {
     pub rtf_one_object: f64,
     /// Real-time factor with one hundred loose objects.
     pub rtf_hundred_objects: f64,
+    /// Real-time factor with one object and the left arm parked (tasks that use only the
+    /// right arm).
+    pub rtf_one_object_left_arm_parked: f64,
     /// Per-scene detail.
     pub scenes: Vec<SimScene>,
     /// Physics rate.
@@ -50,13 +53,16 @@ pub struct SimBench {
 fn run_scene(
     name: &str,
     objects: usize,
+    left_arm_active: bool,
     seconds: f64,
     progress: bool,
 ) -> Result<SimScene, vril_sim::SimError> {
-    let mut world = World::new(WorldConfig {
+    let mut config = WorldConfig {
         seed: 1,
         ..WorldConfig::default()
-    })?;
+    };
+    config.robot.left_arm_active = left_arm_active;
+    let mut world = World::new(config)?;
     if objects == 1 {
         let top = world.table_height();
         world.add_box(
@@ -118,12 +124,14 @@ fn run_scene(
 
 /// Measures the real-time factor of physics + controller at 1 kHz on one thread.
 pub fn sim(seconds: f64, progress: bool) -> Result<SimBench, vril_sim::SimError> {
-    let one = run_scene("robot + table + 1 object", 1, seconds, progress)?;
-    let hundred = run_scene("robot + table + 100 objects", 100, seconds, progress)?;
+    let one = run_scene("robot + table + 1 object", 1, true, seconds, progress)?;
+    let hundred = run_scene("robot + table + 100 objects", 100, true, seconds, progress)?;
+    let parked = run_scene("1 object, left arm parked", 1, false, seconds, progress)?;
     Ok(SimBench {
         rtf_one_object: one.rtf,
         rtf_hundred_objects: hundred.rtf,
-        scenes: vec![one, hundred],
+        rtf_one_object_left_arm_parked: parked.rtf,
+        scenes: vec![one, hundred, parked],
         physics_hz: WorldConfig::default().physics_hz,
         threads: 1,
         machine: Machine::detect(),

@@ -115,6 +115,10 @@ pub struct RobotConfig {
     pub home_right: PoseConfig,
     /// Start (and rest) pose of the left gripper's tool frame, base frame.
     pub home_left: PoseConfig,
+    /// Whether the left arm is simulated. When false it is parked: its links are fixed
+    /// colliders at the start pose (still drawn, still in the way), and the physics costs
+    /// about half as much per step. Tasks that do not use the left arm park it.
+    pub left_arm_active: bool,
     /// Joint samples used to map the reachable workspace.
     pub workspace_samples: usize,
     /// Cell size of the workspace map (m).
@@ -141,6 +145,7 @@ impl Default for RobotConfig {
                 position: [0.45, 0.35, 1.0],
                 rpy: POINTING_DOWN_RPY,
             },
+            left_arm_active: true,
             workspace_samples: 200_000,
             workspace_cell_m: 0.04,
         }
@@ -180,6 +185,8 @@ enum JointModel {
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 struct ArmRig {
     arm: Arm,
+    /// Built as fixed colliders at its start pose (see `RobotConfig::left_arm_active`).
+    parked: bool,
     kin: ArmKinematics,
     governor: Governor,
     joints: Vec<JointRig>,
@@ -528,6 +535,55 @@ fn set_multibody_coords(
     }
 }
 
+/// Adds an arm as fixed colliders at joint positions `q` (fingers at `finger_q`).
+fn add_parked_arm(
+    physics: &mut PhysicsWorld,
+    desc: &RobotDescription,
+    prefix: &str,
+    base_from_torso: &Isometry3<f64>,
+    q: &ArmVector,
+    finger_q: f64,
+) -> Result<(), SimError> {
+    let body = physics.bodies.insert(RigidBodyBuilder::fixed().build());
+    let missing = |name: &str| SimError::Urdf {
+        file: desc.name.clone(),
+        msg: format!("no joint {name}"),
+    };
+    let mut world_from_parent = *base_from_torso;
+    let add = |physics: &mut PhysicsWorld, name: &str, value: f64, from: &Isometry3<f64>| {
+        let j = desc.joint(name).ok_or_else(|| missing(name))?;
+        let pose = from * j.parent_from_joint * joint_motion(j.kind, &j.axis, value);
+        if let Some(link) = desc.link(&j.child) {
+            add_link_colliders(
+                &mut physics.colliders,
+                &mut physics.bodies,
+                body,
+                link,
+                &pose,
+                0.8,
+            );
+        }
+        Ok::<_, SimError>(pose)
+    };
+    for (i, name) in ARM_JOINTS.iter().enumerate() {
+        world_from_parent = add(
+            physics,
+            &format!("{prefix}{name}"),
+            q[i],
+            &world_from_parent,
+        )?;
+    }
+    for side in ["l", "r"] {
+        add(
+            physics,
+            &format!("{prefix}gripper_{side}_finger_joint"),
+            finger_q,
+            &world_from_parent,
+        )?;
+    }
+    Ok(())
+}
+
 impl Robot {
     /// Builds the robot into `physics` with its base at the world origin.
     pub fn new(
@@ -616,39 +672,54 @@ impl Robot {
                     .pose(to_rapier(&base_from_torso))
                     .build(),
             );
-            let mut b = ChainBuilder {
-                desc: &desc,
-                physics: &mut *physics,
-            };
-            let mut parent = mount;
-            let mut world_from_parent = base_from_torso;
-            let mut joints = Vec::new();
-            for (i, name) in ARM_JOINTS.iter().enumerate() {
-                let (rig, pose) = b.add_joint(
-                    &format!("{p}{name}"),
-                    parent,
-                    &world_from_parent,
-                    q0[i],
-                    0.8,
-                    JointModel::Multibody,
-                )?;
-                parent = rig.child;
-                world_from_parent = pose;
-                joints.push(rig);
-            }
+            let parked = arm == Arm::Left && !config.left_arm_active;
             let open = 0.045;
-            let mut fingers = Vec::new();
-            for side in ["l", "r"] {
-                let (rig, _) = b.add_joint(
-                    &format!("{p}gripper_{side}_finger_joint"),
-                    parent,
-                    &world_from_parent,
-                    open,
-                    config.gripper.pad_friction as f32,
-                    JointModel::Impulse,
-                )?;
-                fingers.push(rig);
-            }
+            let (joints, fingers) = if parked {
+                add_parked_arm(physics, &desc, p, &base_from_torso, &q0, open)?;
+                (Vec::new(), Vec::new())
+            } else {
+                let mut b = ChainBuilder {
+                    desc: &desc,
+                    physics: &mut *physics,
+                };
+                let mut parent = mount;
+                let mut world_from_parent = base_from_torso;
+                let mut joints = Vec::new();
+                for (i, name) in ARM_JOINTS.iter().enumerate() {
+                    let (rig, pose) = b.add_joint(
+                        &format!("{p}{name}"),
+                        parent,
+                        &world_from_parent,
+                        q0[i],
+                        0.8,
+                        JointModel::Multibody,
+                    )?;
+                    parent = rig.child;
+                    world_from_parent = pose;
+                    joints.push(rig);
+                }
+                let mut fingers = Vec::new();
+                for side in ["l", "r"] {
+                    let (rig, _) = b.add_joint(
+                        &format!("{p}gripper_{side}_finger_joint"),
+                        parent,
+                        &world_from_parent,
+                        open,
+                        config.gripper.pad_friction as f32,
+                        JointModel::Impulse,
+                    )?;
+                    fingers.push(rig);
+                }
+                let all: Vec<&JointRig> = joints.iter().chain(fingers.iter()).collect();
+                let mut values: Vec<f64> = q0.iter().copied().collect();
+                values.extend([open, open]);
+                let mut damping = config.controller.joint_damping.to_vec();
+                damping.extend([0.0, 0.0]);
+                let mut armature = config.controller.armature.to_vec();
+                armature.extend([0.0, 0.0]);
+                set_multibody_coords(physics, &all, &values, &damping, &armature);
+                (joints, fingers)
+            };
             let tool_joint = desc
                 .joint(&format!("{p}gripper_tool_joint"))
                 .ok_or_else(|| SimError::Urdf {
@@ -657,19 +728,11 @@ impl Robot {
                 })?;
             let palm_from_tool = tool_joint.parent_from_joint;
 
-            let all: Vec<&JointRig> = joints.iter().chain(fingers.iter()).collect();
-            let mut values: Vec<f64> = q0.iter().copied().collect();
-            values.extend([open, open]);
-            let mut damping = config.controller.joint_damping.to_vec();
-            damping.extend([0.0, 0.0]);
-            let mut armature = config.controller.armature.to_vec();
-            armature.extend([0.0, 0.0]);
-            set_multibody_coords(physics, &all, &values, &damping, &armature);
-
             let state = ArmState::new(&kin, q0, ArmVector::zeros());
             let points = gripper_points(&state.tool, config.gripper.point_offset_m);
             arms.push(ArmRig {
                 arm,
+                parked,
                 kin,
                 governor,
                 joints,
@@ -786,6 +849,12 @@ impl Robot {
         gripper_closed: bool,
     ) -> Result<Interventions, SimError> {
         let rig = self.rig_mut(arm);
+        if rig.parked {
+            return Err(SimError::InvalidTarget {
+                arm,
+                msg: "the arm is parked (RobotConfig::left_arm_active = false)".into(),
+            });
+        }
         let previous = *rig.reference.target();
         let (target, interventions) = rig.governor.govern(&previous, base_from_target)?;
         rig.reference.retarget(target);
@@ -796,6 +865,11 @@ impl Robot {
     /// The last accepted target of `arm` (base frame).
     pub fn target(&self, arm: Arm) -> Isometry3<f64> {
         *self.rig(arm).reference.target()
+    }
+
+    /// Whether `arm` is simulated (false for a parked left arm).
+    pub fn arm_active(&self, arm: Arm) -> bool {
+        !self.rig(arm).parked
     }
 
     /// Whether `arm`'s gripper is commanded closed.
@@ -901,7 +975,9 @@ impl Robot {
     /// used to check that the controller's kinematics match the physics.
     pub fn tool_pose_from_bodies(&self, physics: &PhysicsWorld, arm: Arm) -> Isometry3<f64> {
         let r = self.rig(arm);
-        let palm = r.joints[ARM_DOF - 1].child;
+        let Some(palm) = r.joints.get(ARM_DOF - 1).map(|j| j.child) else {
+            return r.state.tool;
+        };
         physics
             .bodies
             .get(palm)
@@ -937,7 +1013,7 @@ impl Robot {
 
     /// Reads joint states from the physics (call after each physics step).
     pub(crate) fn sense(&mut self, physics: &PhysicsWorld) {
-        for rig in &mut self.arms {
+        for rig in self.arms.iter_mut().filter(|r| !r.parked) {
             let mut q = ArmVector::zeros();
             let mut qd = ArmVector::zeros();
             for (i, j) in rig.joints.iter().enumerate() {
@@ -960,7 +1036,7 @@ impl Robot {
         }
         let tick_s = crate::CONTROL_PERIOD_S;
         let cfg = &self.config;
-        for rig in &mut self.arms {
+        for rig in self.arms.iter_mut().filter(|r| !r.parked) {
             let reference = rig.reference.pose();
             let twist = rig.reference.twist(tick_s);
             rig.torques = arm_torques(

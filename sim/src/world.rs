@@ -10,7 +10,7 @@ use rapier3d::prelude::*;
 use crate::SimError;
 use crate::kinematics::Arm;
 use crate::robot::{Robot, RobotConfig, from_rapier, to_rapier};
-use crate::scene::{ClothMesh, Marker, colour_user_data};
+use crate::scene::{ClothMesh, Marker, ShapeKind, colour_user_data};
 
 /// The table in front of the robot.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -107,6 +107,72 @@ pub struct Object {
     pub colliders: Vec<ColliderHandle>,
     /// RGBA colour.
     pub colour: [f32; 4],
+}
+
+/// One primitive of an object, in the object's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectPart {
+    /// The primitive.
+    pub kind: ShapeKind,
+    /// Its pose in the object's frame.
+    pub pose: Isometry3<f64>,
+    /// Its colour.
+    pub colour: [f32; 4],
+}
+
+impl ObjectPart {
+    /// A part at `pose`.
+    pub fn new(kind: ShapeKind, pose: Isometry3<f64>, colour: [f32; 4]) -> Self {
+        Self { kind, pose, colour }
+    }
+
+    /// A part at the object's origin.
+    pub fn at_origin(kind: ShapeKind, colour: [f32; 4]) -> Self {
+        Self::new(kind, Isometry3::identity(), colour)
+    }
+
+    fn volume(&self) -> f64 {
+        let pi = std::f64::consts::PI;
+        match self.kind {
+            ShapeKind::Box { half_extents: h } => 8.0 * f64::from(h[0] * h[1] * h[2]),
+            ShapeKind::Sphere { radius } => 4.0 / 3.0 * pi * f64::from(radius).powi(3),
+            ShapeKind::Cylinder {
+                half_height,
+                radius,
+            } => 2.0 * pi * f64::from(radius).powi(2) * f64::from(half_height),
+            ShapeKind::Capsule {
+                half_height,
+                radius,
+            } => {
+                let r = f64::from(radius);
+                2.0 * pi * r * r * f64::from(half_height) + 4.0 / 3.0 * pi * r.powi(3)
+            }
+        }
+    }
+
+    fn shape(&self) -> SharedShape {
+        match self.kind {
+            ShapeKind::Box { half_extents: h } => SharedShape::cuboid(h[0], h[1], h[2]),
+            ShapeKind::Sphere { radius } => SharedShape::ball(radius),
+            ShapeKind::Cylinder {
+                half_height,
+                radius,
+            } => SharedShape::cylinder(half_height, radius),
+            ShapeKind::Capsule {
+                half_height,
+                radius,
+            } => SharedShape::capsule_y(half_height, radius),
+        }
+    }
+}
+
+/// How an object moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BodyKind {
+    /// Moved by physics.
+    Dynamic,
+    /// Never moves.
+    Fixed,
 }
 
 /// The simulated world.
@@ -327,6 +393,67 @@ impl World {
             let v = b.linvel();
             Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
         })
+    }
+
+    /// Adds an object made of `parts` (one collider each), of total `mass_kg` spread by
+    /// volume. `friction` applies to every part.
+    pub fn add_object(
+        &mut self,
+        name: &str,
+        kind: BodyKind,
+        pose: &Isometry3<f64>,
+        parts: &[ObjectPart],
+        mass_kg: f64,
+        friction: f64,
+    ) -> ObjectId {
+        let builder = match kind {
+            BodyKind::Dynamic => RigidBodyBuilder::dynamic(),
+            BodyKind::Fixed => RigidBodyBuilder::fixed(),
+        };
+        let body = self
+            .physics
+            .bodies
+            .insert(builder.pose(to_rapier(pose)).build());
+        let volume: f64 = parts.iter().map(ObjectPart::volume).sum::<f64>().max(1e-12);
+        let density = if kind == BodyKind::Dynamic {
+            mass_kg / volume
+        } else {
+            0.0
+        };
+        let mut colliders = Vec::new();
+        for part in parts {
+            let c = ColliderBuilder::new(part.shape())
+                .position(to_rapier(&part.pose))
+                .density(density as f32)
+                .friction(friction as f32)
+                .user_data(colour_user_data(part.colour))
+                .build();
+            colliders.push(self.physics.colliders.insert_with_parent(
+                c,
+                body,
+                &mut self.physics.bodies,
+            ));
+        }
+        let colour = parts.first().map_or([0.7, 0.7, 0.7, 1.0], |p| p.colour);
+        self.objects.push(Object {
+            name: name.into(),
+            body,
+            colliders,
+            colour,
+        });
+        ObjectId(self.objects.len() - 1)
+    }
+
+    /// Applies an impulse (N s) at an object's centre of mass.
+    pub fn apply_impulse(&mut self, id: ObjectId, impulse: Vector3<f64>) {
+        if let Some(o) = self.objects.get(id.0)
+            && let Some(b) = self.physics.bodies.get_mut(o.body)
+        {
+            b.apply_impulse(
+                Vec3::new(impulse.x as f32, impulse.y as f32, impulse.z as f32),
+                true,
+            );
+        }
     }
 
     /// Adds a loose box of the given half extents and mass.

@@ -117,3 +117,26 @@ fn the_scene_snapshot_holds_robot_table_and_objects_with_their_colours() {
     assert_eq!(scene.grippers.len(), 2);
     assert_eq!(scene.head_camera, w.robot().head_camera(w.physics()));
 }
+
+#[test]
+fn a_parked_left_arm_stays_put_rejects_targets_and_the_right_arm_still_tracks() {
+    let mut config = vril_sim::WorldConfig::default();
+    config.robot.left_arm_active = false;
+    let mut w = vril_sim::World::new(config).unwrap();
+    assert!(!w.robot().arm_active(Arm::Left));
+    let left = w.robot().tool_pose(Arm::Left);
+    assert!(w.robot_mut().set_target(Arm::Left, &left, true).is_err());
+    let target = pose(0.6, -0.2, 0.9, 0.0, std::f64::consts::FRAC_PI_2, 0.2);
+    hold(&mut w, Arm::Right, &target, false, 10);
+    let (d, a) = common::error_to(&w, &target);
+    assert!(d < 0.01 && a < 3.0, "right arm error {d} m {a} deg");
+    assert_eq!(w.robot().tool_pose(Arm::Left), left);
+    // Its links are still in the scene, still drawn.
+    let robot_shapes = w
+        .scene()
+        .shapes
+        .iter()
+        .filter(|s| s.part == vril_sim::scene::Part::Robot)
+        .count();
+    assert!(robot_shapes >= 20);
+}
