@@ -1,0 +1,804 @@
+//! The operator's view: the head camera's RGB-D frame turned, on the GPU, into a
+//! gap-free coloured surface drawn from a free virtual camera, with overlays (placement
+//! markers, intent arrow, target-gripper ghost, text HUD). One render call draws any
+//! number of [`Eye`]s (a desktop view, the two eyes of a headset, an offscreen test
+//! target) from the same uploaded frame: one draw of the cloud per eye.
+
+use std::collections::HashMap;
+
+use bytemuck::{Pod, Zeroable};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use vril_sim::Scene;
+use vril_sim::scene::{GripperOverlay, Marker, ShapeKind};
+
+use crate::mesh::{Instance, UnitMesh};
+use crate::projection::ViewCamera;
+use crate::scene_pass::{
+    GpuMeshes, GrowBuffer, InstanceBatch, SCENE_WGSL, UNIFORM_SLOT, ViewUniform, push_shape,
+    vertex_layouts, view_bind_group_layout, view_uniforms,
+};
+use crate::target::{
+    COLOUR_FORMAT, DEPTH_FORMAT, RgbdTarget, copy_to_buffer, padded_row_bytes, readback_buffer,
+    texture,
+};
+use crate::{Gpu, RenderError, font};
+
+/// WGSL of the cloud.
+pub const CLOUD_WGSL: &str = include_str!("../../shaders/cloud.wgsl");
+/// WGSL of the HUD.
+pub const TEXT_WGSL: &str = include_str!("../../shaders/text.wgsl");
+
+/// Most eyes one render call draws.
+pub const MAX_EYES: usize = 4;
+
+/// Neighbouring samples whose depths differ by more than this fraction of the nearer
+/// one are different surfaces: the mesh is cut between them.
+pub const DEPTH_CUT_FRACTION: f32 = 0.04;
+
+/// How the RGB-D frame becomes a picture.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CloudStyle {
+    /// Depth mesh cut at discontinuities, plus pixel-footprint skirts on cuts: no gaps.
+    #[default]
+    Surface,
+    /// One output pixel per sample: the naive cloud (for comparison).
+    Points,
+}
+
+/// One target to draw into: a window's surface texture, an offscreen texture or one
+/// eye's swapchain image of a headset.
+pub struct Eye<'a> {
+    /// Pose and frustum (asymmetric for headset eyes).
+    pub camera: ViewCamera,
+    /// Where to draw.
+    pub target: &'a wgpu::TextureView,
+    /// The target's format.
+    pub format: wgpu::TextureFormat,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+/// Text in the corner of the view.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Hud {
+    /// Lines, top to bottom, with their linear RGBA colour.
+    pub lines: Vec<(String, [f32; 4])>,
+}
+
+impl Hud {
+    /// The teleoperation status: task, recording state, episode count, elapsed time.
+    pub fn status(task: &str, recording: bool, episodes: usize, elapsed_s: f64) -> Self {
+        let white = [0.95, 0.95, 0.95, 1.0];
+        let (rec, rec_colour) = if recording {
+            ("RECORDING", [1.0, 0.15, 0.1, 1.0])
+        } else {
+            ("NOT RECORDING", [0.7, 0.7, 0.7, 1.0])
+        };
+        Self {
+            lines: vec![
+                (format!("TASK: {task}"), white),
+                (rec.to_owned(), rec_colour),
+                (format!("EPISODES: {episodes}"), white),
+                (format!("TIME: {elapsed_s:.1} S"), white),
+            ],
+        }
+    }
+}
+
+/// What is drawn over the cloud.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overlays {
+    /// Translucent placement markers.
+    pub markers: Vec<Marker>,
+    /// Grippers: an intent arrow from each to its target and a ghost at the target.
+    pub grippers: Vec<GripperOverlay>,
+    /// Text.
+    pub hud: Option<Hud>,
+}
+
+impl Overlays {
+    /// Nothing over the cloud.
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// The markers and grippers of `scene`, with `hud`.
+    pub fn from_scene(scene: &Scene, hud: Option<Hud>) -> Self {
+        Self {
+            markers: scene.markers.clone(),
+            grippers: scene.grippers.clone(),
+            hud,
+        }
+    }
+}
+
+/// Colour of the intent arrow (linear RGBA).
+pub const ARROW_COLOUR: [f32; 4] = [1.0, 0.8, 0.05, 0.95];
+/// Colour of the target-gripper ghost.
+pub const GHOST_COLOUR: [f32; 4] = [0.15, 0.85, 1.0, 0.4];
+
+fn gripper_overlay(batch: &mut InstanceBatch, g: &GripperOverlay) {
+    let from = g.world_from_tool.translation.vector;
+    let to = g.world_from_target.translation.vector;
+    let d = to - from;
+    let length = d.norm();
+    if length > 0.005 {
+        let dir = d / length;
+        let rot = UnitQuaternion::rotation_between(&Vector3::y(), &dir).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        });
+        let head = (0.4 * length).min(0.03);
+        let shaft = length - head;
+        let at = |s: f64| Isometry3::from_parts(Translation3::from(from + dir * s), rot);
+        batch.push(
+            UnitMesh::Cylinder,
+            Instance::new(
+                &at(shaft / 2.0),
+                Vector3::new(0.004, shaft / 2.0, 0.004),
+                ARROW_COLOUR,
+            ),
+        );
+        batch.push(
+            UnitMesh::Cone,
+            Instance::new(
+                &at(shaft + head / 2.0),
+                Vector3::new(0.012, head / 2.0, 0.012),
+                ARROW_COLOUR,
+            ),
+        );
+    }
+    // Ghost of the commanded gripper: palm behind the tool point (tool x points out of
+    // the gripper), fingers either side along y.
+    let t = g.world_from_target;
+    let gap = if g.closed { 0.01 } else { 0.08 };
+    let boxes = [
+        (Vector3::new(-0.075, 0.0, 0.0), [0.03, 0.045, 0.02]),
+        (
+            Vector3::new(-0.02, gap / 2.0 + 0.005, 0.0),
+            [0.025, 0.005, 0.008],
+        ),
+        (
+            Vector3::new(-0.02, -gap / 2.0 - 0.005, 0.0),
+            [0.025, 0.005, 0.008],
+        ),
+    ];
+    for (offset, half) in boxes {
+        push_shape(
+            batch,
+            &ShapeKind::Box { half_extents: half },
+            &(t * Translation3::from(offset)),
+            GHOST_COLOUR,
+        );
+    }
+    push_shape(
+        batch,
+        &ShapeKind::Sphere { radius: 0.008 },
+        &t,
+        [GHOST_COLOUR[0], GHOST_COLOUR[1], GHOST_COLOUR[2], 0.8],
+    );
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct CloudUniform {
+    world_from_camera: [[f32; 4]; 4],
+    intrinsics: [f32; 4],
+    size: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct TextQuad {
+    rect: [f32; 4],
+    colour: [f32; 4],
+    glyph: i32,
+}
+
+/// HUD layout, in 1280x720 reference pixels.
+const HUD_MARGIN: f32 = 16.0;
+const HUD_FONT_PX: f32 = 3.0;
+
+struct Pipelines {
+    mesh: wgpu::RenderPipeline,
+    skirt: wgpu::RenderPipeline,
+    points: wgpu::RenderPipeline,
+    overlay: wgpu::RenderPipeline,
+    text: wgpu::RenderPipeline,
+}
+
+struct CloudBinding {
+    colour: wgpu::Texture,
+    depth: wgpu::Texture,
+    group: wgpu::BindGroup,
+}
+
+/// Draws the operator's view. Holds its pipelines (one set per target format), Z
+/// buffers (one per target size) and buffers; steady frames allocate nothing.
+pub struct OperatorView {
+    gpu: Gpu,
+    cloud_shader: wgpu::ShaderModule,
+    scene_shader: wgpu::ShaderModule,
+    text_shader: wgpu::ShaderModule,
+    cloud_layout: wgpu::BindGroupLayout,
+    cloud_pipeline_layout: wgpu::PipelineLayout,
+    overlay_pipeline_layout: wgpu::PipelineLayout,
+    text_pipeline_layout: wgpu::PipelineLayout,
+    pipelines: HashMap<wgpu::TextureFormat, Pipelines>,
+    zbuffers: HashMap<(u32, u32), wgpu::TextureView>,
+    view_buffer: wgpu::Buffer,
+    view_group: wgpu::BindGroup,
+    cloud_buffer: wgpu::Buffer,
+    cloud_binding: Option<CloudBinding>,
+    text_group: wgpu::BindGroup,
+    meshes: GpuMeshes,
+    batch: InstanceBatch,
+    overlay_instances: GrowBuffer,
+    quads: Vec<TextQuad>,
+    quad_buffer: GrowBuffer,
+    /// Clear colour of the view (alpha 0: pixels the cloud leaves empty stay
+    /// transparent, which the hole metric reads).
+    pub background: wgpu::Color,
+}
+
+fn depth_state(write: bool, compare: wgpu::CompareFunction) -> Option<wgpu::DepthStencilState> {
+    Some(wgpu::DepthStencilState {
+        format: DEPTH_FORMAT,
+        depth_write_enabled: Some(write),
+        depth_compare: Some(compare),
+        stencil: Default::default(),
+        bias: Default::default(),
+    })
+}
+
+impl OperatorView {
+    /// Shaders, layouts and buffers on `gpu`.
+    pub fn new(gpu: &Gpu) -> Self {
+        let device = &gpu.device;
+        let module = |label: &str, src: &str| {
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            })
+        };
+        let cloud_shader = module("cloud.wgsl", CLOUD_WGSL);
+        let scene_shader = module("scene.wgsl", SCENE_WGSL);
+        let text_shader = module("text.wgsl", TEXT_WGSL);
+        let view_layout = view_bind_group_layout(gpu);
+        let tex_entry = |binding: u32, filterable: bool| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable },
+                view_dimension: wgpu::TextureViewDimension::D2,
+                multisampled: false,
+            },
+            count: None,
+        };
+        let cloud_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("cloud"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                tex_entry(1, true),
+                tex_entry(2, false),
+            ],
+        });
+        let text_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("font atlas"),
+            entries: &[tex_entry(0, true)],
+        });
+        let pl = |label: &str, groups: &[Option<&wgpu::BindGroupLayout>]| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: groups,
+                immediate_size: 0,
+            })
+        };
+        let cloud_pipeline_layout = pl("cloud", &[Some(&view_layout), Some(&cloud_layout)]);
+        let overlay_pipeline_layout = pl("overlay", &[Some(&view_layout)]);
+        let text_pipeline_layout = pl("text", &[Some(&view_layout), Some(&text_layout)]);
+        let (view_buffer, view_group) = view_uniforms(gpu, &view_layout, MAX_EYES as u64);
+        let cloud_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cloud uniform"),
+            size: std::mem::size_of::<CloudUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let (aw, ah) = font::atlas_size();
+        let atlas = texture(
+            gpu,
+            "font atlas",
+            aw,
+            ah,
+            wgpu::TextureFormat::R8Unorm,
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        );
+        gpu.queue.write_texture(
+            atlas.as_image_copy(),
+            &font::atlas(),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(aw),
+                rows_per_image: Some(ah),
+            },
+            atlas.size(),
+        );
+        let atlas_view = atlas.create_view(&Default::default());
+        let text_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("font atlas"),
+            layout: &text_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&atlas_view),
+            }],
+        });
+        Self {
+            gpu: gpu.clone(),
+            cloud_shader,
+            scene_shader,
+            text_shader,
+            cloud_layout,
+            cloud_pipeline_layout,
+            overlay_pipeline_layout,
+            text_pipeline_layout,
+            pipelines: HashMap::new(),
+            zbuffers: HashMap::new(),
+            view_buffer,
+            view_group,
+            cloud_buffer,
+            cloud_binding: None,
+            text_group,
+            meshes: GpuMeshes::new(gpu),
+            batch: InstanceBatch::default(),
+            overlay_instances: GrowBuffer::new(
+                gpu,
+                "overlay instances",
+                wgpu::BufferUsages::VERTEX,
+            ),
+            quads: Vec::new(),
+            quad_buffer: GrowBuffer::new(gpu, "hud quads", wgpu::BufferUsages::VERTEX),
+            background: wgpu::Color {
+                r: 0.05,
+                g: 0.05,
+                b: 0.07,
+                a: 0.0,
+            },
+        }
+    }
+
+    fn pipelines(&mut self, format: wgpu::TextureFormat) -> &Pipelines {
+        let device = &self.gpu.device;
+        let cloud_shader = &self.cloud_shader;
+        let scene_shader = &self.scene_shader;
+        let text_shader = &self.text_shader;
+        let cloud_layout = &self.cloud_pipeline_layout;
+        let overlay_layout = &self.overlay_pipeline_layout;
+        let text_layout = &self.text_pipeline_layout;
+        self.pipelines.entry(format).or_insert_with(|| {
+            let blend = Some(wgpu::ColorTargetState {
+                format,
+                blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                write_mask: wgpu::ColorWrites::ALL,
+            });
+            let cloud = |label: &str, entry: &str, topology| {
+                device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                    label: Some(label),
+                    layout: Some(cloud_layout),
+                    vertex: wgpu::VertexState {
+                        module: cloud_shader,
+                        entry_point: Some(entry),
+                        compilation_options: Default::default(),
+                        buffers: &[],
+                    },
+                    primitive: wgpu::PrimitiveState {
+                        topology,
+                        ..Default::default()
+                    },
+                    depth_stencil: depth_state(true, wgpu::CompareFunction::Greater),
+                    multisample: Default::default(),
+                    fragment: Some(wgpu::FragmentState {
+                        module: cloud_shader,
+                        entry_point: Some("fs_cloud"),
+                        compilation_options: Default::default(),
+                        targets: &[Some(format.into())],
+                    }),
+                    multiview_mask: None,
+                    cache: None,
+                })
+            };
+            let buffers = vertex_layouts();
+            let overlay = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("overlay"),
+                layout: Some(overlay_layout),
+                vertex: wgpu::VertexState {
+                    module: scene_shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &buffers,
+                },
+                primitive: Default::default(),
+                depth_stencil: depth_state(false, wgpu::CompareFunction::GreaterEqual),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: scene_shader,
+                    entry_point: Some("fs_overlay"),
+                    compilation_options: Default::default(),
+                    targets: &[blend.clone()],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            const QUAD: [wgpu::VertexAttribute; 3] =
+                wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x4, 2 => Sint32];
+            let text = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("hud"),
+                layout: Some(text_layout),
+                vertex: wgpu::VertexState {
+                    module: text_shader,
+                    entry_point: Some("vs_text"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<TextQuad>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &QUAD,
+                    })],
+                },
+                primitive: Default::default(),
+                depth_stencil: depth_state(false, wgpu::CompareFunction::Always),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: text_shader,
+                    entry_point: Some("fs_text"),
+                    compilation_options: Default::default(),
+                    targets: &[blend],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            Pipelines {
+                mesh: cloud(
+                    "cloud mesh",
+                    "vs_mesh",
+                    wgpu::PrimitiveTopology::TriangleList,
+                ),
+                skirt: cloud(
+                    "cloud skirt",
+                    "vs_skirt",
+                    wgpu::PrimitiveTopology::TriangleList,
+                ),
+                points: cloud(
+                    "cloud points",
+                    "vs_points",
+                    wgpu::PrimitiveTopology::PointList,
+                ),
+                overlay,
+                text,
+            }
+        })
+    }
+
+    fn bind_source(&mut self, source: &RgbdTarget) {
+        let fresh = match &self.cloud_binding {
+            Some(b) => b.colour != source.colour || b.depth != source.depth_m,
+            None => true,
+        };
+        if fresh {
+            let group = self
+                .gpu
+                .device
+                .create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("cloud source"),
+                    layout: &self.cloud_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: self.cloud_buffer.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: wgpu::BindingResource::TextureView(&source.colour_view),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 2,
+                            resource: wgpu::BindingResource::TextureView(&source.depth_m_view),
+                        },
+                    ],
+                });
+            self.cloud_binding = Some(CloudBinding {
+                colour: source.colour.clone(),
+                depth: source.depth_m.clone(),
+                group,
+            });
+        }
+        let k = source.intrinsics;
+        let m = source.world_from_camera.to_homogeneous().cast::<f32>();
+        let c = |j: usize| [m[(0, j)], m[(1, j)], m[(2, j)], m[(3, j)]];
+        let uniform = CloudUniform {
+            world_from_camera: [c(0), c(1), c(2), c(3)],
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            size: [k.width as f32, k.height as f32, DEPTH_CUT_FRACTION, 0.0],
+        };
+        self.gpu
+            .queue
+            .write_buffer(&self.cloud_buffer, 0, bytemuck::bytes_of(&uniform));
+    }
+
+    fn layout_overlays(&mut self, overlays: &Overlays) {
+        self.batch.clear();
+        for m in &overlays.markers {
+            push_shape(
+                &mut self.batch,
+                &ShapeKind::Box {
+                    half_extents: m.half_extents,
+                },
+                &m.world_from_marker,
+                m.colour,
+            );
+        }
+        for g in &overlays.grippers {
+            gripper_overlay(&mut self.batch, g);
+        }
+        self.batch
+            .upload(&self.gpu, &mut self.overlay_instances, &[]);
+        self.quads.clear();
+        if let Some(hud) = &overlays.hud {
+            let cell_w = (font::GLYPH_W + 1) as f32 * HUD_FONT_PX;
+            let cell_h = (font::GLYPH_H + 3) as f32 * HUD_FONT_PX;
+            let longest = hud
+                .lines
+                .iter()
+                .map(|(s, _)| s.chars().count())
+                .max()
+                .unwrap_or(0);
+            if longest > 0 {
+                let pad = 2.0 * HUD_FONT_PX;
+                self.quads.push(TextQuad {
+                    rect: [
+                        HUD_MARGIN - pad,
+                        HUD_MARGIN - pad,
+                        longest as f32 * cell_w + 2.0 * pad,
+                        hud.lines.len() as f32 * cell_h + pad,
+                    ],
+                    colour: [0.0, 0.0, 0.0, 0.6],
+                    glyph: -1,
+                });
+            }
+            for (row, (line, colour)) in hud.lines.iter().enumerate() {
+                for (col, ch) in line.chars().enumerate() {
+                    if ch == ' ' {
+                        continue;
+                    }
+                    self.quads.push(TextQuad {
+                        rect: [
+                            HUD_MARGIN + col as f32 * cell_w,
+                            HUD_MARGIN + row as f32 * cell_h,
+                            font::GLYPH_W as f32 * HUD_FONT_PX,
+                            font::GLYPH_H as f32 * HUD_FONT_PX,
+                        ],
+                        colour: *colour,
+                        glyph: font::glyph_index(ch) as i32,
+                    });
+                }
+            }
+        }
+        self.quad_buffer
+            .write(&self.gpu, bytemuck::cast_slice(&self.quads));
+    }
+
+    /// Draws the cloud of `source` (its last rendered RGB-D frame, still on the GPU) and
+    /// `overlays` into every eye, in one submission. Returns when the work is submitted,
+    /// not when it is done ([`Gpu::wait`] for that).
+    pub fn render(
+        &mut self,
+        source: &RgbdTarget,
+        overlays: &Overlays,
+        style: CloudStyle,
+        eyes: &[Eye<'_>],
+    ) -> Result<(), RenderError> {
+        if eyes.len() > MAX_EYES {
+            return Err(RenderError::Invalid(format!(
+                "{} eyes in one call, at most {MAX_EYES}",
+                eyes.len()
+            )));
+        }
+        let max = self.gpu.device.limits().max_texture_dimension_2d;
+        for (i, eye) in eyes.iter().enumerate() {
+            if eye.width == 0 || eye.height == 0 || eye.width > max || eye.height > max {
+                return Err(RenderError::Invalid(format!(
+                    "eye {i} is {}x{}, outside 1..={max}",
+                    eye.width, eye.height
+                )));
+            }
+            let uniform = ViewUniform::new(
+                &eye.camera,
+                (0.0, f64::MAX),
+                (eye.width, eye.height),
+                eye.height as f32 / 720.0,
+            );
+            self.gpu.queue.write_buffer(
+                &self.view_buffer,
+                i as u64 * UNIFORM_SLOT,
+                bytemuck::bytes_of(&uniform),
+            );
+            self.pipelines(eye.format);
+            let gpu = &self.gpu;
+            self.zbuffers
+                .entry((eye.width, eye.height))
+                .or_insert_with(|| {
+                    texture(
+                        gpu,
+                        "operator z",
+                        eye.width,
+                        eye.height,
+                        DEPTH_FORMAT,
+                        wgpu::TextureUsages::RENDER_ATTACHMENT,
+                    )
+                    .create_view(&Default::default())
+                });
+        }
+        self.bind_source(source);
+        self.layout_overlays(overlays);
+        let (w, h) = source.size();
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("operator view"),
+            });
+        let Some(cloud) = &self.cloud_binding else {
+            return Err(RenderError::Invalid("no cloud source bound".into()));
+        };
+        for (i, eye) in eyes.iter().enumerate() {
+            let (Some(p), Some(z)) = (
+                self.pipelines.get(&eye.format),
+                self.zbuffers.get(&(eye.width, eye.height)),
+            ) else {
+                return Err(RenderError::Invalid("eye resources missing".into()));
+            };
+            let offset = [(i as u64 * UNIFORM_SLOT) as u32];
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("operator eye"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: eye.target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(self.background),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: z,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.view_group, &offset);
+            pass.set_bind_group(1, &cloud.group, &[]);
+            match style {
+                CloudStyle::Surface => {
+                    pass.set_pipeline(&p.mesh);
+                    pass.draw(0..(w - 1) * (h - 1) * 6, 0..1);
+                    pass.set_pipeline(&p.skirt);
+                    pass.draw(0..w * h * 6, 0..1);
+                }
+                CloudStyle::Points => {
+                    pass.set_pipeline(&p.points);
+                    pass.draw(0..w * h, 0..1);
+                }
+            }
+            pass.set_pipeline(&p.overlay);
+            self.batch
+                .draw(&mut pass, &self.meshes, &self.overlay_instances.buffer);
+            if !self.quads.is_empty() {
+                pass.set_pipeline(&p.text);
+                pass.set_bind_group(1, &self.text_group, &[]);
+                pass.set_vertex_buffer(0, self.quad_buffer.buffer.slice(..));
+                pass.draw(0..6, 0..self.quads.len() as u32);
+            }
+        }
+        self.gpu.queue.submit([encoder.finish()]);
+        Ok(())
+    }
+}
+
+/// An offscreen colour target (sRGB RGBA8) that can be read back: the operator view
+/// in tests and benchmarks, or a texture a desktop app shows.
+pub struct OffscreenTarget {
+    gpu: Gpu,
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+impl OffscreenTarget {
+    /// A `width` x `height` target.
+    pub fn new(gpu: &Gpu, width: u32, height: u32) -> Result<Self, RenderError> {
+        let max = gpu.device.limits().max_texture_dimension_2d;
+        if width == 0 || height == 0 || width > max || height > max {
+            return Err(RenderError::Invalid(format!(
+                "offscreen target {width}x{height} outside 1..={max}"
+            )));
+        }
+        use wgpu::TextureUsages as U;
+        let texture = texture(
+            gpu,
+            "offscreen",
+            width,
+            height,
+            COLOUR_FORMAT,
+            U::RENDER_ATTACHMENT | U::COPY_SRC | U::TEXTURE_BINDING,
+        );
+        Ok(Self {
+            gpu: gpu.clone(),
+            view: texture.create_view(&Default::default()),
+            readback: readback_buffer(gpu, "offscreen readback", width, height),
+            texture,
+            width,
+            height,
+        })
+    }
+
+    /// The eye that draws into this target from `camera`.
+    pub fn eye(&self, camera: ViewCamera) -> Eye<'_> {
+        Eye {
+            camera,
+            target: &self.view,
+            format: COLOUR_FORMAT,
+            width: self.width,
+            height: self.height,
+        }
+    }
+
+    /// The texture (to show in a desktop window).
+    pub fn texture(&self) -> &wgpu::Texture {
+        &self.texture
+    }
+
+    /// Reads the image back: sRGB RGBA8, row-major from the top-left.
+    pub fn read_rgba(&self) -> Result<Vec<u8>, RenderError> {
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("offscreen readback"),
+            });
+        copy_to_buffer(
+            &mut encoder,
+            &self.texture,
+            &self.readback,
+            self.width,
+            self.height,
+        );
+        self.gpu.queue.submit([encoder.finish()]);
+        let row = padded_row_bytes(self.width, 4) as usize;
+        let unpadded = self.width as usize * 4;
+        self.gpu.read_buffer(&self.readback, |bytes| {
+            let mut out = Vec::with_capacity(unpadded * self.height as usize);
+            for y in 0..self.height as usize {
+                out.extend_from_slice(&bytes[y * row..y * row + unpadded]);
+            }
+            out
+        })
+    }
+}
