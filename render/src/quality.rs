@@ -87,3 +87,105 @@ pub fn hole_report(
         },
     }
 }
+
+/// Measures holes from free viewpoints: owns a ground-truth RGB-D target and a
+/// reconstruction target of one size, reused for every viewpoint.
+pub struct HoleProbe {
+    truth: crate::RgbdTarget,
+    recon: crate::OffscreenTarget,
+    k: CameraIntrinsics,
+}
+
+impl HoleProbe {
+    /// A probe of `width` x `height` pixels with the given frustum.
+    pub fn new(
+        gpu: &crate::Gpu,
+        width: u32,
+        height: u32,
+        frustum: &crate::Frustum,
+    ) -> Result<Self, crate::RenderError> {
+        let k = frustum.intrinsics(width, height);
+        Ok(Self {
+            truth: crate::RgbdTarget::new(gpu, k)?,
+            recon: crate::OffscreenTarget::new(gpu, width, height)?,
+            k,
+        })
+    }
+
+    /// Renders the truth (the scene last uploaded to `scene`) and the reconstruction
+    /// of `source` (whose read-back frame is `head`) from `world_from_view`, without
+    /// overlays, and compares them.
+    pub fn measure(
+        &mut self,
+        scene: &mut crate::SceneRenderer,
+        view: &mut crate::OperatorView,
+        source: &crate::RgbdTarget,
+        head: &RgbdFrame,
+        world_from_view: &Isometry3<f64>,
+        style: crate::CloudStyle,
+    ) -> Result<HoleReport, crate::RenderError> {
+        scene.render(&mut self.truth, world_from_view);
+        let truth = self.truth.read()?;
+        let camera = crate::ViewCamera::from_intrinsics(*world_from_view, &self.k);
+        view.render(
+            source,
+            &crate::Overlays::none(),
+            style,
+            &[self.recon.eye(camera)],
+        )?;
+        let recon = self.recon.read_rgba()?;
+        Ok(hole_report(
+            &truth,
+            &self.k,
+            world_from_view,
+            head,
+            &source.intrinsics,
+            &source.world_from_camera,
+            &recon,
+        ))
+    }
+}
+
+/// The head camera moved by `translation_m` (camera frame) and turned by `yaw_rad`
+/// (about its y axis) and `pitch_rad` (about its x axis).
+pub fn offset_view(
+    world_from_camera: &Isometry3<f64>,
+    translation_m: nalgebra::Vector3<f64>,
+    yaw_rad: f64,
+    pitch_rad: f64,
+) -> Isometry3<f64> {
+    let r = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::y_axis(), yaw_rad)
+        * nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), pitch_rad);
+    world_from_camera * Isometry3::from_parts(translation_m.into(), r)
+}
+
+/// Viewpoints at most 0.3 m and 20 degrees from the head camera (camera frame offsets
+/// and yaw, pitch): the range the no-holes promise covers.
+pub fn near_offsets() -> Vec<(nalgebra::Vector3<f64>, f64, f64)> {
+    use nalgebra::Vector3 as V;
+    let d = 20f64.to_radians();
+    vec![
+        (V::new(0.3, 0.0, 0.0), 0.0, 0.0),
+        (V::new(-0.3, 0.0, 0.0), 0.0, 0.0),
+        (V::new(0.0, 0.3, 0.0), 0.0, 0.0),
+        (V::new(0.0, -0.3, 0.0), 0.0, 0.0),
+        (V::new(0.0, 0.0, 0.3), 0.0, 0.0),
+        (V::new(0.0, 0.0, -0.3), 0.0, 0.0),
+        (V::zeros(), d, 0.0),
+        (V::zeros(), 0.0, -d),
+        (V::new(0.21, -0.21, 0.0), -d, 0.0),
+        (V::new(-0.17, 0.17, 0.17), 0.0, d),
+    ]
+}
+
+/// Farther viewpoints (0.6 m, 40 degrees), for the benchmark.
+pub fn far_offsets() -> Vec<(nalgebra::Vector3<f64>, f64, f64)> {
+    use nalgebra::Vector3 as V;
+    let d = 40f64.to_radians();
+    vec![
+        (V::new(0.6, 0.0, 0.0), 0.0, 0.0),
+        (V::new(0.0, -0.6, 0.0), 0.0, 0.0),
+        (V::new(0.42, 0.0, 0.42), -d, 0.0),
+        (V::new(0.0, -0.42, 0.0), 0.0, -d),
+    ]
+}
