@@ -4,4 +4,5 @@
 //! only parses arguments and calls into here.
 
 pub mod bench;
+pub mod bench_render;
 pub mod machine;

@@ -34,6 +34,15 @@ enum BenchArea {
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
     },
+    /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
+    Render {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Timed frames per figure (median reported).
+        #[arg(long, default_value_t = 10)]
+        frames: usize,
+    },
 }
 
 fn main() -> anyhow::Result<()> {
@@ -47,6 +56,22 @@ fn main() -> anyhow::Result<()> {
             }
             let result = vril::bench::sim(seconds, !json).context("running the sim benchmark")?;
             // Written with error handling: a closed pipe is an error, not a panic.
+            let mut out = std::io::stdout().lock();
+            if json {
+                writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;
+            } else {
+                write!(out, "{}", result.report())?;
+                writeln!(out, "{}", serde_json::to_string(&result)?)?;
+            }
+        }
+        Command::Bench {
+            area: BenchArea::Render { json, frames },
+        } => {
+            if !(1..=10_000).contains(&frames) {
+                anyhow::bail!("--frames must be between 1 and 10000, got {frames}");
+            }
+            let result =
+                vril::bench_render::render(frames).context("running the render benchmark")?;
             let mut out = std::io::stdout().lock();
             if json {
                 writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;

@@ -31,6 +31,8 @@ pub use operator::{CloudStyle, Eye, Hud, OffscreenTarget, OperatorView, Overlays
 pub use projection::{Frustum, ViewCamera};
 pub use scene_pass::SceneRenderer;
 pub use target::{RgbdFrame, RgbdTarget};
+/// The wgpu this crate uses (callers hand it textures and formats).
+pub use wgpu;
 
 /// Errors of the renderer. None of them is a panic: a machine without a GPU gets
 /// [`RenderError::NoAdapter`].
