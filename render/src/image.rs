@@ -96,9 +96,8 @@ pub fn depth_to_rgba(depth_m: &[f32], min_m: f32, max_m: f32) -> Vec<u8> {
         let t = ((d - min_m) / (max_m - min_m)).clamp(0.0, 1.0) * (STOPS.len() - 1) as f32;
         let i = (t.floor() as usize).min(STOPS.len() - 2);
         let f = t - i as f32;
-        for c in 0..3 {
-            let v = STOPS[i][c] * (1.0 - f) + STOPS[i + 1][c] * f;
-            out.push((v * 255.0).round() as u8);
+        for (a, b) in STOPS[i].iter().zip(&STOPS[i + 1]) {
+            out.push(((a * (1.0 - f) + b * f) * 255.0).round() as u8);
         }
         out.push(255);
     }

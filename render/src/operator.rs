@@ -433,7 +433,7 @@ impl OperatorView {
                     module: scene_shader,
                     entry_point: Some("fs_overlay"),
                     compilation_options: Default::default(),
-                    targets: &[blend.clone()],
+                    targets: std::slice::from_ref(&blend),
                 }),
                 multiview_mask: None,
                 cache: None,
