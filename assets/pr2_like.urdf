@@ -92,9 +92,9 @@
     <limit lower="-2.18" upper="0.0" effort="10" velocity="3.078"/>
   </joint>
   <link name="r_wrist_roll_link">
-    <inertial><origin xyz="0.085 0 0" rpy="0 0 0"/><mass value="0.7"/><inertia ixx="0.000618333" ixy="0" ixz="0" iyy="0.000729167" iyz="0" izz="0.00105583"/></inertial>
-    <visual><origin xyz="0.085 0 0" rpy="0 0 0"/><geometry><box size="0.1 0.09 0.05"/></geometry><material name="r_wrist_roll_link_mat"><color rgba="0.9 0.9 0.92 1"/></material></visual>
-    <collision><origin xyz="0.085 0 0" rpy="0 0 0"/><geometry><box size="0.1 0.09 0.05"/></geometry></collision>
+    <inertial><origin xyz="0.06 0 0" rpy="0 0 0"/><mass value="0.7"/><inertia ixx="0.000618333" ixy="0" ixz="0" iyy="0.000519167" iyz="0" izz="0.000845833"/></inertial>
+    <visual><origin xyz="0.06 0 0" rpy="0 0 0"/><geometry><box size="0.08 0.09 0.05"/></geometry><material name="r_wrist_roll_link_mat"><color rgba="0.9 0.9 0.92 1"/></material></visual>
+    <collision><origin xyz="0.06 0 0" rpy="0 0 0"/><geometry><box size="0.08 0.09 0.05"/></geometry></collision>
   </link>
   <joint name="r_wrist_roll_joint" type="continuous">
     <parent link="r_wrist_flex_link"/><child link="r_wrist_roll_link"/>
@@ -103,9 +103,9 @@
     <limit effort="10" velocity="3.6"/>
   </joint>
   <link name="r_gripper_l_finger_link">
-    <inertial><origin xyz="0.17 0.006 0" rpy="0 0 0"/><mass value="0.1"/><inertia ixx="6.40833e-06" ixy="0" ixz="0" iyy="2.60417e-05" iyz="0" izz="2.20333e-05"/></inertial>
-    <visual><origin xyz="0.17 0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry><material name="r_gripper_l_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
-    <collision><origin xyz="0.17 0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry></collision>
+    <inertial><origin xyz="0.155 0.006 0" rpy="0 0 0"/><mass value="0.2"/><inertia ixx="2.28167e-05" ixy="0" ixz="0" iyy="0.000127083" iyz="0" izz="0.000109067"/></inertial>
+    <visual><origin xyz="0.155 0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry><material name="r_gripper_l_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><origin xyz="0.155 0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry></collision>
   </link>
   <joint name="r_gripper_l_finger_joint" type="prismatic">
     <parent link="r_wrist_roll_link"/><child link="r_gripper_l_finger_link"/>
@@ -114,9 +114,9 @@
     <limit lower="0.0" upper="0.045" effort="60" velocity="0.2"/>
   </joint>
   <link name="r_gripper_r_finger_link">
-    <inertial><origin xyz="0.17 -0.006 0" rpy="0 0 0"/><mass value="0.1"/><inertia ixx="6.40833e-06" ixy="0" ixz="0" iyy="2.60417e-05" iyz="0" izz="2.20333e-05"/></inertial>
-    <visual><origin xyz="0.17 -0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry><material name="r_gripper_r_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
-    <collision><origin xyz="0.17 -0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry></collision>
+    <inertial><origin xyz="0.155 -0.006 0" rpy="0 0 0"/><mass value="0.2"/><inertia ixx="2.28167e-05" ixy="0" ixz="0" iyy="0.000127083" iyz="0" izz="0.000109067"/></inertial>
+    <visual><origin xyz="0.155 -0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry><material name="r_gripper_r_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><origin xyz="0.155 -0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry></collision>
   </link>
   <joint name="r_gripper_r_finger_joint" type="prismatic">
     <parent link="r_wrist_roll_link"/><child link="r_gripper_r_finger_link"/>
@@ -196,9 +196,9 @@
     <limit lower="-2.18" upper="0.0" effort="10" velocity="3.078"/>
   </joint>
   <link name="l_wrist_roll_link">
-    <inertial><origin xyz="0.085 0 0" rpy="0 0 0"/><mass value="0.7"/><inertia ixx="0.000618333" ixy="0" ixz="0" iyy="0.000729167" iyz="0" izz="0.00105583"/></inertial>
-    <visual><origin xyz="0.085 0 0" rpy="0 0 0"/><geometry><box size="0.1 0.09 0.05"/></geometry><material name="l_wrist_roll_link_mat"><color rgba="0.9 0.9 0.92 1"/></material></visual>
-    <collision><origin xyz="0.085 0 0" rpy="0 0 0"/><geometry><box size="0.1 0.09 0.05"/></geometry></collision>
+    <inertial><origin xyz="0.06 0 0" rpy="0 0 0"/><mass value="0.7"/><inertia ixx="0.000618333" ixy="0" ixz="0" iyy="0.000519167" iyz="0" izz="0.000845833"/></inertial>
+    <visual><origin xyz="0.06 0 0" rpy="0 0 0"/><geometry><box size="0.08 0.09 0.05"/></geometry><material name="l_wrist_roll_link_mat"><color rgba="0.9 0.9 0.92 1"/></material></visual>
+    <collision><origin xyz="0.06 0 0" rpy="0 0 0"/><geometry><box size="0.08 0.09 0.05"/></geometry></collision>
   </link>
   <joint name="l_wrist_roll_joint" type="continuous">
     <parent link="l_wrist_flex_link"/><child link="l_wrist_roll_link"/>
@@ -207,9 +207,9 @@
     <limit effort="10" velocity="3.6"/>
   </joint>
   <link name="l_gripper_l_finger_link">
-    <inertial><origin xyz="0.17 0.006 0" rpy="0 0 0"/><mass value="0.1"/><inertia ixx="6.40833e-06" ixy="0" ixz="0" iyy="2.60417e-05" iyz="0" izz="2.20333e-05"/></inertial>
-    <visual><origin xyz="0.17 0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry><material name="l_gripper_l_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
-    <collision><origin xyz="0.17 0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry></collision>
+    <inertial><origin xyz="0.155 0.006 0" rpy="0 0 0"/><mass value="0.2"/><inertia ixx="2.28167e-05" ixy="0" ixz="0" iyy="0.000127083" iyz="0" izz="0.000109067"/></inertial>
+    <visual><origin xyz="0.155 0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry><material name="l_gripper_l_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><origin xyz="0.155 0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry></collision>
   </link>
   <joint name="l_gripper_l_finger_joint" type="prismatic">
     <parent link="l_wrist_roll_link"/><child link="l_gripper_l_finger_link"/>
@@ -218,9 +218,9 @@
     <limit lower="0.0" upper="0.045" effort="60" velocity="0.2"/>
   </joint>
   <link name="l_gripper_r_finger_link">
-    <inertial><origin xyz="0.17 -0.006 0" rpy="0 0 0"/><mass value="0.1"/><inertia ixx="6.40833e-06" ixy="0" ixz="0" iyy="2.60417e-05" iyz="0" izz="2.20333e-05"/></inertial>
-    <visual><origin xyz="0.17 -0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry><material name="l_gripper_r_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
-    <collision><origin xyz="0.17 -0.006 0" rpy="0 0 0"/><geometry><box size="0.05 0.012 0.025"/></geometry></collision>
+    <inertial><origin xyz="0.155 -0.006 0" rpy="0 0 0"/><mass value="0.2"/><inertia ixx="2.28167e-05" ixy="0" ixz="0" iyy="0.000127083" iyz="0" izz="0.000109067"/></inertial>
+    <visual><origin xyz="0.155 -0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry><material name="l_gripper_r_finger_link_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
+    <collision><origin xyz="0.155 -0.006 0" rpy="0 0 0"/><geometry><box size="0.08 0.012 0.035"/></geometry></collision>
   </link>
   <joint name="l_gripper_r_finger_joint" type="prismatic">
     <parent link="l_wrist_roll_link"/><child link="l_gripper_r_finger_link"/>

@@ -99,16 +99,17 @@ def arm(side):
         joint(p + "wrist_flex_joint", "revolute", p + "forearm_roll_link", p + "wrist_flex_link",
               (0.321, 0, 0), (0, 1, 0), -2.18, 0.0, 10, 3.078),
         # wrist roll link carries the palm (r_gripper_palm_link is fixed to it on the PR2)
-        box_link(p + "wrist_roll_link", 0.7, (0.1, 0.09, 0.05), (0.085, 0, 0), light),
+        box_link(p + "wrist_roll_link", 0.7, (0.08, 0.09, 0.05), (0.06, 0, 0), light),
         joint(p + "wrist_roll_joint", "continuous", p + "wrist_flex_link", p + "wrist_roll_link",
               (0, 0, 0), (1, 0, 0), None, None, 10, 3.6),
         # parallel gripper: two fingers sliding along the palm's y axis; joint value =
-        # half the gap between the pads' inner faces (gap 0..0.09 m). Pads centred on
-        # the tool point, 0.18 m from the wrist roll axis.
-        box_link(p + "gripper_l_finger_link", 0.1, (0.05, 0.012, 0.025), (0.17, 0.006, 0), dark),
+        # half the gap between the pads' inner faces (gap 0..0.09 m). The 8 cm pads end
+        # 1.5 cm beyond the tool point, 0.18 m from the wrist roll axis; the palm ends 8 cm
+        # behind the tool point, so a 6 cm object fits with its centre on the tool point.
+        box_link(p + "gripper_l_finger_link", 0.2, (0.08, 0.012, 0.035), (0.155, 0.006, 0), dark),
         joint(p + "gripper_l_finger_joint", "prismatic", p + "wrist_roll_link", p + "gripper_l_finger_link",
               (0, 0, 0), (0, 1, 0), 0.0, 0.045, 60, 0.2),
-        box_link(p + "gripper_r_finger_link", 0.1, (0.05, 0.012, 0.025), (0.17, -0.006, 0), dark),
+        box_link(p + "gripper_r_finger_link", 0.2, (0.08, 0.012, 0.035), (0.155, -0.006, 0), dark),
         joint(p + "gripper_r_finger_joint", "prismatic", p + "wrist_roll_link", p + "gripper_r_finger_link",
               (0, 0, 0), (0, -1, 0), 0.0, 0.045, 60, 0.2),
         f'  <link name="{p}gripper_tool_frame"/>',

@@ -34,6 +34,10 @@ pub struct ControllerConfig {
     pub posture_stiffness: f64,
     /// Null-space damping (N m s/rad).
     pub posture_damping: f64,
+    /// Upward force on the elbow, in the null space (N): zero while the elbow hangs less
+    /// than 5 cm below the wrist, full strength from 15 cm: keeps the forearm off the
+    /// table without driving the arm into its limits.
+    pub elbow_lift_n: f64,
     /// Distance from a joint limit at which the avoidance torque starts (rad).
     pub limit_margin_rad: f64,
     /// Stiffness of the avoidance torque inside the margin (N m/rad).
@@ -54,6 +58,7 @@ impl Default for ControllerConfig {
             joint_damping: [4.0, 4.0, 1.5, 1.5, 0.3, 0.3, 0.3],
             posture_stiffness: 3.0,
             posture_damping: 0.6,
+            elbow_lift_n: 40.0,
             limit_margin_rad: 0.1,
             limit_stiffness: 30.0,
             overspeed_damping: 6.0,
@@ -73,17 +78,24 @@ pub struct ArmState {
     pub tool: Isometry3<f64>,
     /// Tool-point Jacobian at `q`.
     pub jacobian: ArmJacobian,
+    /// Gradient of the elbow's height (m/rad).
+    pub elbow_height_gradient: ArmVector,
+    /// How far the elbow hangs below the wrist (m).
+    pub elbow_drop_m: f64,
 }
 
 impl ArmState {
     /// State at `q`, `qd`.
     pub fn new(kin: &ArmKinematics, q: ArmVector, qd: ArmVector) -> Self {
         let (tool, jacobian) = kin.jacobian(&q);
+        let (elbow_height_gradient, elbow_drop_m) = kin.elbow_height_gradient(&q);
         Self {
             q,
             qd,
             tool,
             jacobian,
+            elbow_height_gradient,
+            elbow_drop_m,
         }
     }
 
@@ -178,9 +190,11 @@ pub fn arm_torques(
     let jjt: Matrix6<f64> = j * j.transpose() + Matrix6::identity() * 1e-3;
     if let Some(inv) = jjt.try_inverse() {
         let mut posture = ArmVector::zeros();
+        let lift = config.elbow_lift_n * ((state.elbow_drop_m - 0.05) / 0.1).clamp(0.0, 1.0);
         for i in 0..ARM_DOF {
             let dq = wrap_for(kin, i, rest_posture[i] - state.q[i]);
-            posture[i] = config.posture_stiffness * dq - config.posture_damping * state.qd[i];
+            posture[i] = config.posture_stiffness * dq - config.posture_damping * state.qd[i]
+                + lift * state.elbow_height_gradient[i];
         }
         let projected = posture - j.transpose() * (inv * (j * posture));
         tau += projected;

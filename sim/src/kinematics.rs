@@ -15,6 +15,11 @@ pub const ARM_DOF: usize = 7;
 /// Joint-space vector of one arm.
 pub type ArmVector = SMatrix<f64, ARM_DOF, 1>;
 
+/// Index of the elbow flex joint in [`ARM_JOINTS`].
+pub const ELBOW: usize = 3;
+/// Index of the wrist flex joint in [`ARM_JOINTS`].
+pub const WRIST: usize = 5;
+
 /// Geometric Jacobian of the tool point: rows 0..3 linear, 3..6 angular, base frame.
 pub type ArmJacobian = SMatrix<f64, 6, ARM_DOF>;
 
@@ -166,6 +171,37 @@ impl ArmKinematics {
             j.fixed_view_mut::<3, 1>(3, i).copy_from(a);
         }
         (tool, j)
+    }
+
+    /// Positions of the seven joint origins (base frame) at `q`, shoulder first.
+    pub fn joint_origins(&self, q: &ArmVector) -> [Vector3<f64>; ARM_DOF] {
+        let mut t = Isometry3::identity();
+        let mut out = [Vector3::zeros(); ARM_DOF];
+        for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
+            t *= s.prev_from_joint;
+            out[i] = t.translation.vector;
+            t *= revolute(&s.axis, qi);
+        }
+        out
+    }
+
+    /// Gradient of the elbow's height with respect to the joint positions (m/rad): how
+    /// much each joint above the elbow raises it; and how far the elbow hangs below the
+    /// wrist (m, negative when above).
+    pub fn elbow_height_gradient(&self, q: &ArmVector) -> (ArmVector, f64) {
+        let mut t = Isometry3::identity();
+        let mut axes = [(Vector3::zeros(), Vector3::zeros()); ARM_DOF];
+        for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
+            t *= s.prev_from_joint;
+            axes[i] = (t.translation.vector, t.rotation * s.axis);
+            t *= revolute(&s.axis, qi);
+        }
+        let elbow = axes[ELBOW].0;
+        let mut g = ArmVector::zeros();
+        for (i, (o, a)) in axes.iter().enumerate().take(ELBOW) {
+            g[i] = a.cross(&(elbow - o)).z;
+        }
+        (g, axes[WRIST].0.z - elbow.z)
     }
 
     /// Clamps `q` into the joint limits.

@@ -9,13 +9,18 @@
 //! Conventions: SI units, radians, Z up, x forward from the robot base. Simulation time
 //! is a count of 1 kHz physics ticks; the same inputs give bit-identical trajectories.
 
+/// rapier, re-exported for callers that inspect the physics state.
+pub use rapier3d;
+
 pub mod camera;
 pub mod control;
 pub mod controller;
 pub mod governor;
 pub mod kinematics;
+pub mod operator;
 pub mod robot;
 pub mod scene;
+pub mod tasks;
 pub mod urdf;
 pub mod workspace;
 pub mod world;

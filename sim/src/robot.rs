@@ -645,14 +645,33 @@ impl Robot {
                 Arm::Left => config.home_left.isometry(),
             };
             let s = if arm == Arm::Right { 1.0 } else { -1.0 };
-            // A few deterministic seeds; the best solution wins.
+            // A few deterministic seeds. Among the solutions that reach the pose, the one
+            // with the highest elbow wins: it keeps the forearm off the table, and it is
+            // the rest posture the controller's null space holds.
             let mut best = (ArmVector::zeros(), f64::INFINITY, f64::INFINITY);
-            for (roll, elbow) in [(-0.5, -1.6), (0.0, -1.2), (-1.5, -1.8), (0.5, -0.8)] {
+            let mut best_elbow = f64::NEG_INFINITY;
+            for (roll, elbow) in [
+                (-0.5, -1.6),
+                (0.0, -1.2),
+                (-1.5, -1.8),
+                (0.5, -0.8),
+                (-2.5, -1.6),
+                (-3.0, -1.4),
+            ] {
                 let seed =
                     ArmVector::from_column_slice(&[-0.3 * s, 0.3, roll * s, elbow, 0.0, -1.2, 0.0]);
                 let sol = kin.inverse(&home, &seed, 500);
-                if sol.1 + 0.1 * sol.2 < best.1 + 0.1 * best.2 {
+                let elbow_z = kin.joint_origins(&sol.0)[3].z;
+                let converged = sol.1 < 1e-4 && sol.2 < 1e-4;
+                let best_converged = best.1 < 1e-4 && best.2 < 1e-4;
+                let better = if converged && best_converged {
+                    elbow_z > best_elbow
+                } else {
+                    sol.1 + 0.1 * sol.2 < best.1 + 0.1 * best.2
+                };
+                if better {
                     best = sol;
+                    best_elbow = elbow_z;
                 }
             }
             let (q0, pos_err, rot_err) = best;

@@ -31,7 +31,7 @@ pub struct TableConfig {
 impl Default for TableConfig {
     fn default() -> Self {
         Self {
-            height_m: 0.72,
+            height_m: 0.66,
             near_edge_x_m: 0.4,
             depth_m: 0.7,
             width_m: 1.4,

@@ -1,0 +1,178 @@
+//! (c) Pushing: push a LEGO-like block into a fixed target zone with the closed gripper.
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rand::Rng;
+use rand_pcg::Pcg64Mcg;
+
+use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, table_marker, tilt_deg};
+use crate::SimError;
+use crate::operator::{Segment, Style};
+use crate::scene::ShapeKind;
+use crate::world::{BodyKind, ObjectPart, World};
+
+pub(super) const INFO: TaskInfo = TaskInfo {
+    description: "push a block from a 20 x 40 cm area into a fixed target zone with the closed gripper",
+    success_rule: "the block's centre lies inside the 16 x 16 cm zone and the block is upright",
+    typical_failures: &["block stuck at the zone's boundary", "block toppled"],
+    train_states: None,
+    test_states: None,
+    time_limit_ticks: 160,
+    table_i_length: 58,
+    uses_left_arm: false,
+};
+
+/// The target zone's centre (x, y).
+pub const ZONE: [f64; 2] = [0.52, 0.15];
+/// Half size of the zone (m).
+pub const ZONE_HALF: f64 = 0.08;
+/// Where the block starts: a 40 x 20 cm area to the right (-y) of the zone, 40 cm along
+/// y and 20 cm along x (the PR2-like arm cannot push top-down beyond x = 0.65 m).
+pub const REGION: ([f64; 2], [f64; 2]) = ([0.42, 0.62], [-0.45, -0.05]);
+/// Block half extents (a 2x4 brick, 6.4 x 3.2 x 2.4 cm).
+pub const BLOCK_HALF: [f64; 3] = [0.032, 0.016, 0.012];
+/// The gripper starts right of the block area, at top / middle / bottom positions.
+pub const START_X: [f64; 3] = [0.42, 0.52, 0.62];
+const START_Y: f64 = -0.55;
+/// Tool-point height above the table while pushing (fingertips 1.3 cm above it).
+const PUSH_HEIGHT: f64 = 0.028;
+
+pub(super) fn build(
+    world: &mut World,
+    split: Split,
+    rng: &mut Pcg64Mcg,
+) -> Result<TaskState, SimError> {
+    let (xr, yr) = REGION;
+    let mut x = rng.random_range(xr[0]..=xr[1]);
+    let mut y = rng.random_range(yr[0]..=yr[1]);
+    if split == Split::Test {
+        x = (x + rng.random_range(-0.02..0.02)).clamp(xr[0], xr[1]);
+        y = (y + rng.random_range(-0.02..0.02)).clamp(yr[0], yr[1]);
+    }
+    let yaw = rng.random_range(0.0..std::f64::consts::PI);
+    let start_x = START_X[rng.random_range(0..3)];
+    let top = world.table_height();
+    let pose = Isometry3::from_parts(
+        nalgebra::Translation3::new(x, y, top + BLOCK_HALF[2]),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+    );
+    let h = BLOCK_HALF.map(|v| v as f32);
+    let block = world.add_object(
+        "block",
+        BodyKind::Dynamic,
+        &pose,
+        &[ObjectPart::at_origin(
+            ShapeKind::Box { half_extents: h },
+            [0.85, 0.15, 0.12, 1.0],
+        )],
+        0.03,
+        0.5,
+    );
+    world.set_markers(vec![table_marker(
+        world,
+        "zone",
+        ZONE[0],
+        ZONE[1],
+        [ZONE_HALF as f32; 2],
+        [1.0, 0.9, 0.1],
+    )]);
+    Ok(TaskState {
+        objects: vec![("block", block)],
+        goals: vec![("zone", Isometry3::translation(ZONE[0], ZONE[1], top))],
+        start: down(start_x, START_Y, top + PUSH_HEIGHT, 0.0),
+        params: vec![("zone_half", ZONE_HALF)],
+        initial: vec![],
+    })
+}
+
+pub(super) fn plan(
+    ep: &Episode,
+    stage: usize,
+    from: &Isometry3<f64>,
+    style: &Style,
+    rng: &mut Pcg64Mcg,
+) -> Option<Vec<Segment>> {
+    if stage > 12 {
+        return None;
+    }
+    let block = ep.pose_of("block")?.translation.vector;
+    let top = ep.world.table_height();
+    let goal = Vector3::new(ZONE[0], ZONE[1], block.z);
+    let to_goal = goal - block;
+    let dist = to_goal.norm();
+    let low = top + PUSH_HEIGHT;
+    if dist < 0.03 {
+        // Done: back off and up.
+        let up = down(from.translation.x, from.translation.y, top + 0.10, 0.0);
+        return if stage == 99 {
+            None
+        } else if from.translation.z > top + 0.08 {
+            None
+        } else {
+            Some(vec![style.move_to(from, &up, true, 1.0, false)])
+        };
+    }
+    let dir = to_goal / dist;
+    // Stand behind the block (half its diagonal plus the fingers' half width).
+    let behind = block - dir * (0.036 + 0.02 + rng.random_range(0.0..0.01));
+    let yaw = dir.y.atan2(dir.x);
+    let behind_pose = down(behind.x, behind.y, low, yaw);
+    let mut segs = Vec::new();
+    let here = from.translation.vector;
+    // If the way to the push point crosses the block, go over it.
+    let to_behind = behind - here;
+    let crosses = {
+        let t =
+            ((block - here).dot(&to_behind) / to_behind.norm_squared().max(1e-9)).clamp(0.0, 1.0);
+        let closest = here + to_behind * t;
+        (Vector3::new(closest.x - block.x, closest.y - block.y, 0.0)).norm() < 0.06
+    };
+    if crosses || (behind - here).norm() > 0.12 {
+        let up = down(here.x, here.y, top + 0.07, yaw);
+        let over = down(behind.x, behind.y, top + 0.07, yaw);
+        segs.push(style.move_to(from, &up, true, 1.0, false));
+        segs.push(style.move_to(&up, &over, true, 1.0, true));
+        segs.push(style.move_to(&over, &behind_pose, true, 0.7, false));
+    } else {
+        segs.push(style.move_to(from, &behind_pose, true, 0.7, false));
+    }
+    // Push by up to 10 cm toward the zone's centre.
+    let step = dist.min(0.10);
+    let end = behind + dir * (step + 0.005);
+    let end_pose = down(end.x, end.y, low, yaw);
+    segs.push(style.move_to(&behind_pose, &end_pose, true, 0.45, false));
+    Some(segs)
+}
+
+pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
+    let block = ep
+        .pose_of("block")
+        .ok_or_else(|| SimError::Config("no block".into()))?;
+    let (dx, dy) = (block.translation.x - ZONE[0], block.translation.y - ZONE[1]);
+    let inside = dx.abs() <= ZONE_HALF && dy.abs() <= ZONE_HALF;
+    let tilt = tilt_deg(&block);
+    // A brick lying on its side has its z axis horizontal; on its end, too: both "toppled".
+    let upright = tilt < 30.0 || tilt > 150.0;
+    let mut failures = Vec::new();
+    if !upright {
+        failures.push(Failure {
+            name: "block toppled",
+            detail: format!("block tilted {tilt:.0} degrees"),
+        });
+    }
+    let outside_by = (dx.abs() - ZONE_HALF).max(dy.abs() - ZONE_HALF);
+    if !inside && outside_by < 0.03 {
+        failures.push(Failure {
+            name: "block stuck at the zone's boundary",
+            detail: format!("{:.1} cm outside", outside_by * 100.0),
+        });
+    }
+    Ok(Outcome {
+        success: inside && upright,
+        detail: format!(
+            "block {:.1} cm, {:.1} cm from the zone centre",
+            dx * 100.0,
+            dy * 100.0
+        ),
+        failures,
+    })
+}
