@@ -87,11 +87,11 @@ impl TaskName {
         match self {
             TaskName::Reaching => Some(reach::INFO),
             TaskName::Pushing => Some(push::INFO),
-            TaskName::Grasping
-            | TaskName::GraspAndPlace
-            | TaskName::GraspPlaceX2
-            | TaskName::GraspDropPush
-            | TaskName::Plane
+            TaskName::Grasping => Some(pick::GRASPING_INFO),
+            TaskName::GraspAndPlace => Some(pick::GRASP_AND_PLACE_INFO),
+            TaskName::GraspPlaceX2 => Some(pick::GRASP_PLACE_X2_INFO),
+            TaskName::GraspDropPush => Some(pick::GRASP_DROP_PUSH_INFO),
+            TaskName::Plane
             | TaskName::Cube
             | TaskName::Nail
             | TaskName::Cloth => None,
