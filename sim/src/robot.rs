@@ -682,7 +682,7 @@ impl Robot {
                 )));
             }
             let workspace =
-                Workspace::from_kinematics(&kin, config.workspace_samples, config.workspace_cell_m);
+                Workspace::cached(&kin, config.workspace_samples, config.workspace_cell_m);
             let governor = Governor::new(arm, config.governor.clone(), workspace);
 
             let p = arm.prefix();

@@ -22,7 +22,30 @@ pub struct Workspace {
     reachable: Vec<bool>,
 }
 
+/// Maps already built in this process, by (arm kinematics, samples, cell size): building
+/// one takes ~50 ms and every world needs two, so episodes and tests reuse them.
+static CACHE: std::sync::Mutex<Vec<(String, Workspace)>> = std::sync::Mutex::new(Vec::new());
+
 impl Workspace {
+    /// [`Workspace::from_kinematics`], reusing a map this process already built for the
+    /// same kinematics and settings (the result is identical: the sampling is seeded).
+    pub fn cached(kin: &ArmKinematics, samples: usize, cell: f64) -> Self {
+        let key = format!("{kin:?}|{samples}|{cell}");
+        if let Ok(cache) = CACHE.lock()
+            && let Some((_, ws)) = cache.iter().find(|(k, _)| *k == key)
+        {
+            return ws.clone();
+        }
+        let ws = Self::from_kinematics(kin, samples, cell);
+        if let Ok(mut cache) = CACHE.lock() {
+            if cache.len() >= 8 {
+                cache.remove(0);
+            }
+            cache.push((key, ws.clone()));
+        }
+        ws
+    }
+
     /// Samples `samples` configurations (seeded, so the map is the same on every run)
     /// and builds the map with cells of `cell` metres.
     pub fn from_kinematics(kin: &ArmKinematics, samples: usize, cell: f64) -> Self {

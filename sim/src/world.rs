@@ -456,6 +456,30 @@ impl World {
         }
     }
 
+    /// Applies an impulse (N s) at a world point of an object (a knock).
+    pub fn apply_impulse_at(&mut self, id: ObjectId, impulse: Vector3<f64>, point: Vector3<f64>) {
+        if let Some(o) = self.objects.get(id.0)
+            && let Some(b) = self.physics.bodies.get_mut(o.body)
+        {
+            b.apply_impulse_at_point(
+                Vec3::new(impulse.x as f32, impulse.y as f32, impulse.z as f32),
+                Vec3::new(point.x as f32, point.y as f32, point.z as f32),
+                true,
+            );
+        }
+    }
+
+    /// Moves an object to `pose` at rest (tasks' initial states, tests that provoke).
+    pub fn set_object_pose(&mut self, id: ObjectId, pose: &Isometry3<f64>) {
+        if let Some(o) = self.objects.get(id.0)
+            && let Some(b) = self.physics.bodies.get_mut(o.body)
+        {
+            b.set_position(to_rapier(pose), true);
+            b.set_linvel(Vec3::ZERO, true);
+            b.set_angvel(Vec3::ZERO, true);
+        }
+    }
+
     /// Adds a loose box of the given half extents and mass.
     pub fn add_box(
         &mut self,

@@ -91,10 +91,7 @@ impl TaskName {
             TaskName::GraspAndPlace => Some(pick::GRASP_AND_PLACE_INFO),
             TaskName::GraspPlaceX2 => Some(pick::GRASP_PLACE_X2_INFO),
             TaskName::GraspDropPush => Some(pick::GRASP_DROP_PUSH_INFO),
-            TaskName::Plane
-            | TaskName::Cube
-            | TaskName::Nail
-            | TaskName::Cloth => None,
+            TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => None,
         }
     }
 }
@@ -417,6 +414,31 @@ impl Episode {
     /// The placement markers of this initial state.
     pub fn markers(&self) -> &[Marker] {
         self.world.markers()
+    }
+}
+
+/// The start regions of a task's objects, `(role, ([x_min, x_max], [y_min, y_max]))` in
+/// the base frame, as the appendix describes them (fixed objects: a point region).
+pub fn regions(task: TaskName) -> Vec<(&'static str, ([f64; 2], [f64; 2]))> {
+    let point = |p: [f64; 2], r: f64| ([p[0] - r, p[0] + r], [p[1] - r, p[1] + r]);
+    match task {
+        TaskName::Reaching => vec![("bottle", reach::REGION)],
+        TaskName::Pushing => vec![("block", push::REGION)],
+        TaskName::Grasping => vec![("hammer", pick::HAMMER_AREA)],
+        TaskName::GraspAndPlace => vec![
+            ("apple", pick::APPLE_AREA),
+            ("plate", point([pick::PLATE[0], pick::PLATE[1]], 0.0)),
+        ],
+        TaskName::GraspPlaceX2 => vec![
+            ("orange", point(pick::X2_ORANGE, 0.015)),
+            ("apple", point(pick::X2_APPLE, 0.015)),
+        ],
+        TaskName::GraspDropPush => vec![
+            ("apple", pick::GDP_APPLE_AREA),
+            ("bowl", pick::GDP_BOWL_AREA),
+            ("cup", point(pick::GDP_CUP, 0.0)),
+        ],
+        TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => Vec::new(),
     }
 }
 

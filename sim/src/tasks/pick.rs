@@ -5,7 +5,10 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, planar_distance, table_marker, tilt_deg};
+use super::{
+    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, planar_distance, table_marker,
+    tilt_deg,
+};
 use crate::SimError;
 use crate::kinematics::Arm;
 use crate::operator::{Segment, Style};
@@ -26,7 +29,11 @@ pub(super) const GRASPING_INFO: TaskInfo = TaskInfo {
 pub(super) const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
     description: "grasp a toy apple, lift it and place it on a paper plate",
     success_rule: "the gripper is open and the apple rests within the plate's rim",
-    typical_failures: &["failed to grasp the apple", "apple outside the plate", "collided with the plate"],
+    typical_failures: &[
+        "failed to grasp the apple",
+        "apple outside the plate",
+        "collided with the plate",
+    ],
     train_states: None,
     test_states: None,
     time_limit_ticks: 160,
@@ -48,7 +55,11 @@ pub(super) const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
 pub(super) const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
     description: "grasp an apple, drop it into a bowl, push the bowl alongside a cup",
     success_rule: "the apple is in the upright bowl and the bowl stands within 4 cm of its place beside the cup",
-    typical_failures: &["apple not in the bowl", "toppled the bowl", "bowl not alongside the cup"],
+    typical_failures: &[
+        "apple not in the bowl",
+        "toppled the bowl",
+        "bowl not alongside the cup",
+    ],
     train_states: None,
     test_states: None,
     time_limit_ticks: 220,
@@ -79,7 +90,12 @@ fn fruit(world: &mut World, name: &str, x: f64, y: f64, colour: [f32; 4]) -> Obj
         name,
         BodyKind::Dynamic,
         &Isometry3::translation(x, y, top + FRUIT_R),
-        &[ObjectPart::at_origin(ShapeKind::Sphere { radius: FRUIT_R as f32 }, colour)],
+        &[ObjectPart::at_origin(
+            ShapeKind::Sphere {
+                radius: FRUIT_R as f32,
+            },
+            colour,
+        )],
         0.08,
         0.9,
     )
@@ -88,7 +104,10 @@ fn fruit(world: &mut World, name: &str, x: f64, y: f64, colour: [f32; 4]) -> Obj
 /// A vertical cylinder part (parry cylinders run along y).
 fn vertical_cylinder(half_height: f64, radius: f64, z: f64, colour: [f32; 4]) -> ObjectPart {
     ObjectPart::new(
-        ShapeKind::Cylinder { half_height: half_height as f32, radius: radius as f32 },
+        ShapeKind::Cylinder {
+            half_height: half_height as f32,
+            radius: radius as f32,
+        },
         Isometry3::from_parts(
             Translation3::new(0.0, 0.0, z),
             UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
@@ -99,10 +118,19 @@ fn vertical_cylinder(half_height: f64, radius: f64, z: f64, colour: [f32; 4]) ->
 
 /// Segments of a top-down grasp at `at` (tool point), from `from`: over it, down, close,
 /// lift to `lift_z`. With `regrasp`, the operator opens once and grasps again.
-fn grasp(style: &Style, from: &Isometry3<f64>, at: &Isometry3<f64>, lift_z: f64, regrasp: bool) -> Vec<Segment> {
+fn grasp(
+    style: &Style,
+    from: &Isometry3<f64>,
+    at: &Isometry3<f64>,
+    lift_z: f64,
+    regrasp: bool,
+) -> Vec<Segment> {
     let mut above = *at;
     above.translation.z += 0.10;
-    let mut segs = vec![style.move_to(from, &above, false, 1.0, true), style.move_to(&above, at, false, 0.4, false)];
+    let mut segs = vec![
+        style.move_to(from, &above, false, 1.0, true),
+        style.move_to(&above, at, false, 0.4, false),
+    ];
     segs.push(Style::hold(at, false, 1));
     segs.push(Style::hold(at, true, 4));
     if regrasp {
@@ -120,7 +148,12 @@ fn grasp(style: &Style, from: &Isometry3<f64>, at: &Isometry3<f64>, lift_z: f64,
 }
 
 /// Segments that carry a held object to `place` (tool point), release it and back off.
-fn place(style: &Style, from: &Isometry3<f64>, place: &Isometry3<f64>, retreat_z: f64) -> Vec<Segment> {
+fn place(
+    style: &Style,
+    from: &Isometry3<f64>,
+    place: &Isometry3<f64>,
+    retreat_z: f64,
+) -> Vec<Segment> {
     let mut above = *place;
     above.translation.z = from.translation.z.max(place.translation.z + 0.06);
     let mut up = *place;
@@ -135,12 +168,16 @@ fn place(style: &Style, from: &Isometry3<f64>, place: &Isometry3<f64>, retreat_z
 }
 
 fn object_role(ep: &Episode, role: &str) -> Result<ObjectId, SimError> {
-    ep.state.object(role).ok_or_else(|| SimError::Config(format!("{} has no {role}", ep.task)))
+    ep.state
+        .object(role)
+        .ok_or_else(|| SimError::Config(format!("{} has no {role}", ep.task)))
 }
 
 fn pose_role(ep: &Episode, role: &str) -> Result<Isometry3<f64>, SimError> {
     let id = object_role(ep, role)?;
-    ep.world.object_pose(id).ok_or_else(|| SimError::Config(format!("{role} has no body")))
+    ep.world
+        .object_pose(id)
+        .ok_or_else(|| SimError::Config(format!("{role} has no body")))
 }
 
 // ---------------------------------------------------------------- (b) grasping
@@ -150,33 +187,87 @@ fn pose_role(ep: &Episode, role: &str) -> Result<Isometry3<f64>, SimError> {
 pub const HAMMER_AREA: ([f64; 2], [f64; 2]) = ([0.475, 0.625], [-0.35, -0.20]);
 const HANDLE_HALF: [f32; 3] = [0.11, 0.0125, 0.0125];
 
-pub(super) fn build_grasping(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
+pub(super) fn build_grasping(
+    world: &mut World,
+    split: Split,
+    rng: &mut Pcg64Mcg,
+) -> Result<TaskState, SimError> {
     let (x, y) = uniform(rng, split, HAMMER_AREA.0, HAMMER_AREA.1);
-    let yaw = std::f64::consts::FRAC_PI_2 + rng.random_range(-std::f64::consts::FRAC_PI_4..std::f64::consts::FRAC_PI_4);
+    let yaw = std::f64::consts::FRAC_PI_2
+        + rng.random_range(-std::f64::consts::FRAC_PI_4..std::f64::consts::FRAC_PI_4);
     let top = world.table_height();
     let wood = [0.9, 0.75, 0.35, 1.0];
     let steel = [0.35, 0.35, 0.4, 1.0];
     let hammer = world.add_object(
         "hammer",
         BodyKind::Dynamic,
-        &Isometry3::from_parts(Translation3::new(x, y, top + 0.016), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)),
+        &Isometry3::from_parts(
+            Translation3::new(x, y, top + 0.016),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+        ),
         &[
-            ObjectPart::at_origin(ShapeKind::Box { half_extents: HANDLE_HALF }, wood),
-            ObjectPart::new(ShapeKind::Box { half_extents: [0.016, 0.045, 0.016] }, Isometry3::translation(0.11, 0.0, 0.0), steel),
+            ObjectPart::at_origin(
+                ShapeKind::Box {
+                    half_extents: HANDLE_HALF,
+                },
+                wood,
+            ),
+            ObjectPart::new(
+                ShapeKind::Box {
+                    half_extents: [0.016, 0.045, 0.016],
+                },
+                Isometry3::translation(0.11, 0.0, 0.0),
+                steel,
+            ),
             // claws: two prongs behind the head
-            ObjectPart::new(ShapeKind::Box { half_extents: [0.004, 0.02, 0.01] }, Isometry3::translation(0.11, -0.055, 0.0), steel),
-            ObjectPart::new(ShapeKind::Box { half_extents: [0.004, 0.02, 0.01] }, Isometry3::translation(0.11, 0.055, 0.0), steel),
+            ObjectPart::new(
+                ShapeKind::Box {
+                    half_extents: [0.004, 0.02, 0.01],
+                },
+                Isometry3::translation(0.11, -0.055, 0.0),
+                steel,
+            ),
+            ObjectPart::new(
+                ShapeKind::Box {
+                    half_extents: [0.004, 0.02, 0.01],
+                },
+                Isometry3::translation(0.11, 0.055, 0.0),
+                steel,
+            ),
         ],
         0.15,
         0.8,
     );
     // The gripper starts pointing 45 degrees up, 45 degrees down or horizontally, toward
     // the area's centre.
-    let pitch = [-std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_4, 0.0][rng.random_range(0..3)];
-    let start = Isometry3::from_parts(Translation3::new(0.40, -0.45, top + 0.22), UnitQuaternion::from_euler_angles(0.0, pitch, 0.6));
-    let (cx, cy) = ((HAMMER_AREA.0[0] + HAMMER_AREA.0[1]) / 2.0, (HAMMER_AREA.1[0] + HAMMER_AREA.1[1]) / 2.0);
-    world.set_markers(vec![table_marker(world, "hammer area", cx, cy, [0.075, 0.075], [0.9, 0.7, 0.3])]);
-    Ok(TaskState { objects: vec![("hammer", hammer)], goals: vec![], start, params: vec![], initial: vec![] })
+    let pitch = [
+        -std::f64::consts::FRAC_PI_4,
+        std::f64::consts::FRAC_PI_4,
+        0.0,
+    ][rng.random_range(0..3)];
+    let start = Isometry3::from_parts(
+        Translation3::new(0.40, -0.45, top + 0.22),
+        UnitQuaternion::from_euler_angles(0.0, pitch, 0.6),
+    );
+    let (cx, cy) = (
+        (HAMMER_AREA.0[0] + HAMMER_AREA.0[1]) / 2.0,
+        (HAMMER_AREA.1[0] + HAMMER_AREA.1[1]) / 2.0,
+    );
+    world.set_markers(vec![table_marker(
+        world,
+        "hammer area",
+        cx,
+        cy,
+        [0.075, 0.075],
+        [0.9, 0.7, 0.3],
+    )]);
+    Ok(TaskState {
+        objects: vec![("hammer", hammer)],
+        goals: vec![],
+        start,
+        params: vec![],
+        initial: vec![],
+    })
 }
 
 /// Top-down grasp pose across the hammer's handle, near its balance point.
@@ -185,12 +276,19 @@ fn handle_grasp(hammer: &Isometry3<f64>, top: f64) -> Isometry3<f64> {
     // Fingers close across the handle: pointing down with yaw psi, the gripper's y axis
     // is (-sin psi, cos psi), perpendicular to the handle when psi is the handle's yaw.
     let theta = axis.y.atan2(axis.x);
-    let yaw = (theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI) - std::f64::consts::FRAC_PI_2;
+    let yaw = (theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI)
+        - std::f64::consts::FRAC_PI_2;
     let p = hammer.translation.vector + axis * 0.03;
     down(p.x, p.y, top + 0.02, yaw)
 }
 
-pub(super) fn plan_grasping(ep: &Episode, stage: usize, from: &Isometry3<f64>, style: &Style, rng: &mut Pcg64Mcg) -> Option<Vec<Segment>> {
+pub(super) fn plan_grasping(
+    ep: &Episode,
+    stage: usize,
+    from: &Isometry3<f64>,
+    style: &Style,
+    rng: &mut Pcg64Mcg,
+) -> Option<Vec<Segment>> {
     let top = ep.world.table_height();
     match stage {
         0 => {
@@ -207,20 +305,33 @@ pub(super) fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
     let closed = ep.world.robot().gripper_closed(Arm::Right);
     let mut failures = Vec::new();
     if !closed {
-        failures.push(Failure { name: "did not close the gripper", detail: "gripper open at the end".into() });
+        failures.push(Failure {
+            name: "did not close the gripper",
+            detail: "gripper open at the end".into(),
+        });
     }
     // The paper's check: move the gripper by hand; the tool must come along.
     ep.manual_move(Vector3::new(0.0, 0.0, 0.10), 8, closed)?;
     ep.manual_move(Vector3::new(0.0, 0.10, 0.0), 8, closed)?;
     ep.manual(&[ep.world.robot().target(Arm::Right); 5], closed)?;
-    let pose = ep.world.object_pose(hammer).ok_or_else(|| SimError::Config("no hammer body".into()))?;
-    let held = ep.world.grasped_by(hammer, Arm::Right) && pose.translation.z > ep.world.table_height() + 0.08;
+    let pose = ep
+        .world
+        .object_pose(hammer)
+        .ok_or_else(|| SimError::Config("no hammer body".into()))?;
+    let held = ep.world.grasped_by(hammer, Arm::Right)
+        && pose.translation.z > ep.world.table_height() + 0.08;
     if closed && !held {
-        failures.push(Failure { name: "dropped the hammer", detail: format!("hammer at z {:.3} m", pose.translation.z) });
+        failures.push(Failure {
+            name: "dropped the hammer",
+            detail: format!("hammer at z {:.3} m", pose.translation.z),
+        });
     }
     Ok(Outcome {
         success: held && closed,
-        detail: format!("hammer {:.1} cm above the table after the check", (pose.translation.z - ep.world.table_height()) * 100.0),
+        detail: format!(
+            "hammer {:.1} cm above the table after the check",
+            (pose.translation.z - ep.world.table_height()) * 100.0
+        ),
         failures,
     })
 }
@@ -238,18 +349,34 @@ fn add_plate(world: &mut World) -> ObjectId {
         "plate",
         BodyKind::Dynamic,
         &Isometry3::translation(PLATE[0], PLATE[1], top + 0.004),
-        &[vertical_cylinder(0.004, PLATE[2], 0.0, [0.95, 0.95, 0.9, 1.0])],
+        &[vertical_cylinder(
+            0.004,
+            PLATE[2],
+            0.0,
+            [0.95, 0.95, 0.9, 1.0],
+        )],
         0.04,
         0.6,
     )
 }
 
-pub(super) fn build_grasp_and_place(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
+pub(super) fn build_grasp_and_place(
+    world: &mut World,
+    split: Split,
+    rng: &mut Pcg64Mcg,
+) -> Result<TaskState, SimError> {
     let (x, y) = uniform(rng, split, APPLE_AREA.0, APPLE_AREA.1);
     let apple = fruit(world, "apple", x, y, RED);
     let plate = add_plate(world);
     let top = world.table_height();
-    world.set_markers(vec![table_marker(world, "plate", PLATE[0], PLATE[1], [0.07, 0.07], [0.2, 0.9, 0.2])]);
+    world.set_markers(vec![table_marker(
+        world,
+        "plate",
+        PLATE[0],
+        PLATE[1],
+        [0.07, 0.07],
+        [0.2, 0.9, 0.2],
+    )]);
     Ok(TaskState {
         objects: vec![("apple", apple), ("plate", plate)],
         goals: vec![("plate", Isometry3::translation(PLATE[0], PLATE[1], top))],
@@ -260,10 +387,21 @@ pub(super) fn build_grasp_and_place(world: &mut World, split: Split, rng: &mut P
 }
 
 fn fruit_grasp(pose: &Isometry3<f64>, top: f64, yaw: f64) -> Isometry3<f64> {
-    down(pose.translation.x, pose.translation.y, top + FRUIT_R + 0.005, yaw)
+    down(
+        pose.translation.x,
+        pose.translation.y,
+        top + FRUIT_R + 0.005,
+        yaw,
+    )
 }
 
-pub(super) fn plan_grasp_and_place(ep: &Episode, stage: usize, from: &Isometry3<f64>, style: &Style, rng: &mut Pcg64Mcg) -> Option<Vec<Segment>> {
+pub(super) fn plan_grasp_and_place(
+    ep: &Episode,
+    stage: usize,
+    from: &Isometry3<f64>,
+    style: &Style,
+    rng: &mut Pcg64Mcg,
+) -> Option<Vec<Segment>> {
     let top = ep.world.table_height();
     let yaw = rng.random_range(-0.3..0.3);
     match stage {
@@ -274,7 +412,12 @@ pub(super) fn plan_grasp_and_place(ep: &Episode, stage: usize, from: &Isometry3<
         }
         1 => {
             let plate = ep.pose_of("plate")?;
-            let at = down(plate.translation.x, plate.translation.y, top + 0.008 + FRUIT_R + 0.012, from.rotation.euler_angles().2);
+            let at = down(
+                plate.translation.x,
+                plate.translation.y,
+                top + 0.008 + FRUIT_R + 0.012,
+                from.rotation.euler_angles().2,
+            );
             Some(place(style, from, &at, top + CARRY))
         }
         _ => None,
@@ -288,20 +431,35 @@ pub(super) fn evaluate_grasp_and_place(ep: &mut Episode) -> Result<Outcome, SimE
     let apple0 = ep.state.initial_pose("apple").unwrap_or(apple);
     let open = !ep.world.robot().gripper_closed(Arm::Right);
     let off = planar_distance(&apple, &plate);
-    let on_plate = off < PLATE[2] - 0.02 && apple.translation.z > ep.world.table_height() + FRUIT_R + 0.003;
+    let on_plate =
+        off < PLATE[2] - 0.02 && apple.translation.z > ep.world.table_height() + FRUIT_R + 0.003;
     let shifted = planar_distance(&plate, &plate0);
     let mut failures = Vec::new();
     if planar_distance(&apple, &apple0) < 0.03 {
-        failures.push(Failure { name: "failed to grasp the apple", detail: "apple still where it started".into() });
+        failures.push(Failure {
+            name: "failed to grasp the apple",
+            detail: "apple still where it started".into(),
+        });
     } else if !on_plate {
-        failures.push(Failure { name: "apple outside the plate", detail: format!("apple {:.1} cm from the plate centre", off * 100.0) });
+        failures.push(Failure {
+            name: "apple outside the plate",
+            detail: format!("apple {:.1} cm from the plate centre", off * 100.0),
+        });
     }
     if shifted > 0.03 {
-        failures.push(Failure { name: "collided with the plate", detail: format!("plate moved {:.1} cm", shifted * 100.0) });
+        failures.push(Failure {
+            name: "collided with the plate",
+            detail: format!("plate moved {:.1} cm", shifted * 100.0),
+        });
     }
     Ok(Outcome {
         success: open && on_plate,
-        detail: format!("apple {:.1} cm from the plate centre, plate moved {:.1} cm, gripper {}", off * 100.0, shifted * 100.0, if open { "open" } else { "closed" }),
+        detail: format!(
+            "apple {:.1} cm from the plate centre, plate moved {:.1} cm, gripper {}",
+            off * 100.0,
+            shifted * 100.0,
+            if open { "open" } else { "closed" }
+        ),
         failures,
     })
 }
@@ -317,21 +475,63 @@ pub const X2_ORANGE_GOAL: [f64; 2] = [0.45, 0.00];
 /// Where the apple goes.
 pub const X2_APPLE_GOAL: [f64; 2] = [0.58, 0.10];
 
-pub(super) fn build_grasp_place_x2(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
+pub(super) fn build_grasp_place_x2(
+    world: &mut World,
+    split: Split,
+    rng: &mut Pcg64Mcg,
+) -> Result<TaskState, SimError> {
     // Positions are fixed; the test split adds a local variation of up to 1.5 cm.
-    let jitter = |rng: &mut Pcg64Mcg| if split == Split::Test { rng.random_range(-0.015..0.015) } else { 0.0 };
-    let orange = fruit(world, "orange", X2_ORANGE[0] + jitter(rng), X2_ORANGE[1] + jitter(rng), ORANGE);
-    let apple = fruit(world, "apple", X2_APPLE[0] + jitter(rng), X2_APPLE[1] + jitter(rng), RED);
+    let jitter = |rng: &mut Pcg64Mcg| {
+        if split == Split::Test {
+            rng.random_range(-0.015..0.015)
+        } else {
+            0.0
+        }
+    };
+    let orange = fruit(
+        world,
+        "orange",
+        X2_ORANGE[0] + jitter(rng),
+        X2_ORANGE[1] + jitter(rng),
+        ORANGE,
+    );
+    let apple = fruit(
+        world,
+        "apple",
+        X2_APPLE[0] + jitter(rng),
+        X2_APPLE[1] + jitter(rng),
+        RED,
+    );
     let top = world.table_height();
     world.set_markers(vec![
-        table_marker(world, "orange", X2_ORANGE_GOAL[0], X2_ORANGE_GOAL[1], [0.04, 0.04], [1.0, 0.6, 0.1]),
-        table_marker(world, "apple", X2_APPLE_GOAL[0], X2_APPLE_GOAL[1], [0.04, 0.04], [0.9, 0.15, 0.15]),
+        table_marker(
+            world,
+            "orange",
+            X2_ORANGE_GOAL[0],
+            X2_ORANGE_GOAL[1],
+            [0.04, 0.04],
+            [1.0, 0.6, 0.1],
+        ),
+        table_marker(
+            world,
+            "apple",
+            X2_APPLE_GOAL[0],
+            X2_APPLE_GOAL[1],
+            [0.04, 0.04],
+            [0.9, 0.15, 0.15],
+        ),
     ]);
     Ok(TaskState {
         objects: vec![("orange", orange), ("apple", apple)],
         goals: vec![
-            ("orange", Isometry3::translation(X2_ORANGE_GOAL[0], X2_ORANGE_GOAL[1], top)),
-            ("apple", Isometry3::translation(X2_APPLE_GOAL[0], X2_APPLE_GOAL[1], top)),
+            (
+                "orange",
+                Isometry3::translation(X2_ORANGE_GOAL[0], X2_ORANGE_GOAL[1], top),
+            ),
+            (
+                "apple",
+                Isometry3::translation(X2_APPLE_GOAL[0], X2_APPLE_GOAL[1], top),
+            ),
         ],
         start: down(0.42, -0.52, top + 0.25, 0.0),
         params: vec![],
@@ -339,7 +539,13 @@ pub(super) fn build_grasp_place_x2(world: &mut World, split: Split, rng: &mut Pc
     })
 }
 
-pub(super) fn plan_grasp_place_x2(ep: &Episode, stage: usize, from: &Isometry3<f64>, style: &Style, rng: &mut Pcg64Mcg) -> Option<Vec<Segment>> {
+pub(super) fn plan_grasp_place_x2(
+    ep: &Episode,
+    stage: usize,
+    from: &Isometry3<f64>,
+    style: &Style,
+    rng: &mut Pcg64Mcg,
+) -> Option<Vec<Segment>> {
     let top = ep.world.table_height();
     let fruit_for = |k: usize| if k == 0 { "orange" } else { "apple" };
     let (k, step) = (stage / 2, stage % 2);
@@ -353,7 +559,12 @@ pub(super) fn plan_grasp_place_x2(ep: &Episode, stage: usize, from: &Isometry3<f
         Some(grasp(style, from, &at, top + CARRY, regrasp))
     } else {
         let goal = ep.state.goal(role)?;
-        let at = down(goal.translation.x, goal.translation.y, top + FRUIT_R + 0.01, from.rotation.euler_angles().2);
+        let at = down(
+            goal.translation.x,
+            goal.translation.y,
+            top + FRUIT_R + 0.01,
+            from.rotation.euler_angles().2,
+        );
         Some(place(style, from, &at, top + CARRY))
     }
 }
@@ -365,20 +576,33 @@ pub(super) fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimEr
     let mut detail = Vec::new();
     for role in ["orange", "apple"] {
         let p = pose_role(ep, role)?;
-        let goal = ep.state.goal(role).ok_or_else(|| SimError::Config(format!("no {role} goal")))?;
+        let goal = ep
+            .state
+            .goal(role)
+            .ok_or_else(|| SimError::Config(format!("no {role} goal")))?;
         let start = ep.state.initial_pose(role).unwrap_or(p);
         let d = planar_distance(&p, &goal);
         detail.push(format!("{role} {:.1} cm from its point", d * 100.0));
         if d > 0.04 {
             ok = false;
             if role == "apple" && planar_distance(&p, &start) < 0.03 {
-                failures.push(Failure { name: "failed to grasp the second fruit", detail: "apple never moved".into() });
+                failures.push(Failure {
+                    name: "failed to grasp the second fruit",
+                    detail: "apple never moved".into(),
+                });
             } else {
-                failures.push(Failure { name: "a fruit rolled away", detail: format!("{role} {:.1} cm off", d * 100.0) });
+                failures.push(Failure {
+                    name: "a fruit rolled away",
+                    detail: format!("{role} {:.1} cm off", d * 100.0),
+                });
             }
         }
     }
-    Ok(Outcome { success: ok, detail: detail.join(", "), failures })
+    Ok(Outcome {
+        success: ok,
+        detail: detail.join(", "),
+        failures,
+    })
 }
 
 // ---------------------------------------------------------------- (h) grasp-drop-push
@@ -402,7 +626,9 @@ fn add_bowl(world: &mut World, x: f64, y: f64) -> ObjectId {
         let a = std::f64::consts::TAU * f64::from(i) / f64::from(n);
         let half_chord = (BOWL_R * (std::f64::consts::PI / f64::from(n)).tan()) as f32 + 0.002;
         parts.push(ObjectPart::new(
-            ShapeKind::Box { half_extents: [0.004, half_chord, (BOWL_WALL / 2.0) as f32] },
+            ShapeKind::Box {
+                half_extents: [0.004, half_chord, (BOWL_WALL / 2.0) as f32],
+            },
             Isometry3::from_parts(
                 Translation3::new(BOWL_R * a.cos(), BOWL_R * a.sin(), BOWL_WALL / 2.0),
                 UnitQuaternion::from_euler_angles(0.0, 0.0, a),
@@ -410,7 +636,14 @@ fn add_bowl(world: &mut World, x: f64, y: f64) -> ObjectId {
             blue,
         ));
     }
-    world.add_object("bowl", BodyKind::Dynamic, &Isometry3::translation(x, y, top), &parts, 0.12, 0.5)
+    world.add_object(
+        "bowl",
+        BodyKind::Dynamic,
+        &Isometry3::translation(x, y, top),
+        &parts,
+        0.12,
+        0.5,
+    )
 }
 
 /// Where the bowl must end: beside the cup, toward the robot's right.
@@ -418,7 +651,11 @@ fn bowl_goal() -> [f64; 2] {
     [GDP_CUP[0], GDP_CUP[1] - (BOWL_R + CUP_R + 0.03)]
 }
 
-pub(super) fn build_grasp_drop_push(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
+pub(super) fn build_grasp_drop_push(
+    world: &mut World,
+    split: Split,
+    rng: &mut Pcg64Mcg,
+) -> Result<TaskState, SimError> {
     let (ax, ay) = uniform(rng, split, GDP_APPLE_AREA.0, GDP_APPLE_AREA.1);
     let (bx, by) = uniform(rng, split, GDP_BOWL_AREA.0, GDP_BOWL_AREA.1);
     let apple = fruit(world, "apple", ax, ay, RED);
@@ -433,7 +670,14 @@ pub(super) fn build_grasp_drop_push(world: &mut World, split: Split, rng: &mut P
         0.6,
     );
     let g = bowl_goal();
-    world.set_markers(vec![table_marker(world, "bowl", g[0], g[1], [0.05, 0.05], [0.3, 0.5, 1.0])]);
+    world.set_markers(vec![table_marker(
+        world,
+        "bowl",
+        g[0],
+        g[1],
+        [0.05, 0.05],
+        [0.3, 0.5, 1.0],
+    )]);
     Ok(TaskState {
         objects: vec![("apple", apple), ("bowl", bowl), ("cup", cup)],
         goals: vec![("bowl", Isometry3::translation(g[0], g[1], top))],
@@ -443,7 +687,13 @@ pub(super) fn build_grasp_drop_push(world: &mut World, split: Split, rng: &mut P
     })
 }
 
-pub(super) fn plan_grasp_drop_push(ep: &Episode, stage: usize, from: &Isometry3<f64>, style: &Style, rng: &mut Pcg64Mcg) -> Option<Vec<Segment>> {
+pub(super) fn plan_grasp_drop_push(
+    ep: &Episode,
+    stage: usize,
+    from: &Isometry3<f64>,
+    style: &Style,
+    rng: &mut Pcg64Mcg,
+) -> Option<Vec<Segment>> {
     let top = ep.world.table_height();
     match stage {
         0 => {
@@ -453,7 +703,12 @@ pub(super) fn plan_grasp_drop_push(ep: &Episode, stage: usize, from: &Isometry3<
         1 => {
             // Drop gently: the apple's bottom 2 cm above the bowl's floor.
             let bowl = ep.pose_of("bowl")?;
-            let at = down(bowl.translation.x, bowl.translation.y, top + 0.01 + 0.02 + FRUIT_R, 0.0);
+            let at = down(
+                bowl.translation.x,
+                bowl.translation.y,
+                top + 0.01 + 0.02 + FRUIT_R,
+                0.0,
+            );
             Some(place(style, from, &at, top + CARRY))
         }
         k if k < 12 => {
@@ -480,10 +735,10 @@ pub(super) fn plan_grasp_drop_push(ep: &Episode, stage: usize, from: &Isometry3<
                 segs.push(style.move_to(&up, &over, true, 1.0, true));
                 segs.push(style.move_to(&over, &behind_pose, true, 0.6, false));
             }
-            let step = dist.min(0.12);
+            let step = dist.min(0.16);
             let end = behind + dir * step;
             let start = if segs.is_empty() { *from } else { behind_pose };
-            segs.push(style.move_to(&start, &down(end.x, end.y, low, yaw), true, 0.35, false));
+            segs.push(style.move_to(&start, &down(end.x, end.y, low, yaw), true, 0.5, false));
             Some(segs)
         }
         _ => None,
@@ -495,23 +750,39 @@ pub(super) fn evaluate_grasp_drop_push(ep: &mut Episode) -> Result<Outcome, SimE
     let bowl = pose_role(ep, "bowl")?;
     let g = bowl_goal();
     let goal = Isometry3::translation(g[0], g[1], 0.0);
-    let in_bowl = planar_distance(&apple, &bowl) < BOWL_R - 0.01 && apple.translation.z < ep.world.table_height() + 0.06;
+    let in_bowl = planar_distance(&apple, &bowl) < BOWL_R - 0.01
+        && apple.translation.z < ep.world.table_height() + 0.06;
     let upright = tilt_deg(&bowl) < 20.0;
     let off = planar_distance(&bowl, &goal);
     let placed = off < 0.04;
     let mut failures = Vec::new();
     if !upright {
-        failures.push(Failure { name: "toppled the bowl", detail: format!("bowl tilted {:.0} degrees", tilt_deg(&bowl)) });
+        failures.push(Failure {
+            name: "toppled the bowl",
+            detail: format!("bowl tilted {:.0} degrees", tilt_deg(&bowl)),
+        });
     }
     if !in_bowl {
-        failures.push(Failure { name: "apple not in the bowl", detail: format!("apple {:.1} cm from the bowl centre", planar_distance(&apple, &bowl) * 100.0) });
+        failures.push(Failure {
+            name: "apple not in the bowl",
+            detail: format!(
+                "apple {:.1} cm from the bowl centre",
+                planar_distance(&apple, &bowl) * 100.0
+            ),
+        });
     }
     if !placed {
-        failures.push(Failure { name: "bowl not alongside the cup", detail: format!("bowl {:.1} cm from its place", off * 100.0) });
+        failures.push(Failure {
+            name: "bowl not alongside the cup",
+            detail: format!("bowl {:.1} cm from its place", off * 100.0),
+        });
     }
     Ok(Outcome {
         success: in_bowl && upright && placed,
-        detail: format!("apple in bowl: {in_bowl}, bowl {:.1} cm from its place", off * 100.0),
+        detail: format!(
+            "apple in bowl: {in_bowl}, bowl {:.1} cm from its place",
+            off * 100.0
+        ),
         failures,
     })
 }

@@ -136,10 +136,10 @@ pub(super) fn plan(
         segs.push(style.move_to(from, &behind_pose, true, 0.7, false));
     }
     // Push by up to 10 cm toward the zone's centre.
-    let step = dist.min(0.10);
+    let step = dist.min(0.14);
     let end = behind + dir * (step + 0.005);
     let end_pose = down(end.x, end.y, low, yaw);
-    segs.push(style.move_to(&behind_pose, &end_pose, true, 0.45, false));
+    segs.push(style.move_to(&behind_pose, &end_pose, true, 0.6, false));
     Some(segs)
 }
 

@@ -1,0 +1,234 @@
+//! The ten tasks as a user meets them: the scripted operator demonstrates each, holding
+//! still fails, typical failures are recognised, episodes replay bit for bit, and initial
+//! states stay inside the paper's regions.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+use nalgebra::Vector3;
+use vril_sim::operator::{HoldStill, demonstrate, run};
+use vril_sim::tasks::{Episode, Split, TaskName};
+
+fn success_rate(task: TaskName, split: Split, episodes: u64) -> (f64, f64) {
+    let mut ok = 0;
+    let mut ticks = 0;
+    for seed in 0..episodes {
+        let (_, demo) = demonstrate(task, split, seed).unwrap();
+        ok += u64::from(demo.outcome.success);
+        ticks += demo.commands.len();
+        if !demo.outcome.success {
+            println!(
+                "{task} {} seed {seed}: {} {:?}",
+                split.as_str(),
+                demo.outcome.detail,
+                demo.outcome.failures
+            );
+        }
+    }
+    (ok as f64 / episodes as f64, ticks as f64 / episodes as f64)
+}
+
+fn scripted_operator_succeeds(task: TaskName) {
+    let (train, train_len) = success_rate(task, Split::Train, 40);
+    let (test, _) = success_rate(task, Split::Test, 40);
+    let target = f64::from(task.info().unwrap().table_i_length);
+    println!(
+        "{task}: train {:.0} %, test {:.0} %, mean length {train_len:.1} ticks (Table I: {target})",
+        train * 100.0,
+        test * 100.0
+    );
+    assert!(train >= 0.95, "{task}: train success {train:.3} < 0.95");
+    assert!(test >= 0.90, "{task}: test success {test:.3} < 0.90");
+    assert!(
+        (train_len / target - 1.0).abs() <= 0.4,
+        "{task}: demonstrations last {train_len:.1} ticks on average, Table I says {target}"
+    );
+}
+
+#[test]
+fn reaching_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Reaching);
+}
+
+#[test]
+fn grasping_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Grasping);
+}
+
+#[test]
+fn pushing_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Pushing);
+}
+
+#[test]
+fn grasp_and_place_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::GraspAndPlace);
+}
+
+#[test]
+fn grasp_drop_push_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::GraspDropPush);
+}
+
+#[test]
+fn grasp_place_x2_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::GraspPlaceX2);
+}
+
+fn implemented() -> Vec<TaskName> {
+    TaskName::ALL
+        .into_iter()
+        .filter(|t| t.implemented())
+        .collect()
+}
+
+#[test]
+fn holding_still_fails_every_episode() {
+    for task in implemented() {
+        for seed in 0..6 {
+            let mut ep = Episode::new(task, Split::Train, seed).unwrap();
+            let demo = run(&mut ep, &mut HoldStill).unwrap();
+            assert!(
+                !demo.outcome.success,
+                "{task} seed {seed}: holding still succeeded ({})",
+                demo.outcome.detail
+            );
+        }
+    }
+}
+
+fn failure_names(task: TaskName, provoke: impl Fn(&mut Episode)) -> Vec<&'static str> {
+    let mut ep = Episode::new(task, Split::Train, 3).unwrap();
+    provoke(&mut ep);
+    let demo = run(&mut ep, &mut HoldStill).unwrap();
+    assert!(!demo.outcome.success);
+    demo.outcome.failures.iter().map(|f| f.name).collect()
+}
+
+/// Knocks an object sideways near its top.
+fn knock(ep: &mut Episode, role: &str, impulse: Vector3<f64>, height: f64) {
+    let id = ep.state.object(role).unwrap();
+    let p = ep.world.object_pose(id).unwrap().translation.vector + Vector3::new(0.0, 0.0, height);
+    ep.world.apply_impulse_at(id, impulse, p);
+}
+
+/// Puts an object somewhere else (rotated by `roll` about x).
+fn place(ep: &mut Episode, role: &str, x: f64, y: f64, z: f64, roll: f64) {
+    let id = ep.state.object(role).unwrap();
+    let pose = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(x, y, z),
+        nalgebra::UnitQuaternion::from_euler_angles(roll, 0.0, 0.0),
+    );
+    ep.world.set_object_pose(id, &pose);
+}
+
+#[test]
+fn typical_failures_are_detected_when_provoked() {
+    let cases: Vec<(TaskName, &str, Box<dyn Fn(&mut Episode)>)> = vec![
+        (
+            TaskName::Reaching,
+            "knocked over the bottle",
+            Box::new(|ep| knock(ep, "bottle", Vector3::new(0.0, 0.25, 0.0), 0.08)),
+        ),
+        (
+            TaskName::Grasping,
+            "did not close the gripper",
+            Box::new(|_| {}),
+        ),
+        (
+            TaskName::Pushing,
+            "block stuck at the zone's boundary",
+            Box::new(|ep| {
+                let top = ep.world.table_height();
+                place(ep, "block", 0.52, 0.15 - 0.08 - 0.015, top + 0.012, 0.0);
+            }),
+        ),
+        (
+            TaskName::GraspAndPlace,
+            "failed to grasp the apple",
+            Box::new(|_| {}),
+        ),
+        (
+            TaskName::GraspPlaceX2,
+            "failed to grasp the second fruit",
+            Box::new(|_| {}),
+        ),
+        (
+            TaskName::GraspDropPush,
+            "toppled the bowl",
+            Box::new(|ep| {
+                let top = ep.world.table_height();
+                place(ep, "bowl", 0.55, 0.0, top + 0.06, std::f64::consts::PI);
+            }),
+        ),
+    ];
+    for (task, expected, provoke) in cases {
+        let names = failure_names(task, provoke);
+        assert!(
+            names.contains(&expected),
+            "{task}: expected {expected:?}, detected {names:?}"
+        );
+    }
+}
+
+#[test]
+fn the_same_seed_replays_the_same_episode_bit_for_bit() {
+    for task in [TaskName::GraspDropPush, TaskName::Pushing] {
+        let trace = || {
+            let mut ep = Episode::new(task, Split::Test, 11).unwrap();
+            let mut op = vril_sim::operator::ScriptedOperator::new(task, Split::Test, 11).unwrap();
+            let mut bits = Vec::new();
+            while let Some(c) = vril_sim::operator::Operator::next(&mut op, &ep) {
+                ep.command(&c.target, c.closed).unwrap();
+                for (_, id) in &ep.state.objects {
+                    let p = ep.world.object_pose(*id).unwrap();
+                    bits.extend(
+                        p.translation
+                            .vector
+                            .iter()
+                            .chain(p.rotation.coords.iter())
+                            .map(|x| x.to_bits()),
+                    );
+                }
+                bits.extend(
+                    ep.world
+                        .robot()
+                        .joint_positions(vril_sim::Arm::Right)
+                        .iter()
+                        .map(|x| x.to_bits()),
+                );
+                if ep.timed_out() {
+                    break;
+                }
+            }
+            bits
+        };
+        let (a, b) = (trace(), trace());
+        assert!(!a.is_empty());
+        assert!(a == b, "{task}: two runs of the same seed differ");
+    }
+}
+
+#[test]
+fn initial_states_stay_inside_the_appendix_regions() {
+    use vril_sim::tasks::regions;
+    for task in implemented() {
+        for split in [Split::Train, Split::Test] {
+            for seed in 0..25 {
+                let ep = Episode::new(task, split, seed).unwrap();
+                for (role, region) in regions(task) {
+                    let p = ep.state.initial_pose(role).unwrap().translation;
+                    let slack = 0.01; // settling moves objects by millimetres
+                    assert!(
+                        p.x >= region.0[0] - slack
+                            && p.x <= region.0[1] + slack
+                            && p.y >= region.1[0] - slack
+                            && p.y <= region.1[1] + slack,
+                        "{task} {} seed {seed}: {role} at ({:.3}, {:.3}) outside {region:?}",
+                        split.as_str(),
+                        p.x,
+                        p.y
+                    );
+                }
+            }
+        }
+    }
+}
