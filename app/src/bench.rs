@@ -159,3 +159,113 @@ impl SimBench {
         s
     }
 }
+
+/// One task's figures in `vril bench tasks`.
+#[derive(Clone, Debug, Serialize)]
+pub struct TaskFigures {
+    /// Scripted episodes (train split) per wall second, physics and operator only.
+    pub episodes_per_second: f64,
+    /// Episodes run.
+    pub episodes: u64,
+    /// Success rate of those episodes.
+    pub success_rate: f64,
+    /// Mean demonstration length (10 Hz ticks).
+    pub mean_length_ticks: f64,
+    /// Table I's mean length for the task.
+    pub table_i_length: u32,
+}
+
+/// Result of `vril bench tasks`.
+#[derive(Clone, Debug, Serialize)]
+pub struct TasksBench {
+    /// Per task, by command-line name.
+    pub tasks: std::collections::BTreeMap<String, TaskFigures>,
+    /// Tasks not built yet (not measured).
+    pub not_implemented: Vec<String>,
+    /// Threads used.
+    pub threads: usize,
+    /// The host.
+    pub machine: Machine,
+}
+
+/// Scripted episodes per second for each implemented task (one thread, physics only:
+/// nothing is rendered or recorded).
+pub fn tasks(
+    episodes: u64,
+    only: Option<vril_sim::tasks::TaskName>,
+    progress: bool,
+) -> Result<TasksBench, vril_sim::SimError> {
+    use vril_sim::tasks::{Split, TaskName};
+    let chosen: Vec<TaskName> = TaskName::ALL
+        .into_iter()
+        .filter(|t| only.is_none_or(|o| o == *t))
+        .collect();
+    let runnable: Vec<TaskName> = chosen.iter().copied().filter(|t| t.implemented()).collect();
+    let bar = if progress {
+        ProgressBar::new(runnable.len() as u64 * episodes)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>18} [{bar:30}] {pos}/{len} episodes ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut out = std::collections::BTreeMap::new();
+    for task in &runnable {
+        bar.set_message(task.as_str());
+        let start = Instant::now();
+        let (mut ok, mut ticks) = (0u64, 0usize);
+        for seed in 0..episodes {
+            let (_, demo) = vril_sim::operator::demonstrate(*task, Split::Train, seed)?;
+            ok += u64::from(demo.outcome.success);
+            ticks += demo.commands.len();
+            bar.inc(1);
+        }
+        let wall = start.elapsed().as_secs_f64();
+        out.insert(
+            task.as_str().to_owned(),
+            TaskFigures {
+                episodes_per_second: episodes as f64 / wall,
+                episodes,
+                success_rate: ok as f64 / episodes.max(1) as f64,
+                mean_length_ticks: ticks as f64 / episodes.max(1) as f64,
+                table_i_length: task.info().map_or(0, |i| i.table_i_length),
+            },
+        );
+    }
+    bar.finish_and_clear();
+    Ok(TasksBench {
+        tasks: out,
+        not_implemented: chosen
+            .iter()
+            .filter(|t| !t.implemented())
+            .map(|t| t.as_str().to_owned())
+            .collect(),
+        threads: 1,
+        machine: Machine::detect(),
+    })
+}
+
+impl TasksBench {
+    /// The human-readable report.
+    pub fn report(&self) -> String {
+        let mut s = format!(
+            "vril bench tasks — scripted episodes, physics only, {} thread\n",
+            self.threads
+        );
+        s += &format!("machine: {}\n", self.machine.line());
+        for (name, f) in &self.tasks {
+            s += &format!(
+                "{name:<16} {:>6.2} episodes/s  success {:>5.1} %  mean length {:>5.1} ticks (Table I {})\n",
+                f.episodes_per_second,
+                f.success_rate * 100.0,
+                f.mean_length_ticks,
+                f.table_i_length
+            );
+        }
+        if !self.not_implemented.is_empty() {
+            s += &format!("not built yet: {}\n", self.not_implemented.join(", "));
+        }
+        s
+    }
+}

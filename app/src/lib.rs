@@ -6,3 +6,4 @@
 pub mod bench;
 pub mod bench_render;
 pub mod machine;
+pub mod tasks_cli;

@@ -21,6 +21,12 @@ enum Command {
         #[command(subcommand)]
         area: BenchArea,
     },
+    /// The ten tasks: description, splits, success rule, typical failures.
+    Tasks {
+        /// Print JSON instead of the readable listing.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -33,6 +39,18 @@ enum BenchArea {
         /// Simulated seconds per scene.
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
+    },
+    /// Scripted episodes per second per task (physics only), with success and length.
+    Tasks {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Episodes per task.
+        #[arg(long, default_value_t = 5)]
+        episodes: u64,
+        /// Only this task (kebab-case name, see `vril tasks`).
+        #[arg(long)]
+        task: Option<String>,
     },
     /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
     Render {
@@ -48,6 +66,42 @@ enum BenchArea {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Tasks { json } => {
+            let mut out = std::io::stdout().lock();
+            if json {
+                writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string_pretty(&vril::tasks_cli::json())?
+                )?;
+            } else {
+                write!(out, "{}", vril::tasks_cli::listing())?;
+            }
+        }
+        Command::Bench {
+            area:
+                BenchArea::Tasks {
+                    json,
+                    episodes,
+                    task,
+                },
+        } => {
+            if !(1..=10_000).contains(&episodes) {
+                anyhow::bail!("--episodes must be between 1 and 10000, got {episodes}");
+            }
+            let only = task
+                .map(|t| t.parse::<vril_sim::tasks::TaskName>())
+                .transpose()?;
+            let result =
+                vril::bench::tasks(episodes, only, !json).context("running the tasks benchmark")?;
+            let mut out = std::io::stdout().lock();
+            if json {
+                writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;
+            } else {
+                write!(out, "{}", result.report())?;
+                writeln!(out, "{}", serde_json::to_string(&result)?)?;
+            }
+        }
         Command::Bench {
             area: BenchArea::Sim { json, seconds },
         } => {

@@ -37,3 +37,53 @@ fn a_wrong_flag_is_a_clear_error() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--frobnicate"));
 }
+
+#[test]
+fn tasks_lists_all_ten_with_their_success_rules() {
+    let out = vril(&["tasks", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let tasks = v.as_array().unwrap();
+    assert_eq!(tasks.len(), 10);
+    let reaching = tasks.iter().find(|t| t["name"] == "reaching").unwrap();
+    assert!(
+        reaching["info"]["success_rule"]
+            .as_str()
+            .unwrap()
+            .contains("bottle")
+    );
+    let text = String::from_utf8_lossy(&vril(&["tasks"]).stdout).to_string();
+    for name in ["reaching", "grasp-drop-push", "cloth"] {
+        assert!(text.contains(name), "{name} missing from the listing");
+    }
+}
+
+#[test]
+fn bench_tasks_reports_episodes_per_second_and_rejects_unknown_tasks() {
+    let out = vril(&[
+        "bench",
+        "tasks",
+        "--json",
+        "--episodes",
+        "1",
+        "--task",
+        "grasping",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let eps = v["tasks"]["grasping"]["episodes_per_second"]
+        .as_f64()
+        .unwrap();
+    assert!(eps > 0.0);
+    let out = vril(&["bench", "tasks", "--task", "juggling"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown task \"juggling\""));
+}

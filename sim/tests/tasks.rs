@@ -122,7 +122,8 @@ fn place(ep: &mut Episode, role: &str, x: f64, y: f64, z: f64, roll: f64) {
 
 #[test]
 fn typical_failures_are_detected_when_provoked() {
-    let cases: Vec<(TaskName, &str, Box<dyn Fn(&mut Episode)>)> = vec![
+    type Provoke = Box<dyn Fn(&mut Episode)>;
+    let cases: Vec<(TaskName, &str, Provoke)> = vec![
         (
             TaskName::Reaching,
             "knocked over the bottle",

@@ -417,9 +417,12 @@ impl Episode {
     }
 }
 
+/// An axis-aligned region of the table, `([x_min, x_max], [y_min, y_max])`, base frame.
+pub type Region = ([f64; 2], [f64; 2]);
+
 /// The start regions of a task's objects, `(role, ([x_min, x_max], [y_min, y_max]))` in
 /// the base frame, as the appendix describes them (fixed objects: a point region).
-pub fn regions(task: TaskName) -> Vec<(&'static str, ([f64; 2], [f64; 2]))> {
+pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
     let point = |p: [f64; 2], r: f64| ([p[0] - r, p[0] + r], [p[1] - r, p[1] + r]);
     match task {
         TaskName::Reaching => vec![("bottle", reach::REGION)],

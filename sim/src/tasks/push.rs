@@ -103,9 +103,7 @@ pub(super) fn plan(
     if dist < 0.03 {
         // Done: back off and up.
         let up = down(from.translation.x, from.translation.y, top + 0.10, 0.0);
-        return if stage == 99 {
-            None
-        } else if from.translation.z > top + 0.08 {
+        return if from.translation.z > top + 0.08 {
             None
         } else {
             Some(vec![style.move_to(from, &up, true, 1.0, false)])
@@ -151,7 +149,7 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     let inside = dx.abs() <= ZONE_HALF && dy.abs() <= ZONE_HALF;
     let tilt = tilt_deg(&block);
     // A brick lying on its side has its z axis horizontal; on its end, too: both "toppled".
-    let upright = tilt < 30.0 || tilt > 150.0;
+    let upright = !(30.0..=150.0).contains(&tilt);
     let mut failures = Vec::new();
     if !upright {
         failures.push(Failure {
