@@ -20,8 +20,17 @@ fn main() -> Result<(), vril_sim::SimError> {
         let r = ep.world.robot();
         let t = r.target(Arm::Right).translation.vector;
         let p = r.tool_pose(Arm::Right).translation.vector;
-        let cloth_top = ep.world.scene().cloths.first().map_or(0.0, |c| c.positions.iter().map(|p| p[2]).fold(0.0f32, f32::max));
-        let near = ep.world.scene().cloths.first().map_or(0, |c| c.positions.iter().filter(|q| ((q[0] as f64 - p.x).powi(2) + (q[1] as f64 - p.y).powi(2)).sqrt() < 0.03).count());
+        let cloth_top = ep.world.scene().cloths.first().map_or(0.0, |c| {
+            c.positions.iter().map(|p| p[2]).fold(0.0f32, f32::max)
+        });
+        let near = ep.world.scene().cloths.first().map_or(0, |c| {
+            c.positions
+                .iter()
+                .filter(|q| {
+                    ((q[0] as f64 - p.x).powi(2) + (q[1] as f64 - p.y).powi(2)).sqrt() < 0.03
+                })
+                .count()
+        });
         print!("cloth top {cloth_top:.3} near {near} ");
         let objs: Vec<String> = ep
             .state
