@@ -73,6 +73,11 @@ fn grasp_place_x2_is_demonstrated() {
     scripted_operator_succeeds(TaskName::GraspPlaceX2);
 }
 
+#[test]
+fn nail_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Nail);
+}
+
 fn implemented() -> Vec<TaskName> {
     TaskName::ALL
         .into_iter()

@@ -5,6 +5,7 @@
 //! An [`Episode`] is one task from one initial state; an [`crate::operator::Operator`]
 //! (scripted, a person, a policy) drives it through the same 10 Hz target interface.
 
+mod nail;
 mod pick;
 mod push;
 mod reach;
@@ -91,7 +92,8 @@ impl TaskName {
             TaskName::GraspAndPlace => Some(pick::GRASP_AND_PLACE_INFO),
             TaskName::GraspPlaceX2 => Some(pick::GRASP_PLACE_X2_INFO),
             TaskName::GraspDropPush => Some(pick::GRASP_DROP_PUSH_INFO),
-            TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => None,
+            TaskName::Nail => Some(nail::INFO),
+            TaskName::Plane | TaskName::Cube | TaskName::Cloth => None,
         }
     }
 }
@@ -273,7 +275,8 @@ impl Episode {
             TaskName::GraspAndPlace => pick::build_grasp_and_place(&mut world, split, &mut rng)?,
             TaskName::GraspPlaceX2 => pick::build_grasp_place_x2(&mut world, split, &mut rng)?,
             TaskName::GraspDropPush => pick::build_grasp_drop_push(&mut world, split, &mut rng)?,
-            TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => {
+            TaskName::Nail => nail::build(&mut world, split, &mut rng)?,
+            TaskName::Plane | TaskName::Cube | TaskName::Cloth => {
                 return Err(SimError::Config(format!(
                     "task {task} is not implemented yet"
                 )));
@@ -288,6 +291,9 @@ impl Episode {
             ticks: 0,
         };
         ep.settle()?;
+        if task == TaskName::Nail {
+            nail::put_hammer_in_hand(&mut ep)?;
+        }
         ep.state.initial = ep
             .state
             .objects
@@ -373,9 +379,11 @@ impl Episode {
             TaskName::GraspAndPlace => pick::evaluate_grasp_and_place(self),
             TaskName::GraspPlaceX2 => pick::evaluate_grasp_place_x2(self),
             TaskName::GraspDropPush => pick::evaluate_grasp_drop_push(self),
-            TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => Err(
-                SimError::Config(format!("task {} is not implemented yet", self.task)),
-            ),
+            TaskName::Nail => nail::evaluate(self),
+            TaskName::Plane | TaskName::Cube | TaskName::Cloth => Err(SimError::Config(format!(
+                "task {} is not implemented yet",
+                self.task
+            ))),
         }
     }
 
@@ -441,7 +449,8 @@ pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
             ("bowl", pick::GDP_BOWL_AREA),
             ("cup", point(pick::GDP_CUP, 0.0)),
         ],
-        TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => Vec::new(),
+        TaskName::Nail => vec![("nail", point(nail::NAIL, 0.0))],
+        TaskName::Plane | TaskName::Cube | TaskName::Cloth => Vec::new(),
     }
 }
 
@@ -454,7 +463,8 @@ pub(crate) fn planner(task: TaskName) -> Option<crate::operator::Planner> {
         TaskName::GraspAndPlace => Some(pick::plan_grasp_and_place),
         TaskName::GraspPlaceX2 => Some(pick::plan_grasp_place_x2),
         TaskName::GraspDropPush => Some(pick::plan_grasp_drop_push),
-        TaskName::Plane | TaskName::Cube | TaskName::Nail | TaskName::Cloth => None,
+        TaskName::Nail => Some(nail::plan),
+        TaskName::Plane | TaskName::Cube | TaskName::Cloth => None,
     }
 }
 
