@@ -31,7 +31,23 @@ fn main() -> Result<(), vril_sim::SimError> {
                 })
                 .count()
         });
-        print!("cloth top {cloth_top:.3} near {near} ");
+        let yaws: Vec<String> = ep
+            .state
+            .objects
+            .iter()
+            .filter_map(|(n, id)| {
+                ep.world.object_pose(*id).map(|q| {
+                    let (r, pi, y) = q.rotation.euler_angles();
+                    format!(
+                        "{n} rpy({:.0},{:.0},{:.0})",
+                        r.to_degrees(),
+                        pi.to_degrees(),
+                        y.to_degrees()
+                    )
+                })
+            })
+            .collect();
+        print!("cloth top {cloth_top:.3} near {near} {} ", yaws.join(" "));
         let objs: Vec<String> = ep
             .state
             .objects
@@ -92,8 +108,16 @@ fn main() -> Result<(), vril_sim::SimError> {
                     )
                 })
             };
+            let c1 = phys
+                .colliders
+                .get(pair.collider1)
+                .map(|c| c.position().translation);
+            let c2 = phys
+                .colliders
+                .get(pair.collider2)
+                .map(|c| c.position().translation);
             println!(
-                "contact: {} <-> {}",
+                "contact: {} <-> {} (collider centres {c1:?} {c2:?})",
                 name(pair.collider1),
                 name(pair.collider2)
             );

@@ -57,6 +57,10 @@ pub struct WorldConfig {
     pub contact_frequency_hz: f64,
     /// Natural frequency of contacts with fixed bodies (Hz).
     pub static_contact_frequency_hz: f64,
+    /// Distance at which rapier starts predictive contacts (m). Its 2 cm default, meant
+    /// for metre-sized bodies at 60 Hz, makes centimetre-sized parts stick at slot edges
+    /// they do not touch; at 1 kHz bodies move about a millimetre per step.
+    pub prediction_distance_m: f64,
     /// Seed of everything random in the world (object placement).
     pub seed: u64,
 }
@@ -70,6 +74,7 @@ impl Default for WorldConfig {
             solver_iterations: 1,
             contact_frequency_hz: 150.0,
             static_contact_frequency_hz: 150.0,
+            prediction_distance_m: 0.002,
             seed: 0,
         }
     }
@@ -227,6 +232,9 @@ impl World {
             .integration_parameters
             .static_contact_softness
             .natural_frequency = config.static_contact_frequency_hz as f32;
+        physics
+            .integration_parameters
+            .normalized_prediction_distance = config.prediction_distance_m as f32;
         let steps_per_tick = config.physics_hz / 10;
         let robot = Robot::new(&mut physics, config.robot.clone(), steps_per_tick)?;
         let mut world = Self {

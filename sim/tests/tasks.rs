@@ -78,6 +78,11 @@ fn nail_is_demonstrated() {
     scripted_operator_succeeds(TaskName::Nail);
 }
 
+#[test]
+fn cube_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Cube);
+}
+
 fn implemented() -> Vec<TaskName> {
     TaskName::ALL
         .into_iter()

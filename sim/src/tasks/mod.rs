@@ -5,6 +5,7 @@
 //! An [`Episode`] is one task from one initial state; an [`crate::operator::Operator`]
 //! (scripted, a person, a policy) drives it through the same 10 Hz target interface.
 
+pub(crate) mod insert;
 mod nail;
 mod pick;
 mod push;
@@ -93,7 +94,8 @@ impl TaskName {
             TaskName::GraspPlaceX2 => Some(pick::GRASP_PLACE_X2_INFO),
             TaskName::GraspDropPush => Some(pick::GRASP_DROP_PUSH_INFO),
             TaskName::Nail => Some(nail::INFO),
-            TaskName::Plane | TaskName::Cube | TaskName::Cloth => None,
+            TaskName::Cube => Some(insert::CUBE_INFO),
+            TaskName::Plane | TaskName::Cloth => None,
         }
     }
 }
@@ -276,7 +278,8 @@ impl Episode {
             TaskName::GraspPlaceX2 => pick::build_grasp_place_x2(&mut world, split, &mut rng)?,
             TaskName::GraspDropPush => pick::build_grasp_drop_push(&mut world, split, &mut rng)?,
             TaskName::Nail => nail::build(&mut world, split, &mut rng)?,
-            TaskName::Plane | TaskName::Cube | TaskName::Cloth => {
+            TaskName::Cube => insert::build_cube(&mut world, split, &mut rng)?,
+            TaskName::Plane | TaskName::Cloth => {
                 return Err(SimError::Config(format!(
                     "task {task} is not implemented yet"
                 )));
@@ -291,8 +294,10 @@ impl Episode {
             ticks: 0,
         };
         ep.settle()?;
-        if task == TaskName::Nail {
-            nail::put_hammer_in_hand(&mut ep)?;
+        match task {
+            TaskName::Nail => nail::put_hammer_in_hand(&mut ep)?,
+            TaskName::Cube => insert::put_cube_in_left_hand(&mut ep)?,
+            _ => {}
         }
         ep.state.initial = ep
             .state
@@ -380,7 +385,8 @@ impl Episode {
             TaskName::GraspPlaceX2 => pick::evaluate_grasp_place_x2(self),
             TaskName::GraspDropPush => pick::evaluate_grasp_drop_push(self),
             TaskName::Nail => nail::evaluate(self),
-            TaskName::Plane | TaskName::Cube | TaskName::Cloth => Err(SimError::Config(format!(
+            TaskName::Cube => insert::evaluate_cube(self),
+            TaskName::Plane | TaskName::Cloth => Err(SimError::Config(format!(
                 "task {} is not implemented yet",
                 self.task
             ))),
@@ -450,7 +456,24 @@ pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
             ("cup", point(pick::GDP_CUP, 0.0)),
         ],
         TaskName::Nail => vec![("nail", point(nail::NAIL, 0.0))],
-        TaskName::Plane | TaskName::Cube | TaskName::Cloth => Vec::new(),
+        // The cube's two places and the block's triangle (midpoints lie inside too).
+        TaskName::Cube => vec![
+            (
+                "cube",
+                (
+                    [insert::CUBE_AT[0][0], insert::CUBE_AT[0][0]],
+                    [insert::CUBE_AT[0][1], insert::CUBE_AT[1][1]],
+                ),
+            ),
+            (
+                "block",
+                (
+                    [insert::BLOCK_AT[0][0], insert::BLOCK_AT[1][0]],
+                    [insert::BLOCK_AT[0][1], insert::BLOCK_AT[2][1]],
+                ),
+            ),
+        ],
+        TaskName::Plane | TaskName::Cloth => Vec::new(),
     }
 }
 
@@ -464,7 +487,8 @@ pub(crate) fn planner(task: TaskName) -> Option<crate::operator::Planner> {
         TaskName::GraspPlaceX2 => Some(pick::plan_grasp_place_x2),
         TaskName::GraspDropPush => Some(pick::plan_grasp_drop_push),
         TaskName::Nail => Some(nail::plan),
-        TaskName::Plane | TaskName::Cube | TaskName::Cloth => None,
+        TaskName::Cube => Some(insert::plan_cube),
+        TaskName::Plane | TaskName::Cloth => None,
     }
 }
 
