@@ -38,7 +38,7 @@ const BLOCK_HALF: [f64; 3] = [0.018, 0.018, 0.025];
 /// Height of the cube's bottom above the table while held.
 const CUBE_LIFT: f64 = 0.01;
 
-pub(crate) fn cube_parts() -> Vec<ObjectPart> {
+fn cube_parts() -> Vec<ObjectPart> {
     let red = [0.9, 0.2, 0.15, 1.0];
     let yellow = [1.0, 0.8, 0.1, 1.0];
     let h = CUBE_HALF;

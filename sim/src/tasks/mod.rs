@@ -5,7 +5,7 @@
 //! An [`Episode`] is one task from one initial state; an [`crate::operator::Operator`]
 //! (scripted, a person, a policy) drives it through the same 10 Hz target interface.
 
-pub(crate) mod insert;
+mod insert;
 mod nail;
 mod pick;
 mod push;
