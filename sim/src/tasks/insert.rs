@@ -160,13 +160,16 @@ fn left_hold_pose(cube: &Isometry3<f64>) -> Isometry3<f64> {
     )
 }
 
-/// Moves the left gripper to the cube's place, puts the cube in it and closes it.
-pub(super) fn put_cube_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
-    let cube_pose = ep
-        .state
-        .goal("cube")
-        .ok_or_else(|| SimError::Config("no cube place".into()))?;
-    let hold = left_hold_pose(&cube_pose);
+/// Moves the left gripper to `hold`, puts the object in it and closes the gripper.
+fn put_in_left_hand(
+    ep: &mut Episode,
+    role: &'static str,
+    pose: &Isometry3<f64>,
+    hold: &Isometry3<f64>,
+    parts: &[ObjectPart],
+    mass_kg: f64,
+) -> Result<(), SimError> {
+    let hold = *hold;
     let from = ep.world.robot().target(Arm::Left);
     let mut over = hold;
     over.translation.z += 0.15;
@@ -189,21 +192,32 @@ pub(super) fn put_cube_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
         ep.world.robot_mut().set_target(Arm::Left, &hold, false)?;
         ep.world.step();
     }
-    let cube = ep.world.add_object(
-        "cube",
-        BodyKind::Dynamic,
-        &cube_pose,
-        &cube_parts(),
-        0.2,
-        0.6,
-    );
-    ep.state.objects.push(("cube", cube));
+    let id = ep
+        .world
+        .add_object(role, BodyKind::Dynamic, pose, parts, mass_kg, 0.6);
+    ep.state.objects.push((role, id));
     for _ in 0..8 {
         ep.world.robot_mut().set_target(Arm::Left, &hold, true)?;
         ep.world.robot_mut().set_target(Arm::Right, &right, false)?;
         ep.world.step();
     }
     Ok(())
+}
+
+/// Moves the left gripper to the cube's place, puts the cube in it and closes it.
+pub(super) fn put_cube_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
+    let cube_pose = ep
+        .state
+        .goal("cube")
+        .ok_or_else(|| SimError::Config("no cube place".into()))?;
+    put_in_left_hand(
+        ep,
+        "cube",
+        &cube_pose,
+        &left_hold_pose(&cube_pose),
+        &cube_parts(),
+        0.2,
+    )
 }
 
 pub(super) fn plan_cube(
@@ -338,6 +352,415 @@ pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
             "block centre {:.1} cm from the slot axis, {:.1} cm below the cube's top",
             planar_distance(&block, &cube) * 100.0,
             -above * 100.0
+        ),
+        failures,
+    })
+}
+
+// ---------------------------------------------------------------- (d) plane
+
+pub(super) const PLANE_INFO: TaskInfo = TaskInfo {
+    description: "fit the wheels (a peg under a rectangular base) into the socket of a toy plane held by the left gripper",
+    success_rule: "peg and base sit fully in the socket (within 3 mm) and stay there when pushed",
+    typical_failures: &[
+        "did not land the peg in the plane",
+        "wheels knocked out by the push",
+    ],
+    train_states: Some(16),
+    test_states: None,
+    time_limit_ticks: 120,
+    table_i_length: 47,
+    uses_left_arm: true,
+};
+
+/// Plane centre positions: the corners of a 5 x 8 cm rectangle.
+pub const PLANE_AT: [f64; 4] = [0.46, 0.51, 0.08, 0.16];
+/// Wheels (in their holder) at the corners of a 7 x 9 cm region.
+pub const WHEELS_AT: [f64; 4] = [0.45, 0.52, -0.30, -0.21];
+const PLANE_HALF: [f64; 3] = [0.03, 0.07, 0.02];
+/// Socket: base recess (half sizes, 2 mm play around the 3 x 2 cm base), 1 cm deep, and
+/// the peg hole (1.2 cm square for the 0.8 cm peg), 2 cm deeper.
+const RECESS_HALF: [f64; 2] = [0.017, 0.012];
+const RECESS_DEPTH: f64 = 0.01;
+const HOLE_HALF: f64 = 0.006;
+const HOLE_DEPTH: f64 = 0.021;
+const BASE_HALF: [f64; 3] = [0.015, 0.010, 0.005];
+const PEG_HALF: [f64; 3] = [0.004, 0.004, 0.01];
+const HUB_HALF: [f64; 3] = [0.01, 0.008, 0.01];
+/// Tool point above the base's centre when holding the hub (fingertips 1 mm above the
+/// base's top).
+const HUB_GRASP: f64 = 0.005 + 0.01 + 0.006;
+/// Where the socket is along the fuselage (y, plane frame): the front half.
+const SOCKET_Y: f64 = -0.03;
+
+/// Boxes filling the slab `z0..z1` of `[-hx, hx] x [y0, y1]` except a centred rectangle.
+fn slab_with_hole(
+    hx: f64,
+    y0: f64,
+    y1: f64,
+    cy: f64,
+    hole: [f64; 2],
+    z0: f64,
+    z1: f64,
+    colour: [f32; 4],
+) -> Vec<ObjectPart> {
+    let hz = (z1 - z0) / 2.0;
+    let zc = (z0 + z1) / 2.0;
+    let mut parts = Vec::new();
+    let mut push = |xa: f64, xb: f64, ya: f64, yb: f64| {
+        if xb - xa > 1e-6 && yb - ya > 1e-6 {
+            parts.push(ObjectPart::new(
+                ShapeKind::Box {
+                    half_extents: [
+                        ((xb - xa) / 2.0) as f32,
+                        ((yb - ya) / 2.0) as f32,
+                        hz as f32,
+                    ],
+                },
+                Isometry3::translation((xa + xb) / 2.0, (ya + yb) / 2.0, zc),
+                colour,
+            ));
+        }
+    };
+    push(-hx, hx, y0, cy - hole[1]);
+    push(-hx, hx, cy + hole[1], y1);
+    push(-hx, -hole[0], cy - hole[1], cy + hole[1]);
+    push(hole[0], hx, cy - hole[1], cy + hole[1]);
+    parts
+}
+
+/// The plane, upside down (its belly and socket up), in its own frame.
+fn plane_parts() -> Vec<ObjectPart> {
+    let white = [0.95, 0.95, 0.97, 1.0];
+    let blue = [0.2, 0.45, 0.95, 1.0];
+    let [hx, hy, hz] = PLANE_HALF;
+    let top = hz;
+    let mut parts = slab_with_hole(
+        hx,
+        -hy,
+        hy,
+        SOCKET_Y,
+        RECESS_HALF,
+        top - RECESS_DEPTH,
+        top,
+        white,
+    );
+    let hole_bottom = top - RECESS_DEPTH - HOLE_DEPTH;
+    parts.extend(slab_with_hole(
+        hx,
+        -hy,
+        hy,
+        SOCKET_Y,
+        [HOLE_HALF, HOLE_HALF],
+        hole_bottom,
+        top - RECESS_DEPTH,
+        white,
+    ));
+    parts.push(ObjectPart::new(
+        ShapeKind::Box {
+            half_extents: [hx as f32, hy as f32, ((hole_bottom + hz) / 2.0) as f32],
+        },
+        Isometry3::translation(0.0, 0.0, (hole_bottom - hz) / 2.0),
+        white,
+    ));
+    // wings and tail fin, below (the plane is upside down)
+    parts.push(ObjectPart::new(
+        ShapeKind::Box {
+            half_extents: [0.09, 0.025, 0.003],
+        },
+        Isometry3::translation(0.0, -0.01, -hz + 0.003),
+        blue,
+    ));
+    parts
+}
+
+fn wheels_parts() -> Vec<ObjectPart> {
+    let black = [0.1, 0.1, 0.1, 1.0];
+    let orange = [1.0, 0.5, 0.1, 1.0];
+    // Two wheels on a hub above the base; the hub (narrower than the base) is where the
+    // gripper holds it, so the fingers stay above the plane when the base is seated.
+    let wheel = |x: f64| {
+        ObjectPart::new(
+            ShapeKind::Cylinder {
+                half_height: 0.004,
+                radius: 0.009,
+            },
+            Isometry3::from_parts(
+                Translation3::new(x, 0.0, BASE_HALF[2] + HUB_HALF[2]),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            ),
+            black,
+        )
+    };
+    vec![
+        ObjectPart::at_origin(
+            ShapeKind::Box {
+                half_extents: BASE_HALF.map(|v| v as f32),
+            },
+            orange,
+        ),
+        ObjectPart::new(
+            ShapeKind::Box {
+                half_extents: HUB_HALF.map(|v| v as f32),
+            },
+            Isometry3::translation(0.0, 0.0, BASE_HALF[2] + HUB_HALF[2]),
+            orange,
+        ),
+        ObjectPart::new(
+            ShapeKind::Box {
+                half_extents: PEG_HALF.map(|v| v as f32),
+            },
+            Isometry3::translation(0.0, 0.0, -BASE_HALF[2] - PEG_HALF[2]),
+            orange,
+        ),
+        wheel(HUB_HALF[0] + 0.004),
+        wheel(-HUB_HALF[0] - 0.004),
+    ]
+}
+
+/// A holder on the table: a rail with a hole the peg stands in, narrower than the base
+/// so the fingers reach past it.
+fn holder_parts() -> Vec<ObjectPart> {
+    let grey = [0.5, 0.5, 0.55, 1.0];
+    let mut parts = slab_with_hole(
+        0.025,
+        -0.008,
+        0.008,
+        0.0,
+        [HOLE_HALF, HOLE_HALF],
+        -0.011,
+        0.011,
+        grey,
+    );
+    parts.push(ObjectPart::new(
+        ShapeKind::Box {
+            half_extents: [0.025, 0.008, 0.002],
+        },
+        Isometry3::translation(0.0, 0.0, -0.013),
+        grey,
+    ));
+    parts
+}
+
+pub(super) fn build_plane(
+    world: &mut World,
+    split: Split,
+    rng: &mut Pcg64Mcg,
+) -> Result<TaskState, SimError> {
+    let corner = |r: [f64; 4], k: usize| [r[k & 1], r[2 + (k >> 1)]];
+    let (pk, wk) = (rng.random_range(0..4), rng.random_range(0..4));
+    let mut plane = corner(PLANE_AT, pk);
+    let mut wheels = corner(WHEELS_AT, wk);
+    if split == Split::Test {
+        // Midpoints of two neighbouring corners.
+        let p2 = corner(PLANE_AT, pk ^ 1);
+        let w2 = corner(WHEELS_AT, wk ^ 2);
+        plane = [(plane[0] + p2[0]) / 2.0, (plane[1] + p2[1]) / 2.0];
+        wheels = [(wheels[0] + w2[0]) / 2.0, (wheels[1] + w2[1]) / 2.0];
+    }
+    let top = world.table_height();
+    let yaw = rng.random_range(-0.5..0.5);
+    let holder_pose = Isometry3::from_parts(
+        Translation3::new(wheels[0], wheels[1], top + 0.015),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+    );
+    world.add_object(
+        "holder",
+        BodyKind::Fixed,
+        &holder_pose,
+        &holder_parts(),
+        0.0,
+        0.5,
+    );
+    let wheels_pose = holder_pose * Isometry3::translation(0.0, 0.0, 0.011 + BASE_HALF[2] + 0.001);
+    let wheels_id = world.add_object(
+        "wheels",
+        BodyKind::Dynamic,
+        &wheels_pose,
+        &wheels_parts(),
+        0.02,
+        0.6,
+    );
+    Ok(TaskState {
+        objects: vec![("wheels", wheels_id)],
+        goals: vec![(
+            "plane",
+            Isometry3::translation(plane[0], plane[1], top + 0.10),
+        )],
+        start: down(0.42, -0.42, top + 0.22, 0.0),
+        params: vec![],
+        initial: vec![],
+    })
+}
+
+/// Moves the left gripper to the plane's place, puts the plane (upside down) in it.
+pub(super) fn put_plane_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
+    let pose = ep
+        .state
+        .goal("plane")
+        .ok_or_else(|| SimError::Config("no plane place".into()))?;
+    // Held by the tail: pointing along -y, fingers on the fuselage's sides.
+    let hold = Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.045, 0.0)),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, -std::f64::consts::FRAC_PI_2),
+    );
+    put_in_left_hand(ep, "plane", &pose, &hold, &plane_parts(), 0.15)
+}
+
+pub(super) fn plan_plane(
+    ep: &Episode,
+    stage: usize,
+    from: &Isometry3<f64>,
+    style: &Style,
+    _rng: &mut Pcg64Mcg,
+) -> Option<Vec<Segment>> {
+    let top = ep.world.table_height();
+    match stage {
+        0 => {
+            let w = ep.pose_of("wheels")?;
+            let axis = w.rotation * Vector3::x();
+            // Pads on the base's long sides: the closing axis is the base's y.
+            let yaw = axis.y.atan2(axis.x);
+            let at = down(
+                w.translation.x,
+                w.translation.y,
+                w.translation.z + HUB_GRASP,
+                yaw,
+            );
+            let mut above = at;
+            above.translation.z += 0.10;
+            let mut lifted = at;
+            lifted.translation.z = top + 0.22;
+            Some(vec![
+                style.move_to(from, &above, false, 1.0, true),
+                style.move_to(&above, &at, false, 0.4, false),
+                Style::hold(&at, false, 1),
+                Style::hold(&at, true, 3),
+                style.move_to(&at, &lifted, true, 0.6, false),
+            ])
+        }
+        1..=6 => {
+            // Align the base with the socket (rotation mod 180 degrees, measured grasp
+            // offset corrected) and come down in steps, re-aiming at the socket each time
+            // (the plane yields a little in the left hand); stage 1 stops 5 cm above.
+            let plane = ep.pose_of("plane")?;
+            let wheels = ep.pose_of("wheels")?;
+            let tool = ep.world.robot().tool_pose(Arm::Right);
+            let offset = wheels.translation.vector - tool.translation.vector;
+            let plane_axis = plane.rotation * Vector3::x();
+            let wheels_axis = wheels.rotation * Vector3::x();
+            let gripper_yaw = {
+                let z = tool.rotation * Vector3::z();
+                z.y.atan2(z.x)
+            };
+            let mis = (wheels_axis.y.atan2(wheels_axis.x) - plane_axis.y.atan2(plane_axis.x)
+                + std::f64::consts::FRAC_PI_2)
+                .rem_euclid(std::f64::consts::PI)
+                - std::f64::consts::FRAC_PI_2;
+            let yaw = gripper_yaw - mis;
+            let socket = plane.translation.vector
+                + plane.rotation * Vector3::new(0.0, SOCKET_Y, PLANE_HALF[2]);
+            let xy = socket - Vector3::new(offset.x, offset.y, 0.0);
+            // Base centre when seated: half its height below the plane's top; the last
+            // step aims 4 mm lower, so the controller presses the base home (~3 N).
+            let tool_seated = socket.z - RECESS_DEPTH + BASE_HALF[2] - offset.z;
+            let heights = [0.05, 0.03, 0.018, 0.008, 0.002, -0.004];
+            let z = tool_seated + heights[stage - 1];
+            let to = down(xy.x, xy.y, z, yaw);
+            let seg = if stage == 1 {
+                style.move_to(from, &to, true, 1.0, true)
+            } else {
+                Segment {
+                    to,
+                    closed: true,
+                    ticks: 2,
+                    noisy: false,
+                }
+            };
+            Some(vec![
+                seg,
+                Style::hold(&to, true, if stage == 1 { 2 } else { 1 }),
+            ])
+        }
+        7 => Some(vec![
+            Style::hold(from, true, 2),
+            Style::hold(from, false, 3),
+        ]),
+        8 => {
+            let mut up = *from;
+            up.translation.z += 0.08;
+            Some(vec![style.move_to(from, &up, false, 0.8, false)])
+        }
+        _ => None,
+    }
+}
+
+/// Base centre in the plane's frame minus its seated place (m).
+fn seat_error(plane: &Isometry3<f64>, wheels: &Isometry3<f64>) -> Vector3<f64> {
+    let local = plane.inverse() * wheels;
+    local.translation.vector
+        - Vector3::new(0.0, SOCKET_Y, PLANE_HALF[2] - RECESS_DEPTH + BASE_HALF[2])
+}
+
+pub(super) fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
+    let plane_id = ep
+        .state
+        .object("plane")
+        .ok_or_else(|| SimError::Config("no plane".into()))?;
+    let wheels_id = ep
+        .state
+        .object("wheels")
+        .ok_or_else(|| SimError::Config("no wheels".into()))?;
+    let pose = |ep: &Episode, id| {
+        ep.world
+            .object_pose(id)
+            .ok_or_else(|| SimError::Config("no body".into()))
+    };
+    let e = seat_error(&pose(ep, plane_id)?, &pose(ep, wheels_id)?);
+    // Fully in: the base's depth within 3 mm, its centre within the 2 mm play plus 1 mm.
+    let seated = e.z.abs() < 0.003 && e.x.abs() < 0.003 && e.y.abs() < 0.003;
+    let mut failures = Vec::new();
+    if !seated {
+        failures.push(Failure {
+            name: "did not land the peg in the plane",
+            detail: format!(
+                "base off its seat by ({:.1}, {:.1}, {:.1}) mm",
+                e.x * 1000.0,
+                e.y * 1000.0,
+                e.z * 1000.0
+            ),
+        });
+        return Ok(Outcome {
+            success: false,
+            detail: format!("base {:.1} mm from its seat", e.norm() * 1000.0),
+            failures,
+        });
+    }
+    // The paper's check: the wheels cannot be moved. A sideways knock on them.
+    let w = pose(ep, wheels_id)?.translation.vector;
+    ep.world.apply_impulse_at(
+        wheels_id,
+        Vector3::new(0.01, 0.01, 0.0),
+        w + Vector3::new(0.0, 0.0, 0.01),
+    );
+    ep.manual(&[ep.world.robot().target(Arm::Right); 5], false)?;
+    let e2 = seat_error(&pose(ep, plane_id)?, &pose(ep, wheels_id)?);
+    let stays = e2.z.abs() < 0.003 && e2.x.abs() < 0.003 && e2.y.abs() < 0.003;
+    if !stays {
+        failures.push(Failure {
+            name: "wheels knocked out by the push",
+            detail: format!(
+                "base {:.1} mm from its seat after the push",
+                e2.norm() * 1000.0
+            ),
+        });
+    }
+    Ok(Outcome {
+        success: stays,
+        detail: format!(
+            "base {:.1} mm from its seat, {:.1} mm after a push",
+            e.norm() * 1000.0,
+            e2.norm() * 1000.0
         ),
         failures,
     })

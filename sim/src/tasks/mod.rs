@@ -95,7 +95,8 @@ impl TaskName {
             TaskName::GraspDropPush => Some(pick::GRASP_DROP_PUSH_INFO),
             TaskName::Nail => Some(nail::INFO),
             TaskName::Cube => Some(insert::CUBE_INFO),
-            TaskName::Plane | TaskName::Cloth => None,
+            TaskName::Plane => Some(insert::PLANE_INFO),
+            TaskName::Cloth => None,
         }
     }
 }
@@ -279,7 +280,8 @@ impl Episode {
             TaskName::GraspDropPush => pick::build_grasp_drop_push(&mut world, split, &mut rng)?,
             TaskName::Nail => nail::build(&mut world, split, &mut rng)?,
             TaskName::Cube => insert::build_cube(&mut world, split, &mut rng)?,
-            TaskName::Plane | TaskName::Cloth => {
+            TaskName::Plane => insert::build_plane(&mut world, split, &mut rng)?,
+            TaskName::Cloth => {
                 return Err(SimError::Config(format!(
                     "task {task} is not implemented yet"
                 )));
@@ -297,6 +299,7 @@ impl Episode {
         match task {
             TaskName::Nail => nail::put_hammer_in_hand(&mut ep)?,
             TaskName::Cube => insert::put_cube_in_left_hand(&mut ep)?,
+            TaskName::Plane => insert::put_plane_in_left_hand(&mut ep)?,
             _ => {}
         }
         ep.state.initial = ep
@@ -386,7 +389,8 @@ impl Episode {
             TaskName::GraspDropPush => pick::evaluate_grasp_drop_push(self),
             TaskName::Nail => nail::evaluate(self),
             TaskName::Cube => insert::evaluate_cube(self),
-            TaskName::Plane | TaskName::Cloth => Err(SimError::Config(format!(
+            TaskName::Plane => insert::evaluate_plane(self),
+            TaskName::Cloth => Err(SimError::Config(format!(
                 "task {} is not implemented yet",
                 self.task
             ))),
@@ -473,7 +477,23 @@ pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
                 ),
             ),
         ],
-        TaskName::Plane | TaskName::Cloth => Vec::new(),
+        TaskName::Plane => vec![
+            (
+                "plane",
+                (
+                    [insert::PLANE_AT[0], insert::PLANE_AT[1]],
+                    [insert::PLANE_AT[2], insert::PLANE_AT[3]],
+                ),
+            ),
+            (
+                "wheels",
+                (
+                    [insert::WHEELS_AT[0], insert::WHEELS_AT[1]],
+                    [insert::WHEELS_AT[2], insert::WHEELS_AT[3]],
+                ),
+            ),
+        ],
+        TaskName::Cloth => Vec::new(),
     }
 }
 
@@ -488,7 +508,8 @@ pub(crate) fn planner(task: TaskName) -> Option<crate::operator::Planner> {
         TaskName::GraspDropPush => Some(pick::plan_grasp_drop_push),
         TaskName::Nail => Some(nail::plan),
         TaskName::Cube => Some(insert::plan_cube),
-        TaskName::Plane | TaskName::Cloth => None,
+        TaskName::Plane => Some(insert::plan_plane),
+        TaskName::Cloth => None,
     }
 }
 
