@@ -393,17 +393,17 @@ const HUB_GRASP: f64 = 0.005 + 0.01 + 0.006;
 /// Where the socket is along the fuselage (y, plane frame): the front half.
 const SOCKET_Y: f64 = -0.03;
 
-/// Boxes filling the slab `z0..z1` of `[-hx, hx] x [y0, y1]` except a centred rectangle.
+/// Boxes filling the slab `z[0]..z[1]` of `[-hx, hx] x [y[0], y[1]]` except a rectangle
+/// of half sizes `hole` centred at `(0, cy)`.
 fn slab_with_hole(
     hx: f64,
-    y0: f64,
-    y1: f64,
+    y: [f64; 2],
     cy: f64,
     hole: [f64; 2],
-    z0: f64,
-    z1: f64,
+    z: [f64; 2],
     colour: [f32; 4],
 ) -> Vec<ObjectPart> {
+    let ([y0, y1], [z0, z1]) = (y, z);
     let hz = (z1 - z0) / 2.0;
     let zc = (z0 + z1) / 2.0;
     let mut parts = Vec::new();
@@ -437,23 +437,19 @@ fn plane_parts() -> Vec<ObjectPart> {
     let top = hz;
     let mut parts = slab_with_hole(
         hx,
-        -hy,
-        hy,
+        [-hy, hy],
         SOCKET_Y,
         RECESS_HALF,
-        top - RECESS_DEPTH,
-        top,
+        [top - RECESS_DEPTH, top],
         white,
     );
     let hole_bottom = top - RECESS_DEPTH - HOLE_DEPTH;
     parts.extend(slab_with_hole(
         hx,
-        -hy,
-        hy,
+        [-hy, hy],
         SOCKET_Y,
         [HOLE_HALF, HOLE_HALF],
-        hole_bottom,
-        top - RECESS_DEPTH,
+        [hole_bottom, top - RECESS_DEPTH],
         white,
     ));
     parts.push(ObjectPart::new(
@@ -524,12 +520,10 @@ fn holder_parts() -> Vec<ObjectPart> {
     let grey = [0.5, 0.5, 0.55, 1.0];
     let mut parts = slab_with_hole(
         0.025,
-        -0.008,
-        0.008,
+        [-0.008, 0.008],
         0.0,
         [HOLE_HALF, HOLE_HALF],
-        -0.011,
-        0.011,
+        [-0.011, 0.011],
         grey,
     );
     parts.push(ObjectPart::new(
