@@ -67,7 +67,7 @@ impl Default for HeadConfig {
     fn default() -> Self {
         Self {
             pan: 0.0,
-            tilt: 0.8,
+            tilt: 1.0,
             stiffness: 40.0,
             damping: 4.0,
         }

@@ -1,0 +1,45 @@
+//! Simulation to pixels: the head camera, rendered from a task's scene snapshot, sees the
+//! task's objects where the physics has them, at their metric depth.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+use nalgebra::{Point3, Vector3};
+use vril_render::{Gpu, GpuConfig, RgbdTarget, SceneRenderer};
+use vril_sim::tasks::{Episode, Split, TaskName};
+
+#[test]
+fn the_head_camera_sees_the_bottle_of_a_reaching_episode_at_its_depth() {
+    let ep = Episode::new(TaskName::Reaching, Split::Train, 4).unwrap();
+    let scene = ep.world.scene();
+    let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
+    let mut renderer = SceneRenderer::new(&gpu);
+    let mut target = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
+    renderer.render_scene(&scene, &mut target);
+    let frame = target.read().unwrap();
+
+    // Project the point of the bottle's surface that faces the camera.
+    let cam = scene.head_camera;
+    let bottle = ep.pose_of("bottle").unwrap().translation.vector;
+    let eye = cam.world_from_camera.translation.vector;
+    let towards_eye = Vector3::new(eye.x - bottle.x, eye.y - bottle.y, 0.0).normalize();
+    let surface = bottle + towards_eye * 0.033;
+    let in_cam = cam.world_from_camera.inverse() * Point3::from(surface);
+    let k = cam.intrinsics;
+    let (u, v) = (
+        k.fx * in_cam.x / in_cam.z + k.cx,
+        k.fy * in_cam.y / in_cam.z + k.cy,
+    );
+    assert!(
+        (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
+        "bottle projects to ({u}, {v})"
+    );
+    let depth = f64::from(frame.depth(u as u32, v as u32));
+    assert!(
+        (depth - in_cam.z).abs() < 0.02,
+        "depth {depth:.3} m at the bottle, expected {:.3} m",
+        in_cam.z
+    );
+    // The bottle is green: green dominates its pixel.
+    let i = ((v as u32) * frame.width + u as u32) as usize * 3;
+    let (r, g, b) = (frame.rgb[i], frame.rgb[i + 1], frame.rgb[i + 2]);
+    assert!(g > r && g > b, "bottle pixel is ({r}, {g}, {b}), not green");
+}
