@@ -160,6 +160,32 @@ fn left_hold_pose(cube: &Isometry3<f64>) -> Isometry3<f64> {
     )
 }
 
+/// Where to put the right gripper so the part it holds (`held`) is centred over `point`
+/// with its x axis aligned to the receiver's modulo `symmetry` (rad): the tool point's
+/// x, y (z is `point`'s), the gripper's yaw, and the held part's offset from the tool
+/// point (measured now, so a grasp that slipped is corrected).
+fn align_over(
+    ep: &Episode,
+    receiver: &Isometry3<f64>,
+    held: &Isometry3<f64>,
+    point: &Vector3<f64>,
+    symmetry: f64,
+) -> (Vector3<f64>, f64, Vector3<f64>) {
+    let tool = ep.world.robot().tool_pose(Arm::Right);
+    let offset = held.translation.vector - tool.translation.vector;
+    let yaw_of = |v: Vector3<f64>| v.y.atan2(v.x);
+    let receiver_yaw = yaw_of(receiver.rotation * Vector3::x());
+    let held_yaw = yaw_of(held.rotation * Vector3::x());
+    let gripper_yaw = yaw_of(tool.rotation * Vector3::z());
+    // Turning the gripper by the misalignment turns the held part with it.
+    let mis = (held_yaw - receiver_yaw + symmetry / 2.0).rem_euclid(symmetry) - symmetry / 2.0;
+    (
+        point - Vector3::new(offset.x, offset.y, 0.0),
+        gripper_yaw - mis,
+        offset,
+    )
+}
+
 /// Moves the left gripper to `hold`, puts the object in it and closes the gripper.
 fn put_in_left_hand(
     ep: &mut Episode,
@@ -256,22 +282,10 @@ pub(super) fn plan_cube(
             // is corrected), then down through it.
             let cube = ep.pose_of("cube")?;
             let block = ep.pose_of("block")?;
-            let tool = ep.world.robot().tool_pose(Arm::Right);
-            let offset = block.translation.vector - tool.translation.vector;
-            let cube_axis = cube.rotation * Vector3::x();
-            let block_axis = block.rotation * Vector3::x();
-            let gripper_yaw = {
-                let z = tool.rotation * Vector3::z();
-                z.y.atan2(z.x)
-            };
-            // Turn the gripper by the block's misalignment with the slot (mod 90 deg).
-            let mis = (block_axis.y.atan2(block_axis.x) - cube_axis.y.atan2(cube_axis.x)
-                + std::f64::consts::FRAC_PI_4)
-                .rem_euclid(std::f64::consts::FRAC_PI_2)
-                - std::f64::consts::FRAC_PI_4;
-            let yaw = gripper_yaw - mis;
             let slot = cube.translation.vector + cube.rotation * Vector3::new(0.0, 0.0, CUBE_HALF);
-            let xy = slot - Vector3::new(offset.x, offset.y, 0.0);
+            // The block is square: its edges align with the slot's modulo 90 degrees.
+            let (xy, yaw, offset) =
+                align_over(ep, &cube, &block, &slot, std::f64::consts::FRAC_PI_2);
             let tool_above = slot.z + 0.03 + BLOCK_HALF[2] - offset.z;
             let over = down(xy.x, xy.y, tool_above, yaw);
             // Down into the slot while circling 2.5 mm around its axis (a person's
@@ -639,22 +653,10 @@ pub(super) fn plan_plane(
             // (the plane yields a little in the left hand); stage 1 stops 5 cm above.
             let plane = ep.pose_of("plane")?;
             let wheels = ep.pose_of("wheels")?;
-            let tool = ep.world.robot().tool_pose(Arm::Right);
-            let offset = wheels.translation.vector - tool.translation.vector;
-            let plane_axis = plane.rotation * Vector3::x();
-            let wheels_axis = wheels.rotation * Vector3::x();
-            let gripper_yaw = {
-                let z = tool.rotation * Vector3::z();
-                z.y.atan2(z.x)
-            };
-            let mis = (wheels_axis.y.atan2(wheels_axis.x) - plane_axis.y.atan2(plane_axis.x)
-                + std::f64::consts::FRAC_PI_2)
-                .rem_euclid(std::f64::consts::PI)
-                - std::f64::consts::FRAC_PI_2;
-            let yaw = gripper_yaw - mis;
             let socket = plane.translation.vector
                 + plane.rotation * Vector3::new(0.0, SOCKET_Y, PLANE_HALF[2]);
-            let xy = socket - Vector3::new(offset.x, offset.y, 0.0);
+            // The base is a rectangle: it fits the recess modulo 180 degrees.
+            let (xy, yaw, offset) = align_over(ep, &plane, &wheels, &socket, std::f64::consts::PI);
             // Base centre when seated: half its height below the plane's top; the last
             // step aims 4 mm lower, so the controller presses the base home (~3 N).
             let tool_seated = socket.z - RECESS_DEPTH + BASE_HALF[2] - offset.z;

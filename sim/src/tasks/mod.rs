@@ -497,6 +497,20 @@ pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
     }
 }
 
+/// A point of `region`: uniform in it (train); uniform with a local variation of up to
+/// 2 cm, kept inside it (test), as the paper's evaluation drew free-form objects.
+pub(crate) fn sample_region(rng: &mut Pcg64Mcg, split: Split, region: Region) -> (f64, f64) {
+    use rand::Rng;
+    let (xr, yr) = region;
+    let mut x = rng.random_range(xr[0]..=xr[1]);
+    let mut y = rng.random_range(yr[0]..=yr[1]);
+    if split == Split::Test {
+        x = (x + rng.random_range(-0.02..0.02)).clamp(xr[0], xr[1]);
+        y = (y + rng.random_range(-0.02..0.02)).clamp(yr[0], yr[1]);
+    }
+    (x, y)
+}
+
 /// The scripted operator's planner of a task.
 pub(crate) fn planner(task: TaskName) -> Option<crate::operator::Planner> {
     match task {

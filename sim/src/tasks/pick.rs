@@ -6,8 +6,8 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, planar_distance, table_marker,
-    tilt_deg,
+    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, planar_distance, sample_region,
+    table_marker, tilt_deg,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -73,16 +73,6 @@ const ORANGE: [f32; 4] = [1.0, 0.55, 0.05, 1.0];
 const FRUIT_R: f64 = 0.035;
 /// Lift height of a carried object's tool point above the table (m).
 const CARRY: f64 = 0.16;
-
-fn uniform(rng: &mut Pcg64Mcg, split: Split, xr: [f64; 2], yr: [f64; 2]) -> (f64, f64) {
-    let mut x = rng.random_range(xr[0]..=xr[1]);
-    let mut y = rng.random_range(yr[0]..=yr[1]);
-    if split == Split::Test {
-        x = (x + rng.random_range(-0.02..0.02)).clamp(xr[0], xr[1]);
-        y = (y + rng.random_range(-0.02..0.02)).clamp(yr[0], yr[1]);
-    }
-    (x, y)
-}
 
 fn fruit(world: &mut World, name: &str, x: f64, y: f64, colour: [f32; 4]) -> ObjectId {
     let top = world.table_height();
@@ -192,7 +182,7 @@ pub(super) fn build_grasping(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
-    let (x, y) = uniform(rng, split, HAMMER_AREA.0, HAMMER_AREA.1);
+    let (x, y) = sample_region(rng, split, HAMMER_AREA);
     let yaw = std::f64::consts::FRAC_PI_2
         + rng.random_range(-std::f64::consts::FRAC_PI_4..std::f64::consts::FRAC_PI_4);
     let top = world.table_height();
@@ -365,7 +355,7 @@ pub(super) fn build_grasp_and_place(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
-    let (x, y) = uniform(rng, split, APPLE_AREA.0, APPLE_AREA.1);
+    let (x, y) = sample_region(rng, split, APPLE_AREA);
     let apple = fruit(world, "apple", x, y, RED);
     let plate = add_plate(world);
     let top = world.table_height();
@@ -656,8 +646,8 @@ pub(super) fn build_grasp_drop_push(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
-    let (ax, ay) = uniform(rng, split, GDP_APPLE_AREA.0, GDP_APPLE_AREA.1);
-    let (bx, by) = uniform(rng, split, GDP_BOWL_AREA.0, GDP_BOWL_AREA.1);
+    let (ax, ay) = sample_region(rng, split, GDP_APPLE_AREA);
+    let (bx, by) = sample_region(rng, split, GDP_BOWL_AREA);
     let apple = fruit(world, "apple", ax, ay, RED);
     let bowl = add_bowl(world, bx, by);
     let top = world.table_height();

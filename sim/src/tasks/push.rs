@@ -41,13 +41,7 @@ pub(super) fn build(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
-    let (xr, yr) = REGION;
-    let mut x = rng.random_range(xr[0]..=xr[1]);
-    let mut y = rng.random_range(yr[0]..=yr[1]);
-    if split == Split::Test {
-        x = (x + rng.random_range(-0.02..0.02)).clamp(xr[0], xr[1]);
-        y = (y + rng.random_range(-0.02..0.02)).clamp(yr[0], yr[1]);
-    }
+    let (x, y) = super::sample_region(rng, split, REGION);
     let yaw = rng.random_range(0.0..std::f64::consts::PI);
     let start_x = START_X[rng.random_range(0..3)];
     let top = world.table_height();

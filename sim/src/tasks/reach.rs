@@ -38,14 +38,8 @@ pub(super) fn build(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
+    let (x, y) = super::sample_region(rng, split, REGION);
     let (xr, yr) = REGION;
-    let mut x = rng.random_range(xr[0]..=xr[1]);
-    let mut y = rng.random_range(yr[0]..=yr[1]);
-    if split == Split::Test {
-        // Uniform in the training regime, with a local variation (kept inside it).
-        x = (x + rng.random_range(-0.02..0.02)).clamp(xr[0], xr[1]);
-        y = (y + rng.random_range(-0.02..0.02)).clamp(yr[0], yr[1]);
-    }
     let top = world.table_height();
     let upright = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
     let green = [0.15, 0.65, 0.35, 1.0];
