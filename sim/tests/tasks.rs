@@ -94,11 +94,12 @@ fn cube_is_demonstrated() {
 }
 
 /// The plane's scripted operator is not yet at the issue's 95 % / 90 %: it measures
-/// 80 % / 72 % (the base jams ~5 mm short when the plane yields in the left hand). This
-/// holds the level it reaches, so it cannot silently get worse; issue 3 stays open on it.
+/// 85 % / 78 % (the base sometimes jams 1 cm short, or the wheels slip while carried).
+/// This holds the level it reaches, so it cannot silently get worse; issue 3 stays open
+/// on it.
 #[test]
 fn plane_is_demonstrated_at_its_measured_rate() {
-    scripted_operator_reaches(TaskName::Plane, 0.75, 0.65);
+    scripted_operator_reaches(TaskName::Plane, 0.8, 0.7);
 }
 
 fn implemented() -> Vec<TaskName> {

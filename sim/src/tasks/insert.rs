@@ -647,7 +647,7 @@ pub(super) fn plan_plane(
                 style.move_to(&at, &lifted, true, 0.6, false),
             ])
         }
-        1..=6 => {
+        1..=4 => {
             // Align the base with the socket (rotation mod 180 degrees, measured grasp
             // offset corrected) and come down in steps, re-aiming at the socket each time
             // (the plane yields a little in the left hand); stage 1 stops 5 cm above.
@@ -660,7 +660,7 @@ pub(super) fn plan_plane(
             // Base centre when seated: half its height below the plane's top; the last
             // step aims 4 mm lower, so the controller presses the base home (~3 N).
             let tool_seated = socket.z - RECESS_DEPTH + BASE_HALF[2] - offset.z;
-            let heights = [0.05, 0.03, 0.018, 0.008, 0.002, -0.004];
+            let heights = [0.05, 0.03, 0.018, 0.008];
             let z = tool_seated + heights[stage - 1];
             let to = down(xy.x, xy.y, z, yaw);
             let seg = if stage == 1 {
@@ -678,10 +678,33 @@ pub(super) fn plan_plane(
                 Style::hold(&to, true, if stage == 1 { 2 } else { 1 }),
             ])
         }
-        7 => Some(vec![
-            Style::hold(from, true, 2),
+        // Let go with the peg 1.2 cm into its hole: the wheels drop the last 8 mm,
+        // guided by it; then press the hub home with the closed fingertips.
+        5 => Some(vec![
+            Style::hold(from, true, 1),
             Style::hold(from, false, 3),
         ]),
+        6 => {
+            let mut up = *from;
+            up.translation.z += 0.03;
+            Some(vec![
+                style.move_to(from, &up, false, 0.8, false),
+                Style::hold(&up, true, 3),
+            ])
+        }
+        7 => {
+            let wheels = ep.pose_of("wheels")?;
+            let hub_top = wheels.translation.z + BASE_HALF[2] + 2.0 * HUB_HALF[2];
+            let mut press = *from;
+            press.translation.x = wheels.translation.x;
+            press.translation.y = wheels.translation.y;
+            // Fingertips (1.5 cm below the tool point) 4 mm into the hub's top: ~3 N.
+            press.translation.z = hub_top + 0.015 - 0.004;
+            Some(vec![
+                style.move_to(from, &press, true, 0.3, false),
+                Style::hold(&press, true, 3),
+            ])
+        }
         8 => {
             let mut up = *from;
             up.translation.z += 0.08;
