@@ -688,8 +688,8 @@ pub(super) fn plan_plane(
             let mut up = *from;
             up.translation.z += 0.03;
             Some(vec![
-                style.move_to(from, &up, false, 0.8, false),
-                Style::hold(&up, true, 3),
+                style.move_to(from, &up, false, 1.0, false),
+                Style::hold(&up, true, 2),
             ])
         }
         7 => {
@@ -701,8 +701,8 @@ pub(super) fn plan_plane(
             // Fingertips (1.5 cm below the tool point) 4 mm into the hub's top: ~3 N.
             press.translation.z = hub_top + 0.015 - 0.004;
             Some(vec![
-                style.move_to(from, &press, true, 0.3, false),
-                Style::hold(&press, true, 3),
+                style.move_to(from, &press, true, 0.4, false),
+                Style::hold(&press, true, 2),
             ])
         }
         8 => {
