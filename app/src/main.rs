@@ -63,6 +63,20 @@ enum BenchArea {
     },
 }
 
+/// Prints a benchmark's result: pretty JSON with `--json`, else the readable report
+/// followed by one line of JSON. Written with error handling: a closed pipe is an
+/// error, not a panic.
+fn print_result(json: bool, report: &str, result: &impl serde::Serialize) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    if json {
+        writeln!(out, "{}", serde_json::to_string_pretty(result)?)?;
+    } else {
+        write!(out, "{report}")?;
+        writeln!(out, "{}", serde_json::to_string(result)?)?;
+    }
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -94,13 +108,7 @@ fn main() -> anyhow::Result<()> {
                 .transpose()?;
             let result =
                 vril::bench::tasks(episodes, only, !json).context("running the tasks benchmark")?;
-            let mut out = std::io::stdout().lock();
-            if json {
-                writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;
-            } else {
-                write!(out, "{}", result.report())?;
-                writeln!(out, "{}", serde_json::to_string(&result)?)?;
-            }
+            print_result(json, &result.report(), &result)?;
         }
         Command::Bench {
             area: BenchArea::Sim { json, seconds },
@@ -109,14 +117,7 @@ fn main() -> anyhow::Result<()> {
                 anyhow::bail!("--seconds must be between 0 and 3600, got {seconds}");
             }
             let result = vril::bench::sim(seconds, !json).context("running the sim benchmark")?;
-            // Written with error handling: a closed pipe is an error, not a panic.
-            let mut out = std::io::stdout().lock();
-            if json {
-                writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;
-            } else {
-                write!(out, "{}", result.report())?;
-                writeln!(out, "{}", serde_json::to_string(&result)?)?;
-            }
+            print_result(json, &result.report(), &result)?;
         }
         Command::Bench {
             area: BenchArea::Render { json, frames },
@@ -126,13 +127,7 @@ fn main() -> anyhow::Result<()> {
             }
             let result =
                 vril::bench_render::render(frames).context("running the render benchmark")?;
-            let mut out = std::io::stdout().lock();
-            if json {
-                writeln!(out, "{}", serde_json::to_string_pretty(&result)?)?;
-            } else {
-                write!(out, "{}", result.report())?;
-                writeln!(out, "{}", serde_json::to_string(&result)?)?;
-            }
+            print_result(json, &result.report(), &result)?;
         }
     }
     Ok(())
