@@ -6,7 +6,9 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, planar_distance};
+use super::{
+    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, grasp_segments, planar_distance,
+};
 use crate::SimError;
 use crate::kinematics::Arm;
 use crate::operator::{Segment, Style};
@@ -265,17 +267,7 @@ pub(super) fn plan_cube(
                 top + 2.0 * BLOCK_HALF[2] - 0.012,
                 yaw,
             );
-            let mut above = at;
-            above.translation.z += 0.10;
-            let mut lifted = at;
-            lifted.translation.z = top + 0.17;
-            Some(vec![
-                style.move_to(from, &above, false, 1.0, true),
-                style.move_to(&above, &at, false, 0.4, false),
-                Style::hold(&at, false, 1),
-                Style::hold(&at, true, 3),
-                style.move_to(&at, &lifted, true, 0.8, false),
-            ])
+            Some(grasp_segments(style, from, &at, top + 0.17, 3, 0.8, false))
         }
         1 => {
             // Over the slot, the block's edges aligned with it (the measured grasp offset
@@ -330,12 +322,8 @@ pub(super) fn plan_cube(
 }
 
 pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let block = ep
-        .pose_of("block")
-        .ok_or_else(|| SimError::Config("no block".into()))?;
-    let cube = ep
-        .pose_of("cube")
-        .ok_or_else(|| SimError::Config("no cube".into()))?;
+    let block = ep.require_pose("block")?;
+    let cube = ep.require_pose("cube")?;
     let local = cube.inverse() * block;
     let inside = local.translation.z < CUBE_HALF
         && local.translation.x.abs() < SLOT_HALF
@@ -635,17 +623,7 @@ pub(super) fn plan_plane(
                 w.translation.z + HUB_GRASP,
                 yaw,
             );
-            let mut above = at;
-            above.translation.z += 0.10;
-            let mut lifted = at;
-            lifted.translation.z = top + 0.22;
-            Some(vec![
-                style.move_to(from, &above, false, 1.0, true),
-                style.move_to(&above, &at, false, 0.4, false),
-                Style::hold(&at, false, 1),
-                Style::hold(&at, true, 3),
-                style.move_to(&at, &lifted, true, 0.6, false),
-            ])
+            Some(grasp_segments(style, from, &at, top + 0.22, 3, 0.6, false))
         }
         1..=4 => {
             // Align the base with the socket (rotation mod 180 degrees, measured grasp
@@ -722,14 +700,8 @@ fn seat_error(plane: &Isometry3<f64>, wheels: &Isometry3<f64>) -> Vector3<f64> {
 }
 
 pub(super) fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let plane_id = ep
-        .state
-        .object("plane")
-        .ok_or_else(|| SimError::Config("no plane".into()))?;
-    let wheels_id = ep
-        .state
-        .object("wheels")
-        .ok_or_else(|| SimError::Config("no wheels".into()))?;
+    let plane_id = ep.object_id("plane")?;
+    let wheels_id = ep.object_id("wheels")?;
     let pose = |ep: &Episode, id| {
         ep.world
             .object_pose(id)

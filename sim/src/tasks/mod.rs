@@ -17,6 +17,7 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::SimError;
 use crate::kinematics::Arm;
+use crate::operator::{Segment, Style};
 use crate::scene::Marker;
 use crate::world::{ObjectId, World, WorldConfig};
 
@@ -370,6 +371,21 @@ impl Episode {
         self.ticks >= self.info().time_limit_ticks
     }
 
+    /// The object with this role, or an error naming the role and the task.
+    pub fn object_id(&self, role: &str) -> Result<ObjectId, SimError> {
+        self.state
+            .object(role)
+            .ok_or_else(|| SimError::Config(format!("{} has no {role}", self.task)))
+    }
+
+    /// Pose of the object with this role, or an error naming it.
+    pub fn require_pose(&self, role: &str) -> Result<Isometry3<f64>, SimError> {
+        let id = self.object_id(role)?;
+        self.world
+            .object_pose(id)
+            .ok_or_else(|| SimError::Config(format!("{} has no {role} body", self.task)))
+    }
+
     /// Pose of a task object.
     pub fn pose_of(&self, role: &str) -> Option<Isometry3<f64>> {
         self.state
@@ -495,6 +511,40 @@ pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
         ],
         TaskName::Cloth => Vec::new(),
     }
+}
+
+/// Segments of a top-down pick at `at` (tool point), from `from`: over it, down, close
+/// for `close_ticks`, lift to `lift_z` at `lift_speed` (a fraction of the nominal speed).
+/// With `regrasp`, the operator opens once and grasps again.
+pub(crate) fn grasp_segments(
+    style: &Style,
+    from: &Isometry3<f64>,
+    at: &Isometry3<f64>,
+    lift_z: f64,
+    close_ticks: u32,
+    lift_speed: f64,
+    regrasp: bool,
+) -> Vec<Segment> {
+    let mut above = *at;
+    above.translation.z += 0.10;
+    let mut segs = vec![
+        style.move_to(from, &above, false, 1.0, true),
+        style.move_to(&above, at, false, 0.4, false),
+    ];
+    segs.push(Style::hold(at, false, 1));
+    segs.push(Style::hold(at, true, close_ticks));
+    if regrasp {
+        let mut up = *at;
+        up.translation.z += 0.015;
+        segs.push(Style::hold(at, false, 3));
+        segs.push(style.move_to(at, &up, false, 0.3, false));
+        segs.push(style.move_to(&up, at, false, 0.3, false));
+        segs.push(Style::hold(at, true, close_ticks));
+    }
+    let mut lifted = *at;
+    lifted.translation.z = lift_z;
+    segs.push(style.move_to(at, &lifted, true, lift_speed, false));
+    segs
 }
 
 /// A point of `region`: uniform in it (train); uniform with a local variation of up to

@@ -255,14 +255,8 @@ pub(super) fn plan(
 }
 
 pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let nail = ep
-        .state
-        .object("nail")
-        .ok_or_else(|| SimError::Config("no nail".into()))?;
-    let hammer = ep
-        .state
-        .object("hammer")
-        .ok_or_else(|| SimError::Config("no hammer".into()))?;
+    let nail = ep.object_id("nail")?;
+    let hammer = ep.object_id("hammer")?;
     let before = ep.world.object_pose(nail).map_or(0.0, |p| p.translation.z);
     ep.manual_move(Vector3::new(0.0, 0.0, 0.06), 8, true)?;
     ep.manual(&[ep.world.robot().target(Arm::Right); 4], true)?;

@@ -6,8 +6,8 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, planar_distance, sample_region,
-    table_marker, tilt_deg,
+    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, grasp_segments, planar_distance,
+    sample_region, table_marker, tilt_deg,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -106,37 +106,6 @@ fn vertical_cylinder(half_height: f64, radius: f64, z: f64, colour: [f32; 4]) ->
     )
 }
 
-/// Segments of a top-down grasp at `at` (tool point), from `from`: over it, down, close,
-/// lift to `lift_z`. With `regrasp`, the operator opens once and grasps again.
-fn grasp(
-    style: &Style,
-    from: &Isometry3<f64>,
-    at: &Isometry3<f64>,
-    lift_z: f64,
-    regrasp: bool,
-) -> Vec<Segment> {
-    let mut above = *at;
-    above.translation.z += 0.10;
-    let mut segs = vec![
-        style.move_to(from, &above, false, 1.0, true),
-        style.move_to(&above, at, false, 0.4, false),
-    ];
-    segs.push(Style::hold(at, false, 1));
-    segs.push(Style::hold(at, true, 4));
-    if regrasp {
-        let mut up = *at;
-        up.translation.z += 0.015;
-        segs.push(Style::hold(at, false, 3));
-        segs.push(style.move_to(at, &up, false, 0.3, false));
-        segs.push(style.move_to(&up, at, false, 0.3, false));
-        segs.push(Style::hold(at, true, 4));
-    }
-    let mut lifted = *at;
-    lifted.translation.z = lift_z;
-    segs.push(style.move_to(at, &lifted, true, 0.6, false));
-    segs
-}
-
 /// Segments that carry a held object to `place` (tool point), release it and back off.
 fn place(
     style: &Style,
@@ -155,19 +124,6 @@ fn place(
         Style::hold(place, false, 3),
         style.move_to(place, &up, false, 0.8, false),
     ]
-}
-
-fn object_role(ep: &Episode, role: &str) -> Result<ObjectId, SimError> {
-    ep.state
-        .object(role)
-        .ok_or_else(|| SimError::Config(format!("{} has no {role}", ep.task)))
-}
-
-fn pose_role(ep: &Episode, role: &str) -> Result<Isometry3<f64>, SimError> {
-    let id = object_role(ep, role)?;
-    ep.world
-        .object_pose(id)
-        .ok_or_else(|| SimError::Config(format!("{role} has no body")))
 }
 
 // ---------------------------------------------------------------- (b) grasping
@@ -284,14 +240,22 @@ pub(super) fn plan_grasping(
         0 => {
             let at = handle_grasp(&ep.pose_of("hammer")?, top);
             let regrasp = rng.random_bool(style.regrasp_probability.clamp(0.0, 1.0));
-            Some(grasp(style, from, &at, top + 0.07, regrasp))
+            Some(grasp_segments(
+                style,
+                from,
+                &at,
+                top + 0.07,
+                4,
+                0.6,
+                regrasp,
+            ))
         }
         _ => None,
     }
 }
 
 pub(super) fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let hammer = object_role(ep, "hammer")?;
+    let hammer = ep.object_id("hammer")?;
     let closed = ep.world.robot().gripper_closed(Arm::Right);
     let mut failures = Vec::new();
     if !closed {
@@ -304,10 +268,7 @@ pub(super) fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
     ep.manual_move(Vector3::new(0.0, 0.0, 0.10), 8, closed)?;
     ep.manual_move(Vector3::new(0.0, 0.10, 0.0), 8, closed)?;
     ep.manual(&[ep.world.robot().target(Arm::Right); 5], closed)?;
-    let pose = ep
-        .world
-        .object_pose(hammer)
-        .ok_or_else(|| SimError::Config("no hammer body".into()))?;
+    let pose = ep.require_pose("hammer")?;
     let held = ep.world.grasped_by(hammer, Arm::Right)
         && pose.translation.z > ep.world.table_height() + 0.08;
     if closed && !held {
@@ -398,7 +359,15 @@ pub(super) fn plan_grasp_and_place(
         0 => {
             let at = fruit_grasp(&ep.pose_of("apple")?, top, yaw);
             let regrasp = rng.random_bool(style.regrasp_probability.clamp(0.0, 1.0));
-            Some(grasp(style, from, &at, top + CARRY, regrasp))
+            Some(grasp_segments(
+                style,
+                from,
+                &at,
+                top + CARRY,
+                4,
+                0.6,
+                regrasp,
+            ))
         }
         1 => {
             let plate = ep.pose_of("plate")?;
@@ -415,8 +384,8 @@ pub(super) fn plan_grasp_and_place(
 }
 
 pub(super) fn evaluate_grasp_and_place(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let apple = pose_role(ep, "apple")?;
-    let plate = pose_role(ep, "plate")?;
+    let apple = ep.require_pose("apple")?;
+    let plate = ep.require_pose("plate")?;
     let plate0 = ep.state.initial_pose("plate").unwrap_or(plate);
     let apple0 = ep.state.initial_pose("apple").unwrap_or(apple);
     let open = !ep.world.robot().gripper_closed(Arm::Right);
@@ -546,7 +515,15 @@ pub(super) fn plan_grasp_place_x2(
     if step == 0 {
         let at = fruit_grasp(&ep.pose_of(role)?, top, rng.random_range(-0.3..0.3));
         let regrasp = rng.random_bool(style.regrasp_probability.clamp(0.0, 1.0) / 2.0);
-        Some(grasp(style, from, &at, top + CARRY, regrasp))
+        Some(grasp_segments(
+            style,
+            from,
+            &at,
+            top + CARRY,
+            4,
+            0.6,
+            regrasp,
+        ))
     } else {
         let goal = ep.state.goal(role)?;
         let at = down(
@@ -565,7 +542,7 @@ pub(super) fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimEr
     let mut ok = open;
     let mut detail = Vec::new();
     for role in ["orange", "apple"] {
-        let p = pose_role(ep, role)?;
+        let p = ep.require_pose(role)?;
         let goal = ep
             .state
             .goal(role)
@@ -688,7 +665,7 @@ pub(super) fn plan_grasp_drop_push(
     match stage {
         0 => {
             let at = fruit_grasp(&ep.pose_of("apple")?, top, rng.random_range(-0.3..0.3));
-            Some(grasp(style, from, &at, top + CARRY, false))
+            Some(grasp_segments(style, from, &at, top + CARRY, 4, 0.6, false))
         }
         1 => {
             // Drop gently: the apple's bottom 2 cm above the bowl's floor.
@@ -736,8 +713,8 @@ pub(super) fn plan_grasp_drop_push(
 }
 
 pub(super) fn evaluate_grasp_drop_push(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let apple = pose_role(ep, "apple")?;
-    let bowl = pose_role(ep, "bowl")?;
+    let apple = ep.require_pose("apple")?;
+    let bowl = ep.require_pose("bowl")?;
     let g = bowl_goal();
     let goal = Isometry3::translation(g[0], g[1], 0.0);
     let in_bowl = planar_distance(&apple, &bowl) < BOWL_R - 0.01

@@ -136,9 +136,7 @@ pub(super) fn plan(
 }
 
 pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let block = ep
-        .pose_of("block")
-        .ok_or_else(|| SimError::Config("no block".into()))?;
+    let block = ep.require_pose("block")?;
     let (dx, dy) = (block.translation.x - ZONE[0], block.translation.y - ZONE[1]);
     let inside = dx.abs() <= ZONE_HALF && dy.abs() <= ZONE_HALF;
     let tilt = tilt_deg(&block);

@@ -142,14 +142,8 @@ pub(super) fn plan(
 
 pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     let mut failures = Vec::new();
-    let bottle = ep
-        .state
-        .object("bottle")
-        .ok_or_else(|| SimError::Config("no bottle".into()))?;
-    let before = ep
-        .world
-        .object_pose(bottle)
-        .ok_or_else(|| SimError::Config("no bottle body".into()))?;
+    let bottle = ep.object_id("bottle")?;
+    let before = ep.require_pose("bottle")?;
     let tilt = tilt_deg(&before);
     let tool = ep.world.robot().tool_pose(Arm::Right);
     let off = super::planar_distance(&tool, &before);
@@ -165,10 +159,7 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     ep.manual(&[at; 6], true)?;
     ep.manual_move(Vector3::new(0.0, 0.0, 0.05), 5, true)?;
     ep.manual(&[ep.world.robot().target(Arm::Right); 3], true)?;
-    let after = ep
-        .world
-        .object_pose(bottle)
-        .ok_or_else(|| SimError::Config("no bottle body".into()))?;
+    let after = ep.require_pose("bottle")?;
     let rise = after.translation.z - before.translation.z;
     let held = ep.world.grasped_by(bottle, Arm::Right) && rise > 0.03;
     if !held && failures.is_empty() {
