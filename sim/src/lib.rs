@@ -32,7 +32,7 @@ pub use governor::{GovernorConfig, GovernorStats, Interventions};
 pub use kinematics::{ARM_DOF, Arm, ArmKinematics, ArmVector};
 pub use robot::{GripperPoints, Robot, RobotConfig};
 pub use scene::Scene;
-pub use world::{BodyKind, ObjectId, ObjectPart, StepProfile, World, WorldConfig};
+pub use world::{BodyKind, ClothSpec, ObjectId, ObjectPart, StepProfile, World, WorldConfig};
 
 use kinematics::Arm as ArmName;
 

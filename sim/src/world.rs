@@ -61,6 +61,11 @@ pub struct WorldConfig {
     /// for metre-sized bodies at 60 Hz, makes centimetre-sized parts stick at slot edges
     /// they do not touch; at 1 kHz bodies move about a millimetre per step.
     pub prediction_distance_m: f64,
+    /// rapier's length unit (m). Its broad phase fattens every bounding box by 4 % of it,
+    /// so at its 1 m default every pair of bodies within 8 cm is a candidate pair: for a
+    /// 100-particle cloth, nearly all 4950 pairs. The other lengths keep their physical
+    /// values whatever this is.
+    pub length_unit_m: f64,
     /// Seed of everything random in the world (object placement).
     pub seed: u64,
 }
@@ -75,6 +80,7 @@ impl Default for WorldConfig {
             contact_frequency_hz: 150.0,
             static_contact_frequency_hz: 150.0,
             prediction_distance_m: 0.002,
+            length_unit_m: 0.1,
             seed: 0,
         }
     }
@@ -209,6 +215,27 @@ pub struct Cloth {
     pub colour: [f32; 4],
 }
 
+/// The material of a cloth made by [`World::add_cloth`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ClothSpec {
+    /// Rest distance between neighbouring particles (m): the most a link stretches to.
+    pub spacing_m: f64,
+    /// Particle radius (m); under half the spacing, so a flat cloth has no
+    /// self-contacts.
+    pub radius_m: f64,
+    /// Mass of one particle (kg).
+    pub particle_mass_kg: f64,
+    /// Friction coefficient of the particles.
+    pub friction: f64,
+    /// Linear damping of each particle (1/s), standing in for air drag.
+    pub air_damping: f64,
+    /// Colour.
+    pub colour: [f32; 4],
+}
+
+/// Speed below which a body may fall asleep (m/s): rapier's default at its 1 m unit.
+pub const SLEEP_SPEED_M_S: f64 = 0.05;
+
 const SNAPSHOT_MAGIC: &[u8; 8] = b"VRILSNP1";
 
 impl World {
@@ -232,9 +259,21 @@ impl World {
             .integration_parameters
             .static_contact_softness
             .natural_frequency = config.static_contact_frequency_hz as f32;
-        physics
-            .integration_parameters
-            .normalized_prediction_distance = config.prediction_distance_m as f32;
+        if !(config.length_unit_m > 0.0 && config.length_unit_m.is_finite()) {
+            return Err(SimError::Config(format!(
+                "length_unit_m = {} must be positive",
+                config.length_unit_m
+            )));
+        }
+        // rapier's defaults, in metres, rescaled to the length unit.
+        let unit = config.length_unit_m as f32;
+        let params = &mut physics.integration_parameters;
+        params.length_unit = unit;
+        params.normalized_prediction_distance = config.prediction_distance_m as f32 / unit;
+        params.normalized_allowed_linear_error = 0.005 / unit;
+        params.normalized_max_corrective_velocity = 3.0 / unit;
+        params.normalized_max_linear_velocity = 400.0 / unit;
+        params.normalized_contact_recycle_distance = 0.05 / unit;
         let steps_per_tick = config.physics_hz / 10;
         let robot = Robot::new(&mut physics, config.robot.clone(), steps_per_tick)?;
         let mut world = Self {
@@ -267,6 +306,7 @@ impl World {
             [0.5, 0.5, 0.5, 1.0],
         );
         world.robot.sense(&world.physics);
+        world.keep_sleep_speed();
         Ok(world)
     }
 
@@ -335,10 +375,135 @@ impl World {
         &self.cloths
     }
 
-    /// Adds a cloth (its bodies and colliders already in the physics).
-    pub fn add_cloth(&mut self, cloth: Cloth) -> usize {
-        self.cloths.push(cloth);
-        self.cloths.len() - 1
+    /// Adds a cloth: a `rows` x `cols` grid of balls (row-major `positions`, world frame)
+    /// linked to their row and column neighbours by rope joints of length `spec.spacing_m`
+    /// (the cloth cannot stretch, bends and folds freely). The balls collide with
+    /// everything, each other included, so a cloth piles in layers; they do not rotate,
+    /// so friction holds a pile. Returns the cloth's index.
+    pub fn add_cloth(
+        &mut self,
+        rows: usize,
+        cols: usize,
+        positions: &[Vector3<f64>],
+        spec: &ClothSpec,
+    ) -> Result<usize, SimError> {
+        if rows < 2 || cols < 2 || positions.len() != rows * cols {
+            return Err(SimError::Config(format!(
+                "cloth of {rows} x {cols} particles given {} positions",
+                positions.len()
+            )));
+        }
+        let radius = spec.radius_m as f32;
+        let volume = 4.0 / 3.0 * std::f32::consts::PI * radius.powi(3);
+        let mut bodies = Vec::with_capacity(positions.len());
+        let mut colliders = Vec::with_capacity(positions.len());
+        for p in positions {
+            let body = self.physics.bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .translation(Vec3::new(p.x as f32, p.y as f32, p.z as f32))
+                    .lock_rotations()
+                    .linear_damping(spec.air_damping as f32)
+                    .build(),
+            );
+            let collider = ColliderBuilder::ball(radius)
+                .density(spec.particle_mass_kg as f32 / volume)
+                .friction(spec.friction as f32)
+                .user_data(colour_user_data(spec.colour))
+                .build();
+            colliders.push(self.physics.colliders.insert_with_parent(
+                collider,
+                body,
+                &mut self.physics.bodies,
+            ));
+            bodies.push(body);
+        }
+        for r in 0..rows {
+            for c in 0..cols {
+                let here = bodies[r * cols + c];
+                let mut link = |other: RigidBodyHandle| {
+                    let rope = RopeJointBuilder::new(spec.spacing_m as f32).contacts_enabled(false);
+                    self.physics.impulse_joints.insert(here, other, rope, true);
+                };
+                if c + 1 < cols {
+                    link(bodies[r * cols + c + 1]);
+                }
+                if r + 1 < rows {
+                    link(bodies[(r + 1) * cols + c]);
+                }
+            }
+        }
+        self.keep_sleep_speed();
+        self.cloths.push(Cloth {
+            cols,
+            rows,
+            bodies,
+            colliders,
+            colour: spec.colour,
+        });
+        Ok(self.cloths.len() - 1)
+    }
+
+    /// Positions of cloth `index`'s particles (row-major, world frame); empty for an
+    /// unknown index.
+    pub fn cloth_positions(&self, index: usize) -> Vec<Vector3<f64>> {
+        self.cloths.get(index).map_or_else(Vec::new, |c| {
+            c.bodies
+                .iter()
+                .filter_map(|b| self.physics.bodies.get(*b))
+                .map(|b| {
+                    let t = b.translation();
+                    Vector3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z))
+                })
+                .collect()
+        })
+    }
+
+    /// Moves every particle of cloth `index` by `offset` and stops it (placing a cloth
+    /// that has come to rest, keeping its shape).
+    pub fn shift_cloth(&mut self, index: usize, offset: Vector3<f64>) {
+        let Some(cloth) = self.cloths.get(index) else {
+            return;
+        };
+        let d = Vec3::new(offset.x as f32, offset.y as f32, offset.z as f32);
+        for handle in &cloth.bodies {
+            if let Some(b) = self.physics.bodies.get_mut(*handle) {
+                let t = b.translation() + d;
+                b.set_translation(t, true);
+                b.set_linvel(Vec3::ZERO, true);
+            }
+        }
+    }
+
+    /// Sets the velocities of cloth `index`'s particles (row-major; extra or missing
+    /// entries are ignored).
+    pub fn set_cloth_velocities(&mut self, index: usize, velocities: &[Vector3<f64>]) {
+        let Some(cloth) = self.cloths.get(index) else {
+            return;
+        };
+        for (handle, v) in cloth.bodies.iter().zip(velocities) {
+            if let Some(b) = self.physics.bodies.get_mut(*handle) {
+                b.set_linvel(Vec3::new(v.x as f32, v.y as f32, v.z as f32), true);
+            }
+        }
+    }
+
+    /// Indices of cloth `index`'s particles in contact with any of `others`.
+    pub fn cloth_touching(&self, index: usize, others: &[ColliderHandle]) -> Vec<usize> {
+        let Some(cloth) = self.cloths.get(index) else {
+            return Vec::new();
+        };
+        cloth
+            .colliders
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| {
+                self.physics.narrow_phase.contact_pairs_with(**c).any(|p| {
+                    p.has_any_active_contact()
+                        && (others.contains(&p.collider1) || others.contains(&p.collider2))
+                })
+            })
+            .map(|(i, _)| i)
+            .collect()
     }
 
     /// rapier's state, to build objects (tasks). Changing the robot's bodies through it
@@ -349,8 +514,18 @@ impl World {
 
     /// Registers an object whose body and colliders are already in the physics.
     pub fn register_object(&mut self, object: Object) -> ObjectId {
+        self.keep_sleep_speed();
         self.objects.push(object);
         ObjectId(self.objects.len() - 1)
+    }
+
+    /// Bodies fall asleep below [`SLEEP_SPEED_M_S`] whatever the length unit (rapier
+    /// scales its sleep threshold by the unit).
+    fn keep_sleep_speed(&mut self) {
+        let threshold = (SLEEP_SPEED_M_S / self.config.length_unit_m) as f32;
+        for (_, body) in self.physics.bodies.iter_mut() {
+            body.activation_mut().normalized_linear_threshold = threshold;
+        }
     }
 
     pub(crate) fn cloth_colliders(&self) -> std::collections::HashSet<ColliderHandle> {
@@ -443,6 +618,7 @@ impl World {
             ));
         }
         let colour = parts.first().map_or([0.7, 0.7, 0.7, 1.0], |p| p.colour);
+        self.keep_sleep_speed();
         self.objects.push(Object {
             name: name.into(),
             body,
@@ -516,6 +692,7 @@ impl World {
             .physics
             .colliders
             .insert_with_parent(collider, body, &mut self.physics.bodies);
+        self.keep_sleep_speed();
         self.objects.push(Object {
             name: name.into(),
             body,
@@ -550,6 +727,7 @@ impl World {
             .physics
             .colliders
             .insert_with_parent(collider, body, &mut self.physics.bodies);
+        self.keep_sleep_speed();
         self.objects.push(Object {
             name: name.into(),
             body,

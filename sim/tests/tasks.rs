@@ -98,6 +98,11 @@ fn cube_is_demonstrated() {
 /// This holds the level it reaches, so it cannot silently get worse; issue 3 stays open
 /// on it.
 #[test]
+fn cloth_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Cloth);
+}
+
+#[test]
 fn plane_is_demonstrated_at_its_measured_rate() {
     scripted_operator_reaches(TaskName::Plane, 0.8, 0.7);
 }
@@ -189,6 +194,11 @@ fn typical_failures_are_detected_when_provoked() {
                 place(ep, "bowl", 0.55, 0.0, top + 0.06, std::f64::consts::PI);
             }),
         ),
+        (
+            TaskName::Cloth,
+            "did not descend far enough to grasp the cloth",
+            Box::new(|_| {}),
+        ),
     ];
     for (task, expected, provoke) in cases {
         let names = failure_names(task, provoke);
@@ -201,13 +211,21 @@ fn typical_failures_are_detected_when_provoked() {
 
 #[test]
 fn the_same_seed_replays_the_same_episode_bit_for_bit() {
-    for task in [TaskName::GraspDropPush, TaskName::Pushing] {
+    for task in [TaskName::GraspDropPush, TaskName::Pushing, TaskName::Cloth] {
         let trace = || {
             let mut ep = Episode::new(task, Split::Test, 11).unwrap();
             let mut op = vril_sim::operator::ScriptedOperator::new(task, Split::Test, 11).unwrap();
             let mut bits = Vec::new();
             while let Some(c) = vril_sim::operator::Operator::next(&mut op, &ep) {
                 ep.command(&c.target, c.closed).unwrap();
+                for i in 0..ep.world.cloths().len() {
+                    bits.extend(
+                        ep.world
+                            .cloth_positions(i)
+                            .iter()
+                            .flat_map(|p| p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()),
+                    );
+                }
                 for (_, id) in &ep.state.objects {
                     let p = ep.world.object_pose(*id).unwrap();
                     bits.extend(
@@ -261,4 +279,106 @@ fn initial_states_stay_inside_the_appendix_regions() {
             }
         }
     }
+}
+
+/// The largest distance between linked neighbours of the cloth, over its rest length.
+fn cloth_stretch(ep: &Episode) -> f64 {
+    let p = ep.world.cloth_positions(0);
+    let n = vril_sim::tasks::CLOTH_SIDE;
+    let mut worst: f64 = 0.0;
+    for r in 0..n {
+        for c in 0..n {
+            let here = p[r * n + c];
+            if c + 1 < n {
+                worst = worst.max((p[r * n + c + 1] - here).norm());
+            }
+            if r + 1 < n {
+                worst = worst.max((p[(r + 1) * n + c] - here).norm());
+            }
+        }
+    }
+    worst / vril_sim::tasks::CLOTH_SPEC.spacing_m
+}
+
+#[test]
+fn the_cloth_lies_disheveled_in_its_regions_and_hangs_unstretched_when_lifted() {
+    use vril_sim::tasks::{CLOTH_REGION_A, CLOTH_REGION_B, CLOTH_REGION_BETWEEN, Region};
+    let inside = |(x, y): (f64, f64), (xr, yr): Region| {
+        let slack = 0.005;
+        x >= xr[0] - slack && x <= xr[1] + slack && y >= yr[0] - slack && y <= yr[1] + slack
+    };
+    let mut heights = Vec::new();
+    let mut regions_used = [0; 2];
+    for split in [Split::Train, Split::Test] {
+        for seed in 0..12 {
+            let ep = Episode::new(TaskName::Cloth, split, seed).unwrap();
+            let c = ep.state.initial_pose("cloth").unwrap().translation;
+            let at = (c.x, c.y);
+            match split {
+                Split::Train => {
+                    let (a, b) = (inside(at, CLOTH_REGION_A), inside(at, CLOTH_REGION_B));
+                    assert!(
+                        a || b,
+                        "train seed {seed}: cloth centre {at:?} in neither region"
+                    );
+                    regions_used[usize::from(b)] += 1;
+                }
+                Split::Test => assert!(
+                    inside(at, CLOTH_REGION_BETWEEN),
+                    "test seed {seed}: cloth centre {at:?} not between the regions"
+                ),
+            }
+            let top = ep.world.table_height();
+            let high = ep
+                .world
+                .cloth_positions(0)
+                .iter()
+                .map(|p| p.z - top)
+                .fold(0.0, f64::max);
+            heights.push(high);
+            assert!(
+                cloth_stretch(&ep) < 1.05,
+                "seed {seed}: cloth stretched at rest"
+            );
+        }
+    }
+    assert!(
+        regions_used[0] > 0 && regions_used[1] > 0,
+        "{regions_used:?}"
+    );
+    // Disheveled: some states lie nearly flat, others are piled in folds.
+    let (lo, hi) = heights.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), h| {
+        (lo.min(*h), hi.max(*h))
+    });
+    assert!(
+        lo < 0.02 && hi > 0.05,
+        "pile heights from {lo:.3} to {hi:.3} m"
+    );
+
+    // Lifted by its scripted operator, it hangs from the gripper without stretching.
+    let (ep, demo) = demonstrate(TaskName::Cloth, Split::Train, 2).unwrap();
+    assert!(demo.outcome.success, "{}", demo.outcome.detail);
+    let stretch = cloth_stretch(&ep);
+    assert!(
+        stretch < 1.15,
+        "a link of the hanging cloth is at {stretch:.2} x its length"
+    );
+}
+
+#[test]
+fn a_cloth_moved_after_the_operator_planned_is_missed() {
+    let mut ep = Episode::new(TaskName::Cloth, Split::Train, 5).unwrap();
+    let mut op =
+        vril_sim::operator::ScriptedOperator::new(TaskName::Cloth, Split::Train, 5).unwrap();
+    let first = vril_sim::operator::Operator::next(&mut op, &ep).unwrap();
+    ep.command(&first.target, first.closed).unwrap();
+    ep.world.shift_cloth(0, Vector3::new(0.0, 0.15, 0.0));
+    let demo = run(&mut ep, &mut op).unwrap();
+    let names: Vec<_> = demo.outcome.failures.iter().map(|f| f.name).collect();
+    assert!(!demo.outcome.success);
+    assert!(
+        names.contains(&"missed the cloth"),
+        "{names:?}: {}",
+        demo.outcome.detail
+    );
 }

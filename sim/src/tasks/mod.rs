@@ -5,7 +5,13 @@
 //! An [`Episode`] is one task from one initial state; an [`crate::operator::Operator`]
 //! (scripted, a person, a policy) drives it through the same 10 Hz target interface.
 
+mod cloth;
 mod insert;
+
+pub use cloth::{
+    REGION_A as CLOTH_REGION_A, REGION_B as CLOTH_REGION_B, REGION_BETWEEN as CLOTH_REGION_BETWEEN,
+    SIDE as CLOTH_SIDE, SPEC as CLOTH_SPEC,
+};
 mod nail;
 mod pick;
 mod push;
@@ -97,7 +103,7 @@ impl TaskName {
             TaskName::Nail => Some(nail::INFO),
             TaskName::Cube => Some(insert::CUBE_INFO),
             TaskName::Plane => Some(insert::PLANE_INFO),
-            TaskName::Cloth => None,
+            TaskName::Cloth => Some(cloth::INFO),
         }
     }
 }
@@ -244,6 +250,9 @@ pub struct Episode {
     pub state: TaskState,
     /// 10 Hz ticks commanded so far.
     pub ticks: u32,
+    /// Lowest height (base frame z) the right tool point reached during the episode's
+    /// commands, for failures like "did not descend far enough".
+    pub lowest_tool_z: f64,
 }
 
 /// A generator for `(task, split, seed)`: the same triple always gives the same stream.
@@ -282,11 +291,7 @@ impl Episode {
             TaskName::Nail => nail::build(&mut world, split, &mut rng)?,
             TaskName::Cube => insert::build_cube(&mut world, split, &mut rng)?,
             TaskName::Plane => insert::build_plane(&mut world, split, &mut rng)?,
-            TaskName::Cloth => {
-                return Err(SimError::Config(format!(
-                    "task {task} is not implemented yet"
-                )));
-            }
+            TaskName::Cloth => cloth::build(&mut world, split, &mut rng)?,
         };
         let mut ep = Self {
             task,
@@ -295,6 +300,7 @@ impl Episode {
             world,
             state,
             ticks: 0,
+            lowest_tool_z: f64::INFINITY,
         };
         ep.settle()?;
         match task {
@@ -309,6 +315,10 @@ impl Episode {
             .iter()
             .filter_map(|(role, id)| ep.world.object_pose(*id).map(|p| (*role, p)))
             .collect();
+        if task == TaskName::Cloth {
+            ep.state.initial.push(("cloth", cloth::settled_pose(&ep)));
+        }
+        ep.lowest_tool_z = ep.world.robot().tool_pose(Arm::Right).translation.z;
         Ok(ep)
     }
 
@@ -363,6 +373,8 @@ impl Episode {
             .set_target(Arm::Right, base_from_target, closed)?;
         self.world.step();
         self.ticks += 1;
+        let z = self.world.robot().tool_pose(Arm::Right).translation.z;
+        self.lowest_tool_z = self.lowest_tool_z.min(z);
         Ok(())
     }
 
@@ -406,10 +418,7 @@ impl Episode {
             TaskName::Nail => nail::evaluate(self),
             TaskName::Cube => insert::evaluate_cube(self),
             TaskName::Plane => insert::evaluate_plane(self),
-            TaskName::Cloth => Err(SimError::Config(format!(
-                "task {} is not implemented yet",
-                self.task
-            ))),
+            TaskName::Cloth => cloth::evaluate(self),
         }
     }
 
@@ -509,7 +518,14 @@ pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
                 ),
             ),
         ],
-        TaskName::Cloth => Vec::new(),
+        // The cloth's centre: the bounding box of both regions and the gap between them.
+        TaskName::Cloth => vec![(
+            "cloth",
+            (
+                [cloth::REGION_A.0[0], cloth::REGION_A.0[1]],
+                [cloth::REGION_A.1[0], cloth::REGION_B.1[1]],
+            ),
+        )],
     }
 }
 
@@ -573,7 +589,7 @@ pub(crate) fn planner(task: TaskName) -> Option<crate::operator::Planner> {
         TaskName::Nail => Some(nail::plan),
         TaskName::Cube => Some(insert::plan_cube),
         TaskName::Plane => Some(insert::plan_plane),
-        TaskName::Cloth => None,
+        TaskName::Cloth => Some(cloth::plan),
     }
 }
 
