@@ -33,6 +33,12 @@ pub struct GripperConfig {
     pub damping: f64,
     /// Friction coefficient of the finger pads.
     pub pad_friction: f64,
+    /// Stiffness (N/m) of the linkage that keeps the two fingers symmetric about the
+    /// palm, as the PR2's single-motor gripper does. Without it, two fingers squeezing
+    /// at their force limit let a held object slide freely along the closing axis.
+    pub centring_stiffness: f64,
+    /// Damping (N s/m) of that linkage.
+    pub centring_damping: f64,
     /// Offset of the second and third gripper points from the tool point (m).
     pub point_offset_m: f64,
 }
@@ -44,6 +50,8 @@ impl Default for GripperConfig {
             stiffness: 2000.0,
             damping: 20.0,
             pad_friction: 1.2,
+            centring_stiffness: 20_000.0,
+            centring_damping: 60.0,
             point_offset_m: 0.05,
         }
     }
@@ -1071,11 +1079,16 @@ impl Robot {
             }
             let g = &cfg.gripper;
             let target = if rig.gripper_closed { 0.0 } else { 0.045 };
+            let (q, qd) = (rig.finger_q, rig.finger_qd);
             for (k, f) in rig.fingers.iter().enumerate() {
-                let force = (g.stiffness * (target - rig.finger_q[k])
-                    - g.damping * rig.finger_qd[k])
+                let squeeze = (g.stiffness * (target - q[k]) - g.damping * qd[k])
                     .clamp(-g.max_force_n, g.max_force_n);
-                apply_joint_effort(&mut physics.bodies, f, force);
+                // Equal and opposite on the two fingers: it moves neither the gap nor
+                // the hand, only keeps the fingers centred.
+                let o = 1 - k;
+                let centring = -0.5
+                    * (g.centring_stiffness * (q[k] - q[o]) + g.centring_damping * (qd[k] - qd[o]));
+                apply_joint_effort(&mut physics.bodies, f, squeeze + centring);
             }
             rig.reference.advance();
         }

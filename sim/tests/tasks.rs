@@ -27,10 +27,7 @@ fn success_rate(task: TaskName, split: Split, episodes: u64) -> (f64, f64) {
 }
 
 fn scripted_operator_succeeds(task: TaskName) {
-    scripted_operator_reaches(task, 0.95, 0.90);
-}
-
-fn scripted_operator_reaches(task: TaskName, train_min: f64, test_min: f64) {
+    let (train_min, test_min) = (0.95, 0.90);
     let (train, train_len) = success_rate(task, Split::Train, 40);
     let (test, _) = success_rate(task, Split::Test, 40);
     let target = f64::from(task.info().unwrap().table_i_length);
@@ -93,18 +90,14 @@ fn cube_is_demonstrated() {
     scripted_operator_succeeds(TaskName::Cube);
 }
 
-/// The plane's scripted operator is not yet at the issue's 95 % / 90 %: it measures
-/// 85 % / 78 % (the base sometimes jams 1 cm short, or the wheels slip while carried).
-/// This holds the level it reaches, so it cannot silently get worse; issue 3 stays open
-/// on it.
 #[test]
 fn cloth_is_demonstrated() {
     scripted_operator_succeeds(TaskName::Cloth);
 }
 
 #[test]
-fn plane_is_demonstrated_at_its_measured_rate() {
-    scripted_operator_reaches(TaskName::Plane, 0.8, 0.7);
+fn plane_is_demonstrated() {
+    scripted_operator_succeeds(TaskName::Plane);
 }
 
 fn implemented() -> Vec<TaskName> {

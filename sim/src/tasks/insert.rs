@@ -147,7 +147,7 @@ pub(super) fn build_cube(
             "cube",
             Isometry3::translation(cube[0], cube[1], top + CUBE_LIFT + CUBE_HALF),
         )],
-        start: down(0.42, -0.45, top + 0.22, 0.0),
+        start: down(0.50, -0.23, top + 0.17, 0.0),
         params: vec![],
         initial: vec![],
     })
@@ -270,55 +270,92 @@ pub(super) fn plan_cube(
             Some(grasp_segments(style, from, &at, top + 0.17, 3, 0.8, false))
         }
         1 => {
-            // Over the slot, the block's edges aligned with it (the measured grasp offset
-            // is corrected), then down through it.
-            let cube = ep.pose_of("cube")?;
-            let block = ep.pose_of("block")?;
-            let slot = cube.translation.vector + cube.rotation * Vector3::new(0.0, 0.0, CUBE_HALF);
-            // The block is square: its edges align with the slot's modulo 90 degrees.
-            let (xy, yaw, offset) =
-                align_over(ep, &cube, &block, &slot, std::f64::consts::FRAC_PI_2);
-            let tool_above = slot.z + 0.03 + BLOCK_HALF[2] - offset.z;
+            // Over the slot, the block's edges aligned with it, then down through it.
+            let (xy, yaw, tool_above, z_end) = cube_insertion(ep)?;
             let over = down(xy.x, xy.y, tool_above, yaw);
-            // Down into the slot while circling 2.5 mm around its axis (a person's
-            // wiggle), until the block's bottom is 3 cm in; then let go.
-            let depth = 0.03;
-            let z_end = slot.z - depth + BLOCK_HALF[2] - offset.z;
             let mut segs = vec![
                 style.move_to(from, &over, true, 1.0, true),
                 Style::hold(&over, true, 1),
             ];
-            let mut last = over;
-            let steps = 7;
-            for k in 1..=steps {
-                let s = f64::from(k) / f64::from(steps);
-                let a = std::f64::consts::TAU * 2.0 * s;
-                let r = 0.0025 * (1.0 - s);
-                let p = down(
-                    xy.x + r * a.cos(),
-                    xy.y + r * a.sin(),
-                    tool_above + (z_end - tool_above) * s,
-                    yaw,
-                );
-                segs.push(Segment {
-                    to: p,
-                    closed: true,
-                    ticks: 1,
-                    noisy: false,
-                });
-                last = p;
-            }
-            segs.push(Style::hold(&last, true, 1));
-            segs.push(Style::hold(&last, false, 3));
+            segs.extend(wiggle_down(&xy, yaw, tool_above, z_end, 7));
             Some(segs)
         }
-        2 => {
+        // A look: in the slot, let go and leave; stuck at its mouth (the paper's typical
+        // failure), lift it clear, then align again from where it now sits in the hand
+        // and go down again, up to twice.
+        2..=7 => {
+            let cube = ep.pose_of("cube")?;
+            let slot_top = cube.translation.z + CUBE_HALF;
+            if !ep.world.robot().gripper_closed(Arm::Right) {
+                if from.translation.z > slot_top + 0.06 {
+                    return None;
+                }
+                let mut up = *from;
+                up.translation.z += 0.08;
+                return Some(vec![style.move_to(from, &up, false, 0.8, false)]);
+            }
+            let bottom = ep.pose_of("block")?.translation.z - BLOCK_HALF[2];
+            if bottom > slot_top + 0.02 {
+                let (xy, yaw, _, z_end) = cube_insertion(ep)?;
+                let over = down(xy.x, xy.y, from.translation.z, yaw);
+                let mut segs = vec![style.move_to(from, &over, true, 0.4, false)];
+                segs.extend(wiggle_down(&xy, yaw, over.translation.z, z_end, 5));
+                return Some(segs);
+            }
+            if bottom < slot_top - 0.003 || stage >= 6 {
+                return Some(vec![Style::hold(from, false, 3)]);
+            }
             let mut up = *from;
-            up.translation.z += 0.08;
-            Some(vec![style.move_to(from, &up, false, 0.8, false)])
+            up.translation.z += 0.025;
+            Some(vec![Segment {
+                to: up,
+                closed: true,
+                ticks: 3,
+                noisy: false,
+            }])
         }
         _ => None,
     }
+}
+
+/// Where the tool goes to put the held block into the cube's slot: the point over the
+/// slot (the measured grasp offset corrected), the yaw that aligns the block's edges
+/// with the slot's (modulo 90 degrees: the block is square), the tool height 3 cm above
+/// the slot and the one with the block's bottom 3 cm in.
+fn cube_insertion(ep: &Episode) -> Option<(Vector3<f64>, f64, f64, f64)> {
+    let cube = ep.pose_of("cube")?;
+    let block = ep.pose_of("block")?;
+    let slot = cube.translation.vector + cube.rotation * Vector3::new(0.0, 0.0, CUBE_HALF);
+    let (xy, yaw, offset) = align_over(ep, &cube, &block, &slot, std::f64::consts::FRAC_PI_2);
+    let tool_above = slot.z + 0.03 + BLOCK_HALF[2] - offset.z;
+    let z_end = slot.z - 0.03 + BLOCK_HALF[2] - offset.z;
+    Some((xy, yaw, tool_above, z_end))
+}
+
+/// Down from `z_from` to `z_end` over `xy` in `steps` ticks while circling 2.5 mm around
+/// the axis (a person's wiggle), then a tick to settle.
+fn wiggle_down(xy: &Vector3<f64>, yaw: f64, z_from: f64, z_end: f64, steps: u32) -> Vec<Segment> {
+    let mut segs = Vec::new();
+    let mut last = down(xy.x, xy.y, z_end, yaw);
+    for k in 1..=steps {
+        let s = f64::from(k) / f64::from(steps);
+        let a = std::f64::consts::TAU * 2.0 * s;
+        let r = 0.0025 * (1.0 - s);
+        last = down(
+            xy.x + r * a.cos(),
+            xy.y + r * a.sin(),
+            z_from + (z_end - z_from) * s,
+            yaw,
+        );
+        segs.push(Segment {
+            to: last,
+            closed: true,
+            ticks: 1,
+            noisy: false,
+        });
+    }
+    segs.push(Style::hold(&last, true, 1));
+    segs
 }
 
 pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
@@ -381,13 +418,23 @@ pub const PLANE_AT: [f64; 4] = [0.46, 0.51, 0.08, 0.16];
 pub const WHEELS_AT: [f64; 4] = [0.45, 0.52, -0.30, -0.21];
 const PLANE_HALF: [f64; 3] = [0.03, 0.07, 0.02];
 /// Socket: base recess (half sizes, 2 mm play around the 3 x 2 cm base), 1 cm deep, and
-/// the peg hole (1.2 cm square for the 0.8 cm peg), 2 cm deeper.
+/// the peg hole (1.2 cm square for the 0.8 cm round peg), 2.1 cm deeper. As on a toy,
+/// the peg's round tip slides into the hole from up to 6 mm off and a 45-degree lead-in
+/// around the recess (`LEAD_IN` wide and high) turns and slides the base into it.
 const RECESS_HALF: [f64; 2] = [0.017, 0.012];
 const RECESS_DEPTH: f64 = 0.01;
 const HOLE_HALF: f64 = 0.006;
+/// The holder's hole: looser, so lifting the wheels out never jams.
+const HOLDER_HOLE_HALF: f64 = 0.006;
+const LEAD_IN: f64 = 0.003;
+const WHEEL_RAISE: f64 = 0.003;
+/// Friction of the wheels (0.3, nearer ABS on ABS, let a knock push a seated base 4 mm).
+const WHEELS_FRICTION: f64 = 0.6;
 const HOLE_DEPTH: f64 = 0.021;
 const BASE_HALF: [f64; 3] = [0.015, 0.010, 0.005];
-const PEG_HALF: [f64; 3] = [0.004, 0.004, 0.01];
+/// Peg: a capsule of this radius, 2 cm long in all.
+const PEG_RADIUS: f64 = 0.004;
+const PEG_LENGTH: f64 = 0.02;
 const HUB_HALF: [f64; 3] = [0.01, 0.008, 0.01];
 /// Tool point above the base's centre when holding the hub (fingertips 1 mm above the
 /// base's top).
@@ -445,6 +492,34 @@ fn plane_parts() -> Vec<ObjectPart> {
         [top - RECESS_DEPTH, top],
         white,
     );
+    // The lead-in: four plates sloping up and out from the recess's rim.
+    let t = 0.001; // half thickness
+    let slope = LEAD_IN * std::f64::consts::SQRT_2 / 2.0;
+    for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)] {
+        let (edge, along) = (RECESS_HALF[axis], RECESS_HALF[1 - axis] + LEAD_IN);
+        // Midpoint of the sloped face, then half a thickness behind it.
+        let out = edge + LEAD_IN / 2.0 + t / std::f64::consts::SQRT_2;
+        let up = top + LEAD_IN / 2.0 - t / std::f64::consts::SQRT_2;
+        let tilt = -sign * std::f64::consts::FRAC_PI_4;
+        let (offset, half, rotation) = if axis == 0 {
+            (
+                Vector3::new(sign * out, SOCKET_Y, up),
+                [slope as f32, along as f32, t as f32],
+                UnitQuaternion::from_euler_angles(0.0, tilt, 0.0),
+            )
+        } else {
+            (
+                Vector3::new(0.0, SOCKET_Y + sign * out, up),
+                [along as f32, slope as f32, t as f32],
+                UnitQuaternion::from_euler_angles(-tilt, 0.0, 0.0),
+            )
+        };
+        parts.push(ObjectPart::new(
+            ShapeKind::Box { half_extents: half },
+            Isometry3::from_parts(Translation3::from(offset), rotation),
+            white,
+        ));
+    }
     let hole_bottom = top - RECESS_DEPTH - HOLE_DEPTH;
     parts.extend(slab_with_hole(
         hx,
@@ -476,15 +551,18 @@ fn wheels_parts() -> Vec<ObjectPart> {
     let black = [0.1, 0.1, 0.1, 1.0];
     let orange = [1.0, 0.5, 0.1, 1.0];
     // Two wheels on a hub above the base; the hub (narrower than the base) is where the
-    // gripper holds it, so the fingers stay above the plane when the base is seated.
+    // gripper holds it, so the fingers stay above the plane when the base is seated. The
+    // wheels are smaller than the hub is wide: the pads touch only the hub's flat sides,
+    // so opening them lets go without turning the wheels. They sit `WHEEL_RAISE` above the
+    // hub's middle, so a seated base keeps them clear of the lead-in.
     let wheel = |x: f64| {
         ObjectPart::new(
             ShapeKind::Cylinder {
                 half_height: 0.004,
-                radius: 0.009,
+                radius: 0.0075,
             },
             Isometry3::from_parts(
-                Translation3::new(x, 0.0, BASE_HALF[2] + HUB_HALF[2]),
+                Translation3::new(x, 0.0, BASE_HALF[2] + HUB_HALF[2] + WHEEL_RAISE),
                 UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
             ),
             black,
@@ -505,10 +583,14 @@ fn wheels_parts() -> Vec<ObjectPart> {
             orange,
         ),
         ObjectPart::new(
-            ShapeKind::Box {
-                half_extents: PEG_HALF.map(|v| v as f32),
+            ShapeKind::Capsule {
+                half_height: (PEG_LENGTH / 2.0 - PEG_RADIUS) as f32,
+                radius: PEG_RADIUS as f32,
             },
-            Isometry3::translation(0.0, 0.0, -BASE_HALF[2] - PEG_HALF[2]),
+            Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, -BASE_HALF[2] - PEG_LENGTH / 2.0),
+                UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+            ),
             orange,
         ),
         wheel(HUB_HALF[0] + 0.004),
@@ -524,7 +606,7 @@ fn holder_parts() -> Vec<ObjectPart> {
         0.025,
         [-0.008, 0.008],
         0.0,
-        [HOLE_HALF, HOLE_HALF],
+        [HOLDER_HOLE_HALF, HOLDER_HOLE_HALF],
         [-0.011, 0.011],
         grey,
     );
@@ -575,7 +657,7 @@ pub(super) fn build_plane(
         &wheels_pose,
         &wheels_parts(),
         0.02,
-        0.6,
+        WHEELS_FRICTION,
     );
     Ok(TaskState {
         objects: vec![("wheels", wheels_id)],
@@ -583,7 +665,7 @@ pub(super) fn build_plane(
             "plane",
             Isometry3::translation(plane[0], plane[1], top + 0.10),
         )],
-        start: down(0.42, -0.42, top + 0.22, 0.0),
+        start: down(0.485, -0.255, top + 0.17, 0.0),
         params: vec![],
         initial: vec![],
     })
@@ -660,35 +742,75 @@ pub(super) fn plan_plane(
         // guided by it; then press the hub home with the closed fingertips.
         5 => Some(vec![
             Style::hold(from, true, 1),
-            Style::hold(from, false, 3),
+            Style::hold(from, false, 2),
         ]),
-        6 => {
-            let mut up = *from;
-            up.translation.z += 0.03;
-            Some(vec![
-                style.move_to(from, &up, false, 1.0, false),
-                Style::hold(&up, true, 2),
-            ])
-        }
-        7 => {
+        // A look: seated, the hand leaves; else it rises, closes and presses the hub with
+        // its fingertips, up to three times, each harder and further toward the seat
+        // (the operator sees it sit crooked), then leaves closed, opening once clear:
+        // fingers opening on the hub would drag it out sideways.
+        6..=10 => {
+            let plane = ep.pose_of("plane")?;
             let wheels = ep.pose_of("wheels")?;
             let hub_top = wheels.translation.z + BASE_HALF[2] + 2.0 * HUB_HALF[2];
-            let mut press = *from;
-            press.translation.x = wheels.translation.x;
-            press.translation.y = wheels.translation.y;
-            // Fingertips (1.5 cm below the tool point) 4 mm into the hub's top: ~3 N.
-            press.translation.z = hub_top + 0.015 - 0.004;
-            Some(vec![
-                style.move_to(from, &press, true, 0.4, false),
-                Style::hold(&press, true, 2),
-            ])
-        }
-        8 => {
-            let mut up = *from;
-            up.translation.z += 0.08;
-            Some(vec![style.move_to(from, &up, false, 0.8, false)])
+            let fingertips = from.translation.z - 0.015 - hub_top;
+            if fingertips > 0.04 {
+                return None;
+            }
+            let lift = |dz: f64| {
+                let mut p = *from;
+                p.translation.z += dz;
+                p
+            };
+            let e = plane.rotation * seat_error(&plane, &wheels);
+            let pressing = stage > 6;
+            if seated(ep) || stage == 10 {
+                let off = lift(0.015);
+                let up = lift(0.06);
+                let mut segs = vec![style.move_to(&off, &up, false, 0.8, false)];
+                if pressing {
+                    segs.insert(
+                        0,
+                        Segment {
+                            to: off,
+                            closed: true,
+                            ticks: 2,
+                            noisy: false,
+                        },
+                    );
+                }
+                return Some(segs);
+            }
+            let mut segs = Vec::new();
+            let mut at = *from;
+            if !pressing {
+                at = lift(0.02);
+                segs.push(style.move_to(from, &at, false, 1.0, false));
+                segs.push(Style::hold(&at, true, 1));
+            }
+            let k = stage.saturating_sub(7).min(2) as f64;
+            let push = if pressing { 1.0 + k } else { 0.0 };
+            let mut press = at;
+            press.translation.x = wheels.translation.x - e.x * push;
+            press.translation.y = wheels.translation.y - e.y * push;
+            // Fingertips 4 mm into the hub's top (~3 N), 2 mm more each time.
+            press.translation.z = hub_top + 0.015 - 0.004 - 0.002 * push;
+            segs.push(style.move_to(&at, &press, true, 0.4, false));
+            segs.push(Style::hold(&press, true, 2));
+            Some(segs)
         }
         _ => None,
+    }
+}
+
+/// Whether the base sits in its seat, as far as the operator can see: within 1.5 mm of
+/// its depth and 2 mm of its place.
+fn seated(ep: &Episode) -> bool {
+    match (ep.pose_of("plane"), ep.pose_of("wheels")) {
+        (Some(p), Some(w)) => {
+            let e = seat_error(&p, &w);
+            e.z.abs() < 0.0015 && e.x.hypot(e.y) < 0.002
+        }
+        _ => false,
     }
 }
 
