@@ -6,15 +6,21 @@ use nalgebra::{Point3, Vector3};
 use vril_render::{Gpu, GpuConfig, RgbdTarget, SceneRenderer};
 use vril_sim::tasks::{Episode, Split, TaskName};
 
-#[test]
-fn the_head_camera_sees_the_bottle_of_a_reaching_episode_at_its_depth() {
-    let ep = Episode::new(TaskName::Reaching, Split::Train, 4).unwrap();
+/// The episode's scene and the head camera's RGB-D frame of it.
+fn head_camera_view(ep: &Episode) -> (vril_sim::Scene, vril_render::RgbdFrame) {
     let scene = ep.world.scene();
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
     let mut renderer = SceneRenderer::new(&gpu);
     let mut target = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
     renderer.render_scene(&scene, &mut target);
     let frame = target.read().unwrap();
+    (scene, frame)
+}
+
+#[test]
+fn the_head_camera_sees_the_bottle_of_a_reaching_episode_at_its_depth() {
+    let ep = Episode::new(TaskName::Reaching, Split::Train, 4).unwrap();
+    let (scene, frame) = head_camera_view(&ep);
 
     // Project the point of the bottle's surface that faces the camera.
     let cam = scene.head_camera;
@@ -47,13 +53,8 @@ fn the_head_camera_sees_the_bottle_of_a_reaching_episode_at_its_depth() {
 #[test]
 fn the_head_camera_sees_the_cloth_on_the_table_where_the_physics_has_it() {
     let ep = Episode::new(TaskName::Cloth, Split::Train, 1).unwrap();
-    let scene = ep.world.scene();
+    let (scene, frame) = head_camera_view(&ep);
     assert_eq!(scene.cloths.len(), 1);
-    let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
-    let mut renderer = SceneRenderer::new(&gpu);
-    let mut target = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
-    renderer.render_scene(&scene, &mut target);
-    let frame = target.read().unwrap();
 
     // The cloth is the only blue thing: every blue pixel, unprojected with its depth,
     // lies on the cloth (within 2 cm of a particle: a grid cell's half diagonal is 1.6).
