@@ -78,3 +78,46 @@ fn a_corrupt_snapshot_is_an_error_not_a_panic() {
     bytes.truncate(bytes.len() / 2);
     assert!(World::restore(&bytes).is_err());
 }
+
+#[test]
+fn a_restored_cloth_episode_continues_bit_identically() {
+    use vril_sim::operator::{Operator, ScriptedOperator};
+    use vril_sim::tasks::{Episode, Split, TaskName};
+    let mut ep = Episode::new(TaskName::Cloth, Split::Train, 4).unwrap();
+    let mut op = ScriptedOperator::new(TaskName::Cloth, Split::Train, 4).unwrap();
+    let mut commands = Vec::new();
+    while let Some(c) = op.next(&ep) {
+        commands.push(c);
+        ep.command(&c.target, c.closed).unwrap();
+    }
+    // Restore from halfway (the cloth being pinched), replay the rest on both.
+    let mut first = Episode::new(TaskName::Cloth, Split::Train, 4).unwrap();
+    let half = commands.len() / 2;
+    for c in &commands[..half] {
+        first.command(&c.target, c.closed).unwrap();
+    }
+    let mut second = World::restore(&first.world.snapshot().unwrap()).unwrap();
+    for c in &commands[half..] {
+        first.command(&c.target, c.closed).unwrap();
+        second
+            .robot_mut()
+            .set_target(Arm::Right, &c.target, c.closed)
+            .unwrap();
+        second.step();
+    }
+    let bits = |w: &World| -> Vec<u64> {
+        w.cloth_positions(0)
+            .iter()
+            .flat_map(|p| p.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            .collect()
+    };
+    assert_eq!(bits(&first.world).len(), 300);
+    assert!(
+        bits(&first.world) == bits(&second),
+        "restored cloth diverged"
+    );
+    assert!(
+        bits(&ep.world) == bits(&second),
+        "the replay differs from the run"
+    );
+}
