@@ -255,8 +255,14 @@ pub fn from_rapier(p: &Pose) -> Isometry3<f64> {
     )
 }
 
-fn vec3(v: &Vector3<f64>) -> Vec3 {
+/// Converts an f64 vector to rapier's f32 one.
+pub(crate) fn vec3(v: &Vector3<f64>) -> Vec3 {
     Vec3::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+/// Converts rapier's f32 vector to an f64 one.
+pub(crate) fn vector3(v: Vec3) -> Vector3<f64> {
+    Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
 }
 
 /// Rotation taking the x axis onto `axis` (rapier joints move along / about their x).

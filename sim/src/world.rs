@@ -9,7 +9,7 @@ use rapier3d::prelude::*;
 
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::robot::{Robot, RobotConfig, from_rapier, to_rapier};
+use crate::robot::{Robot, RobotConfig, from_rapier, to_rapier, vec3, vector3};
 use crate::scene::{ClothMesh, Marker, ShapeKind, colour_user_data};
 
 /// The table in front of the robot.
@@ -233,6 +233,16 @@ pub struct ClothSpec {
     pub colour: [f32; 4],
 }
 
+fn box_shape(half_extents: &Vector3<f64>) -> ShapeKind {
+    ShapeKind::Box {
+        half_extents: [
+            half_extents.x as f32,
+            half_extents.y as f32,
+            half_extents.z as f32,
+        ],
+    }
+}
+
 /// Speed below which a body may fall asleep (m/s): rapier's default at its 1 m unit.
 pub const SLEEP_SPEED_M_S: f64 = 0.05;
 
@@ -400,7 +410,7 @@ impl World {
         for p in positions {
             let body = self.physics.bodies.insert(
                 RigidBodyBuilder::dynamic()
-                    .translation(Vec3::new(p.x as f32, p.y as f32, p.z as f32))
+                    .translation(vec3(p))
                     .lock_rotations()
                     .linear_damping(spec.air_damping as f32)
                     .build(),
@@ -450,10 +460,7 @@ impl World {
             c.bodies
                 .iter()
                 .filter_map(|b| self.physics.bodies.get(*b))
-                .map(|b| {
-                    let t = b.translation();
-                    Vector3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z))
-                })
+                .map(|b| vector3(b.translation()))
                 .collect()
         })
     }
@@ -464,7 +471,7 @@ impl World {
         let Some(cloth) = self.cloths.get(index) else {
             return;
         };
-        let d = Vec3::new(offset.x as f32, offset.y as f32, offset.z as f32);
+        let d = vec3(&offset);
         for handle in &cloth.bodies {
             if let Some(b) = self.physics.bodies.get_mut(*handle) {
                 let t = b.translation() + d;
@@ -482,7 +489,7 @@ impl World {
         };
         for (handle, v) in cloth.bodies.iter().zip(velocities) {
             if let Some(b) = self.physics.bodies.get_mut(*handle) {
-                b.set_linvel(Vec3::new(v.x as f32, v.y as f32, v.z as f32), true);
+                b.set_linvel(vec3(v), true);
             }
         }
     }
@@ -538,17 +545,14 @@ impl World {
     pub(crate) fn cloth_meshes(&self) -> Vec<ClothMesh> {
         self.cloths
             .iter()
-            .map(|c| ClothMesh {
+            .enumerate()
+            .map(|(i, c)| ClothMesh {
                 cols: c.cols,
                 rows: c.rows,
-                positions: c
-                    .bodies
+                positions: self
+                    .cloth_positions(i)
                     .iter()
-                    .filter_map(|b| self.physics.bodies.get(*b))
-                    .map(|b| {
-                        let t = b.position().translation;
-                        [t.x, t.y, t.z]
-                    })
+                    .map(|p| [p.x as f32, p.y as f32, p.z as f32])
                     .collect(),
                 colour: c.colour,
             })
@@ -633,10 +637,7 @@ impl World {
         if let Some(o) = self.objects.get(id.0)
             && let Some(b) = self.physics.bodies.get_mut(o.body)
         {
-            b.apply_impulse(
-                Vec3::new(impulse.x as f32, impulse.y as f32, impulse.z as f32),
-                true,
-            );
+            b.apply_impulse(vec3(&impulse), true);
         }
     }
 
@@ -645,11 +646,7 @@ impl World {
         if let Some(o) = self.objects.get(id.0)
             && let Some(b) = self.physics.bodies.get_mut(o.body)
         {
-            b.apply_impulse_at_point(
-                Vec3::new(impulse.x as f32, impulse.y as f32, impulse.z as f32),
-                Vec3::new(point.x as f32, point.y as f32, point.z as f32),
-                true,
-            );
+            b.apply_impulse_at_point(vec3(&impulse), vec3(&point), true);
         }
     }
 
@@ -674,32 +671,8 @@ impl World {
         friction: f64,
         colour: [f32; 4],
     ) -> ObjectId {
-        let body = self
-            .physics
-            .bodies
-            .insert(RigidBodyBuilder::dynamic().pose(to_rapier(pose)).build());
-        let volume = 8.0 * half_extents.x * half_extents.y * half_extents.z;
-        let collider = ColliderBuilder::cuboid(
-            half_extents.x as f32,
-            half_extents.y as f32,
-            half_extents.z as f32,
-        )
-        .density((mass_kg / volume) as f32)
-        .friction(friction as f32)
-        .user_data(colour_user_data(colour))
-        .build();
-        let c = self
-            .physics
-            .colliders
-            .insert_with_parent(collider, body, &mut self.physics.bodies);
-        self.keep_sleep_speed();
-        self.objects.push(Object {
-            name: name.into(),
-            body,
-            colliders: vec![c],
-            colour,
-        });
-        ObjectId(self.objects.len() - 1)
+        let part = ObjectPart::at_origin(box_shape(&half_extents), colour);
+        self.add_object(name, BodyKind::Dynamic, pose, &[part], mass_kg, friction)
     }
 
     /// Adds a fixed box (a wall, the table).
@@ -711,30 +684,8 @@ impl World {
         friction: f64,
         colour: [f32; 4],
     ) -> ObjectId {
-        let body = self
-            .physics
-            .bodies
-            .insert(RigidBodyBuilder::fixed().pose(to_rapier(pose)).build());
-        let collider = ColliderBuilder::cuboid(
-            half_extents.x as f32,
-            half_extents.y as f32,
-            half_extents.z as f32,
-        )
-        .friction(friction as f32)
-        .user_data(colour_user_data(colour))
-        .build();
-        let c = self
-            .physics
-            .colliders
-            .insert_with_parent(collider, body, &mut self.physics.bodies);
-        self.keep_sleep_speed();
-        self.objects.push(Object {
-            name: name.into(),
-            body,
-            colliders: vec![c],
-            colour,
-        });
-        ObjectId(self.objects.len() - 1)
+        let part = ObjectPart::at_origin(box_shape(&half_extents), colour);
+        self.add_object(name, BodyKind::Fixed, pose, &[part], 0.0, friction)
     }
 
     /// Scatters `count` small boxes (3..6 cm) on the table, seeded by the world's seed.

@@ -8,6 +8,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, grasp_segments, planar_distance,
+    x_yaw,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -176,8 +177,8 @@ fn align_over(
     let tool = ep.world.robot().tool_pose(Arm::Right);
     let offset = held.translation.vector - tool.translation.vector;
     let yaw_of = |v: Vector3<f64>| v.y.atan2(v.x);
-    let receiver_yaw = yaw_of(receiver.rotation * Vector3::x());
-    let held_yaw = yaw_of(held.rotation * Vector3::x());
+    let receiver_yaw = x_yaw(receiver);
+    let held_yaw = x_yaw(held);
     let gripper_yaw = yaw_of(tool.rotation * Vector3::z());
     // Turning the gripper by the misalignment turns the held part with it.
     let mis = (held_yaw - receiver_yaw + symmetry / 2.0).rem_euclid(symmetry) - symmetry / 2.0;
@@ -259,13 +260,11 @@ pub(super) fn plan_cube(
     match stage {
         0 => {
             let b = ep.pose_of("block")?;
-            let axis = b.rotation * Vector3::x();
-            let yaw = axis.y.atan2(axis.x);
             let at = down(
                 b.translation.x,
                 b.translation.y,
                 top + 2.0 * BLOCK_HALF[2] - 0.012,
-                yaw,
+                x_yaw(&b),
             );
             Some(grasp_segments(style, from, &at, top + 0.17, 3, 0.8, false))
         }
@@ -696,14 +695,12 @@ pub(super) fn plan_plane(
     match stage {
         0 => {
             let w = ep.pose_of("wheels")?;
-            let axis = w.rotation * Vector3::x();
             // Pads on the base's long sides: the closing axis is the base's y.
-            let yaw = axis.y.atan2(axis.x);
             let at = down(
                 w.translation.x,
                 w.translation.y,
                 w.translation.z + HUB_GRASP,
-                yaw,
+                x_yaw(&w),
             );
             Some(grasp_segments(style, from, &at, top + 0.22, 3, 0.6, false))
         }

@@ -620,6 +620,12 @@ pub(crate) fn table_marker(
     }
 }
 
+/// Yaw (about the world's z) of a pose's x axis.
+pub(crate) fn x_yaw(pose: &Isometry3<f64>) -> f64 {
+    let axis = pose.rotation * Vector3::x();
+    axis.y.atan2(axis.x)
+}
+
 /// Tilt of a body's z axis from the world's z axis, in degrees.
 pub(crate) fn tilt_deg(pose: &Isometry3<f64>) -> f64 {
     let z = pose.rotation * Vector3::z();

@@ -221,7 +221,7 @@ fn handle_grasp(hammer: &Isometry3<f64>, top: f64) -> Isometry3<f64> {
     let axis = hammer.rotation * Vector3::x();
     // Fingers close across the handle: pointing down with yaw psi, the gripper's y axis
     // is (-sin psi, cos psi), perpendicular to the handle when psi is the handle's yaw.
-    let theta = axis.y.atan2(axis.x);
+    let theta = super::x_yaw(hammer);
     let yaw = (theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI)
         - std::f64::consts::FRAC_PI_2;
     let p = hammer.translation.vector + axis * 0.03;
