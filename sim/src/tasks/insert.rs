@@ -129,18 +129,13 @@ pub(super) fn build_cube(
         }
     };
     let top = world.table_height();
-    let block_id = world.add_object(
+    let block_id = world.add_box(
         "block",
-        BodyKind::Dynamic,
+        Vector3::from(BLOCK_HALF),
         &Isometry3::translation(block[0], block[1], top + BLOCK_HALF[2]),
-        &[ObjectPart::at_origin(
-            ShapeKind::Box {
-                half_extents: BLOCK_HALF.map(|v| v as f32),
-            },
-            [0.1, 0.4, 0.95, 1.0],
-        )],
         0.04,
         0.5,
+        [0.1, 0.4, 0.95, 1.0],
     );
     Ok(TaskState {
         objects: vec![("block", block_id)],

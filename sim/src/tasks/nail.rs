@@ -54,18 +54,12 @@ pub(super) fn build(
 ) -> Result<TaskState, SimError> {
     let top = world.table_height();
     let wood = [0.6, 0.45, 0.3, 1.0];
-    let board = world.add_object(
+    let board = world.add_fixed_box(
         "board",
-        BodyKind::Fixed,
+        Vector3::from(BOARD_HALF),
         &Isometry3::translation(NAIL[0], NAIL[1], top + BOARD_HALF[2]),
-        &[ObjectPart::at_origin(
-            ShapeKind::Box {
-                half_extents: BOARD_HALF.map(|v| v as f32),
-            },
-            wood,
-        )],
-        0.0,
         0.8,
+        wood,
     );
     // The nail: a body on a prismatic joint out of the board, held by friction (a motor
     // at zero speed with a force limit). Its shank does not collide with the board.

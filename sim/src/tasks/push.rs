@@ -7,8 +7,7 @@ use rand_pcg::Pcg64Mcg;
 use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, table_marker, tilt_deg};
 use crate::SimError;
 use crate::operator::{Segment, Style};
-use crate::scene::ShapeKind;
-use crate::world::{BodyKind, ObjectPart, World};
+use crate::world::World;
 
 pub(super) const INFO: TaskInfo = TaskInfo {
     description: "push a block from a 20 x 40 cm area into a fixed target zone with the closed gripper",
@@ -49,17 +48,13 @@ pub(super) fn build(
         nalgebra::Translation3::new(x, y, top + BLOCK_HALF[2]),
         UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
     );
-    let h = BLOCK_HALF.map(|v| v as f32);
-    let block = world.add_object(
+    let block = world.add_box(
         "block",
-        BodyKind::Dynamic,
+        Vector3::from(BLOCK_HALF),
         &pose,
-        &[ObjectPart::at_origin(
-            ShapeKind::Box { half_extents: h },
-            [0.85, 0.15, 0.12, 1.0],
-        )],
         0.03,
         0.5,
+        [0.85, 0.15, 0.12, 1.0],
     );
     world.set_markers(vec![table_marker(
         world,
