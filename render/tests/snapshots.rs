@@ -6,16 +6,14 @@ mod common;
 use nalgebra::Point3;
 use vril_render::image::{depth_to_rgba, rgb_to_rgba};
 use vril_render::{
-    CloudStyle, Hud, OffscreenTarget, OperatorView, Overlays, RgbdTarget, SceneRenderer, ViewCamera,
+    CloudStyle, Hud, OffscreenTarget, OperatorView, Overlays, RgbdTarget, ViewCamera,
 };
 
 #[test]
 fn camera_colour_and_depth_match_their_snapshots() {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let mut renderer = SceneRenderer::new(&gpu);
-    let mut target = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
-    renderer.render_scene(&scene, &mut target);
+    let (mut renderer, target) = common::head_rgbd(&gpu, &scene);
     let frame = target.read().unwrap();
     common::assert_snapshot("camera_colour_640", 640, 480, &rgb_to_rgba(&frame.rgb));
     common::assert_snapshot(
@@ -35,9 +33,7 @@ fn camera_colour_and_depth_match_their_snapshots() {
 fn operator_view_with_overlays_and_hud_matches_its_snapshot() {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let mut renderer = SceneRenderer::new(&gpu);
-    let mut target = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
-    renderer.render_scene(&scene, &mut target);
+    let (_, target) = common::head_rgbd(&gpu, &scene);
     let mut view = OperatorView::new(&gpu);
     let out = OffscreenTarget::new(&gpu, 1280, 720).unwrap();
     // Beside and a little above the head, looking at the table.
@@ -63,9 +59,7 @@ fn operator_view_with_overlays_and_hud_matches_its_snapshot() {
 fn a_stereo_pair_with_asymmetric_frustums_draws_each_eye_as_a_single_view_would() {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let mut renderer = SceneRenderer::new(&gpu);
-    let mut target = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
-    renderer.render_scene(&scene, &mut target);
+    let (_, target) = common::head_rgbd(&gpu, &scene);
     let mut view = OperatorView::new(&gpu);
     let head = scene.head_camera.world_from_camera;
     // Vive-like eyes: 64 mm apart, frusta wider towards the outside.

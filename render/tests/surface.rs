@@ -5,15 +5,13 @@
 mod common;
 
 use vril_render::quality::{HoleProbe, near_offsets, offset_view};
-use vril_render::{CloudStyle, Frustum, OperatorView, RgbdTarget, SceneRenderer};
+use vril_render::{CloudStyle, Frustum, OperatorView};
 
 #[test]
 fn surface_has_at_most_one_percent_holes_within_30_cm_and_20_degrees_and_points_do_far_worse() {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let mut renderer = SceneRenderer::new(&gpu);
-    let mut source = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
-    renderer.render_scene(&scene, &mut source);
+    let (mut renderer, source) = common::head_rgbd(&gpu, &scene);
     let head = source.read().unwrap();
     let mut view = OperatorView::new(&gpu);
     let mut probe = HoleProbe::new(
@@ -77,9 +75,7 @@ fn surface_has_at_most_one_percent_holes_within_30_cm_and_20_degrees_and_points_
 fn surface_drawn_from_the_head_camera_gives_back_the_camera_image() {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let mut renderer = SceneRenderer::new(&gpu);
-    let mut source = RgbdTarget::new(&gpu, scene.head_camera.intrinsics).unwrap();
-    renderer.render_scene(&scene, &mut source);
+    let (mut renderer, source) = common::head_rgbd(&gpu, &scene);
     let head = source.read().unwrap();
     let mut view = OperatorView::new(&gpu);
     let mut probe = HoleProbe::new(

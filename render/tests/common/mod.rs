@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use vril_render::projection::world_from_optical_look_at;
-use vril_render::{Gpu, GpuConfig};
+use vril_render::{Gpu, GpuConfig, RgbdTarget, SceneRenderer};
 use vril_sim::scene::{ClothMesh, GripperOverlay, Marker, Part, SceneShape, ShapeKind};
 use vril_sim::{Arm, CameraIntrinsics, HeadCamera, Scene};
 
@@ -17,6 +17,14 @@ pub fn gpu() -> Gpu {
         Ok(g) => g,
         Err(e) => panic!("render tests need an adapter (lavapipe): {e}"),
     }
+}
+
+/// A renderer and the head camera's RGB-D target with `scene` drawn into it.
+pub fn head_rgbd(gpu: &Gpu, scene: &Scene) -> (SceneRenderer, RgbdTarget) {
+    let mut renderer = SceneRenderer::new(gpu);
+    let mut target = RgbdTarget::new(gpu, scene.head_camera.intrinsics).unwrap();
+    renderer.render_scene(scene, &mut target);
+    (renderer, target)
 }
 
 pub fn shape(kind: ShapeKind, pose: Isometry3<f64>, colour: [f32; 4]) -> SceneShape {
