@@ -180,8 +180,6 @@ pub struct TaskFigures {
 pub struct TasksBench {
     /// Per task, by command-line name.
     pub tasks: std::collections::BTreeMap<String, TaskFigures>,
-    /// Tasks not built yet (not measured).
-    pub not_implemented: Vec<String>,
     /// Threads used.
     pub threads: usize,
     /// The host.
@@ -200,7 +198,7 @@ pub fn tasks(
         .into_iter()
         .filter(|t| only.is_none_or(|o| o == *t))
         .collect();
-    let runnable: Vec<TaskName> = chosen.iter().copied().filter(|t| t.implemented()).collect();
+    let runnable = chosen;
     let bar = if progress {
         ProgressBar::new(runnable.len() as u64 * episodes)
     } else {
@@ -229,18 +227,13 @@ pub fn tasks(
                 episodes,
                 success_rate: ok as f64 / episodes.max(1) as f64,
                 mean_length_ticks: ticks as f64 / episodes.max(1) as f64,
-                table_i_length: task.info().map_or(0, |i| i.table_i_length),
+                table_i_length: task.info().table_i_length,
             },
         );
     }
     bar.finish_and_clear();
     Ok(TasksBench {
         tasks: out,
-        not_implemented: chosen
-            .iter()
-            .filter(|t| !t.implemented())
-            .map(|t| t.as_str().to_owned())
-            .collect(),
         threads: 1,
         machine: Machine::detect(),
     })
@@ -262,9 +255,6 @@ impl TasksBench {
                 f.mean_length_ticks,
                 f.table_i_length
             );
-        }
-        if !self.not_implemented.is_empty() {
-            s += &format!("not built yet: {}\n", self.not_implemented.join(", "));
         }
         s
     }

@@ -21,6 +21,22 @@ enum Command {
         #[command(subcommand)]
         area: BenchArea,
     },
+    /// One scripted demonstration: its verdict and a hash of the whole final state
+    /// (run it twice, or on two machines, to check determinism).
+    Scripted {
+        /// The task (kebab-case name, see `vril tasks`).
+        #[arg(long)]
+        task: String,
+        /// `train` or `test`.
+        #[arg(long, default_value = "train")]
+        split: String,
+        /// The initial state's seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print JSON instead of the readable line.
+        #[arg(long)]
+        json: bool,
+    },
     /// The ten tasks: description, splits, success rule, typical failures.
     Tasks {
         /// Print JSON instead of the readable listing.
@@ -91,6 +107,22 @@ fn main() -> anyhow::Result<()> {
             } else {
                 write!(out, "{}", vril::tasks_cli::listing())?;
             }
+        }
+        Command::Scripted {
+            task,
+            split,
+            seed,
+            json,
+        } => {
+            let task = task.parse::<vril_sim::tasks::TaskName>()?;
+            let split = match split.as_str() {
+                "train" => vril_sim::tasks::Split::Train,
+                "test" => vril_sim::tasks::Split::Test,
+                other => anyhow::bail!("--split must be train or test, got {other:?}"),
+            };
+            let run = vril::tasks_cli::scripted(task, split, seed)
+                .with_context(|| format!("running the scripted {task} demonstration"))?;
+            print_result(json, &run.report(), &run)?;
         }
         Command::Bench {
             area:

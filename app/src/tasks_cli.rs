@@ -6,8 +6,9 @@ use vril_sim::tasks::TaskName;
 pub fn listing() -> String {
     let mut s = String::new();
     for t in TaskName::ALL {
-        match t.info() {
-            Some(i) => {
+        {
+            let i = t.info();
+            {
                 let split = |n: Option<usize>| {
                     n.map_or_else(
                         || "continuous (seeded)".to_owned(),
@@ -34,7 +35,6 @@ pub fn listing() -> String {
                     i.typical_failures.join("; ")
                 );
             }
-            None => s += &format!("{:<16} (not built yet)\n", t.as_str()),
         }
     }
     s
@@ -48,10 +48,77 @@ pub fn json() -> serde_json::Value {
             .map(|t| {
                 serde_json::json!({
                     "name": t.as_str(),
-                    "implemented": t.implemented(),
                     "info": t.info(),
                 })
             })
             .collect(),
     )
+}
+
+/// One scripted demonstration, as `vril scripted` reports it.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ScriptedRun {
+    /// The task.
+    pub task: String,
+    /// Its split.
+    pub split: String,
+    /// The seed.
+    pub seed: u64,
+    /// Commands sent (10 Hz ticks).
+    pub ticks: u32,
+    /// The success test's verdict.
+    pub outcome: vril_sim::tasks::Outcome,
+    /// FNV-1a (64-bit) of the whole final state (the episode's snapshot bytes, world
+    /// included, after the judge): equal on every machine and build that is
+    /// deterministic.
+    pub state_hash: String,
+    /// Bytes hashed.
+    pub state_bytes: usize,
+}
+
+/// FNV-1a, 64 bit: small, portable, enough to compare states.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// Runs the scripted operator on `(task, split, seed)` and hashes the final state.
+pub fn scripted(
+    task: TaskName,
+    split: vril_sim::tasks::Split,
+    seed: u64,
+) -> Result<ScriptedRun, vril_sim::SimError> {
+    let (ep, demo) = vril_sim::operator::demonstrate(task, split, seed)?;
+    let bytes = ep.snapshot()?;
+    Ok(ScriptedRun {
+        task: task.as_str().to_owned(),
+        split: split.as_str().to_owned(),
+        seed,
+        ticks: ep.ticks,
+        outcome: demo.outcome,
+        state_hash: format!("{:016x}", fnv1a(&bytes)),
+        state_bytes: bytes.len(),
+    })
+}
+
+impl ScriptedRun {
+    /// One readable line.
+    pub fn report(&self) -> String {
+        format!(
+            "{} {} seed {}: {} after {} ticks ({}); state {} ({} bytes)\n",
+            self.task,
+            self.split,
+            self.seed,
+            if self.outcome.success {
+                "success"
+            } else {
+                "failure"
+            },
+            self.ticks,
+            self.outcome.detail,
+            self.state_hash,
+            self.state_bytes
+        )
+    }
 }

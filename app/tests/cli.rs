@@ -87,3 +87,37 @@ fn bench_tasks_reports_episodes_per_second_and_rejects_unknown_tasks() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown task \"juggling\""));
 }
+
+#[test]
+fn two_processes_running_the_same_demonstration_end_in_the_same_whole_state() {
+    let run = |seed: &str| {
+        let out = vril(&[
+            "scripted", "--task", "pushing", "--split", "test", "--seed", seed, "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+        assert!(v["state_bytes"].as_u64().unwrap() > 10_000);
+        (
+            v["state_hash"].as_str().unwrap().to_owned(),
+            v["ticks"].as_u64().unwrap(),
+        )
+    };
+    let (a, b) = (run("7"), run("7"));
+    assert_eq!(a, b, "two processes disagree");
+    let c = run("8");
+    assert_ne!(a.0, c.0, "another seed gives another state");
+}
+
+#[test]
+fn an_unknown_task_or_split_is_a_clear_error() {
+    let out = vril(&["scripted", "--task", "juggling"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("juggling"));
+    let out = vril(&["scripted", "--task", "pushing", "--split", "val"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--split"));
+}

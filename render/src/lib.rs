@@ -16,6 +16,7 @@
 
 mod font;
 mod gpu;
+mod head_camera;
 pub mod image;
 mod mesh;
 pub mod noise;
@@ -26,6 +27,7 @@ mod scene_pass;
 mod target;
 
 pub use gpu::{Gpu, GpuConfig, block_on};
+pub use head_camera::PolicyCamera;
 pub use noise::SensorNoise;
 pub use operator::{CloudStyle, Eye, Hud, OffscreenTarget, OperatorView, Overlays};
 pub use projection::{Frustum, ViewCamera};

@@ -13,7 +13,7 @@ fn main() -> Result<(), vril_sim::SimError> {
     for seed in 0..n {
         let ep = Episode::new(TaskName::Cloth, split, seed)?;
         let top = ep.world.table_height();
-        let p = ep.world.cloth_positions(0);
+        let p = ep.world.cloth_positions(ep.state.cloth()?)?;
         let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         for q in &p {
             for i in 0..3 {

@@ -1,6 +1,6 @@
 //! Prints one scripted episode tick by tick: `trace_task TASK SEED [test]`.
 use vril_sim::Arm;
-use vril_sim::operator::{Operator, ScriptedOperator};
+use vril_sim::operator::{PrivilegedOperator, ScriptedOperator};
 use vril_sim::tasks::{Episode, Split, TaskName};
 
 fn main() -> Result<(), vril_sim::SimError> {
@@ -13,7 +13,7 @@ fn main() -> Result<(), vril_sim::SimError> {
         Split::Train
     };
     let mut ep = Episode::new(task, split, seed)?;
-    let mut op = ScriptedOperator::new(task, split, seed)?;
+    let mut op = ScriptedOperator::new(task, split, seed);
     while !ep.timed_out() {
         let Some(c) = op.next(&ep) else { break };
         ep.command(&c.target, c.closed)?;

@@ -15,9 +15,13 @@ pub use rapier3d;
 pub mod camera;
 pub mod control;
 pub mod controller;
+pub mod convert;
 pub mod governor;
 pub mod kinematics;
+pub mod motion;
+pub mod observation;
 pub mod operator;
+pub mod policy;
 pub mod robot;
 pub mod scene;
 pub mod tasks;
@@ -67,6 +71,20 @@ pub enum SimError {
     /// The physics engine refused a construction (a rapier invariant).
     #[error("building the physics model: {0}")]
     Build(String),
+    /// An observation's parts have the wrong shape or values.
+    #[error("observation: {0}")]
+    Observation(String),
+    /// The camera could not produce a frame.
+    #[error("camera: {0}")]
+    Camera(String),
+    /// A policy failed to produce a control, or produced one that is not finite.
+    #[error("policy at tick {tick}: {msg}")]
+    Policy {
+        /// The 10 Hz tick.
+        tick: u32,
+        /// What went wrong.
+        msg: String,
+    },
     /// A snapshot could not be written or read.
     #[error("snapshot: {0}")]
     Snapshot(String),

@@ -9,6 +9,8 @@ use rapier3d::prelude::*;
 
 use crate::camera::{CameraIntrinsics, HeadCamera};
 use crate::controller::{ArmState, ControllerConfig, Reference, arm_torques};
+use crate::convert::vec3;
+pub use crate::convert::{from_rapier, to_rapier};
 use crate::governor::{Governor, GovernorConfig, GovernorStats, Interventions};
 use crate::kinematics::{ARM_DOF, ARM_JOINTS, Arm, ArmKinematics, ArmVector, joint_motion};
 use crate::urdf::{Geometry, JointKind, Link, RobotDescription};
@@ -230,41 +232,6 @@ pub struct Robot {
     steps_per_tick: u32,
 }
 
-/// Converts a base-frame f64 pose to rapier's f32 pose.
-pub fn to_rapier(p: &Isometry3<f64>) -> Pose {
-    let t = p.translation.vector;
-    let q = p.rotation.quaternion().coords;
-    Pose::from_parts(
-        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
-        Rotation::from_xyzw(q.x as f32, q.y as f32, q.z as f32, q.w as f32).normalize(),
-    )
-}
-
-/// Converts rapier's f32 pose to an f64 pose.
-pub fn from_rapier(p: &Pose) -> Isometry3<f64> {
-    let t = p.translation;
-    let q = p.rotation;
-    Isometry3::from_parts(
-        Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
-        UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
-            f64::from(q.w),
-            f64::from(q.x),
-            f64::from(q.y),
-            f64::from(q.z),
-        )),
-    )
-}
-
-/// Converts an f64 vector to rapier's f32 one.
-pub(crate) fn vec3(v: &Vector3<f64>) -> Vec3 {
-    Vec3::new(v.x as f32, v.y as f32, v.z as f32)
-}
-
-/// Converts rapier's f32 vector to an f64 one.
-pub(crate) fn vector3(v: Vec3) -> Vector3<f64> {
-    Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
-}
-
 /// Rotation taking the x axis onto `axis` (rapier joints move along / about their x).
 fn align_x(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
@@ -294,7 +261,7 @@ fn shape_of(g: &Geometry) -> (SharedShape, Isometry3<f64>) {
 fn robot_collider(shape: SharedShape, pose: Pose, friction: f32, colour: [f32; 4]) -> Collider {
     ColliderBuilder::new(shape)
         .position(pose)
-        .user_data(crate::scene::colour_user_data(colour))
+        .user_data(crate::convert::colour_user_data(colour))
         .density(0.0)
         .friction(friction)
         .collision_groups(InteractionGroups::new(

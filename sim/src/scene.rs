@@ -3,12 +3,19 @@
 //! sees of the simulation; it never touches physics.
 
 use nalgebra::Isometry3;
-use rapier3d::prelude::*;
 
 use crate::camera::HeadCamera;
 use crate::kinematics::Arm;
-use crate::robot::from_rapier;
-use crate::world::{ObjectId, World};
+
+/// Index of an object in the world.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct ObjectId(pub usize);
+
+impl From<usize> for ObjectId {
+    fn from(i: usize) -> Self {
+        Self(i)
+    }
+}
 
 /// A primitive shape in its own frame.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -118,111 +125,4 @@ pub struct Scene {
     pub markers: Vec<Marker>,
     /// Cloths.
     pub cloths: Vec<ClothMesh>,
-}
-
-/// Packs a colour into a collider's `user_data` (RGBA8 in the low 32 bits, bit 32 set
-/// to mark it as a colour).
-pub fn colour_user_data(c: [f32; 4]) -> u128 {
-    let b = c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u128);
-    (1 << 32) | (b[0] << 24) | (b[1] << 16) | (b[2] << 8) | b[3]
-}
-
-fn colour_of(user_data: u128) -> [f32; 4] {
-    if user_data & (1 << 32) == 0 {
-        return [0.7, 0.7, 0.7, 1.0];
-    }
-    let byte = |s: u32| ((user_data >> s) & 0xff) as f32 / 255.0;
-    [byte(24), byte(16), byte(8), byte(0)]
-}
-
-fn shapes_of(
-    shape: &dyn Shape,
-    pose: &Pose,
-    colour: [f32; 4],
-    part: Part,
-    out: &mut Vec<SceneShape>,
-) {
-    let kind = if let Some(c) = shape.as_cuboid() {
-        Some(ShapeKind::Box {
-            half_extents: [c.half_extents.x, c.half_extents.y, c.half_extents.z],
-        })
-    } else if let Some(b) = shape.as_ball() {
-        Some(ShapeKind::Sphere { radius: b.radius })
-    } else if let Some(c) = shape.as_cylinder() {
-        Some(ShapeKind::Cylinder {
-            half_height: c.half_height,
-            radius: c.radius,
-        })
-    } else if let Some(c) = shape.as_capsule() {
-        // parry capsules run between two points; vril builds them along y, centred.
-        Some(ShapeKind::Capsule {
-            half_height: c.half_height(),
-            radius: c.radius,
-        })
-    } else if let Some(comp) = shape.as_compound() {
-        for (sub_pose, sub) in comp.shapes() {
-            shapes_of(sub.as_ref(), &(*pose * *sub_pose), colour, part, out);
-        }
-        None
-    } else {
-        None
-    };
-    if let Some(kind) = kind {
-        out.push(SceneShape {
-            kind,
-            world_from_shape: from_rapier(pose),
-            colour,
-            part,
-        });
-    }
-}
-
-impl World {
-    /// Everything visible now, as plain data.
-    pub fn scene(&self) -> Scene {
-        let physics = self.physics();
-        let mut owner = std::collections::HashMap::new();
-        for (i, o) in self.objects().iter().enumerate() {
-            for c in &o.colliders {
-                owner.insert(*c, ObjectId(i));
-            }
-        }
-        let cloth_colliders = self.cloth_colliders();
-        let mut shapes = Vec::new();
-        for (handle, c) in physics.colliders.iter() {
-            if cloth_colliders.contains(&handle) {
-                continue;
-            }
-            let part = match owner.get(&handle) {
-                Some(id) => Part::Object(*id),
-                None => Part::Robot,
-            };
-            shapes_of(
-                c.shape(),
-                c.position(),
-                colour_of(c.user_data),
-                part,
-                &mut shapes,
-            );
-        }
-        let world_from_base = Isometry3::identity();
-        let grippers = Arm::BOTH
-            .iter()
-            .map(|&arm| GripperOverlay {
-                arm,
-                world_from_tool: world_from_base * self.robot().tool_pose(arm),
-                world_from_target: world_from_base * self.robot().target(arm),
-                closed: self.robot().gripper_closed(arm),
-                gap_m: self.robot().gripper_gap(arm),
-            })
-            .collect();
-        Scene {
-            tick: self.tick(),
-            shapes,
-            head_camera: self.robot().head_camera(physics),
-            grippers,
-            markers: self.markers().to_vec(),
-            cloths: self.cloth_meshes(),
-        }
-    }
 }

@@ -1,12 +1,16 @@
-//! Same inputs, same trajectory, bit for bit: across two runs and across a snapshot.
+//! Same inputs, same state, bit for bit: the *whole* world (its snapshot bytes) after
+//! two runs, across a snapshot and restore, and an episode with its scripted operator
+//! paused and resumed. (Across two processes: `app/tests/cli.rs`.)
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
 
 use common::{pose, world};
+use vril_sim::operator::{PrivilegedOperator, ScriptedOperator, run};
+use vril_sim::tasks::{Episode, Split, TaskName};
 use vril_sim::{Arm, World};
 
-fn drive(w: &mut World, from_tick: usize, ticks: usize, trace: &mut Vec<u64>) {
+fn drive(w: &mut World, from_tick: usize, ticks: usize) {
     for k in from_tick..from_tick + ticks {
         let s = k as f64 * 0.1;
         let target = pose(
@@ -22,21 +26,6 @@ fn drive(w: &mut World, from_tick: usize, ticks: usize, trace: &mut Vec<u64>) {
             .unwrap();
         w.robot_mut().set_head(0.2 * s.sin(), 0.8).unwrap();
         w.step();
-        for arm in Arm::BOTH {
-            trace.extend(w.robot().joint_positions(arm).iter().map(|q| q.to_bits()));
-            trace.extend(w.robot().joint_velocities(arm).iter().map(|q| q.to_bits()));
-        }
-        trace.extend(
-            w.object_pose(w.objects().len().saturating_sub(1).into())
-                .iter()
-                .flat_map(|p| {
-                    p.translation
-                        .vector
-                        .iter()
-                        .map(|x| x.to_bits())
-                        .collect::<Vec<_>>()
-                }),
-        );
     }
 }
 
@@ -47,27 +36,31 @@ fn world_with_objects() -> World {
 }
 
 #[test]
-fn two_runs_with_the_same_inputs_are_bit_identical() {
+fn two_runs_with_the_same_inputs_reach_the_same_whole_state() {
     let (mut a, mut b) = (world_with_objects(), world_with_objects());
-    let (mut ta, mut tb) = (Vec::new(), Vec::new());
-    drive(&mut a, 0, 30, &mut ta);
-    drive(&mut b, 0, 30, &mut tb);
-    assert_eq!(ta.len(), tb.len());
-    assert!(ta == tb, "trajectories differ");
+    drive(&mut a, 0, 30);
+    drive(&mut b, 0, 30);
+    let (sa, sb) = (a.snapshot().unwrap(), b.snapshot().unwrap());
+    assert!(sa.len() > 10_000, "a snapshot of {} bytes", sa.len());
+    assert!(sa == sb, "the two worlds' snapshots differ");
+    // And the state is not trivially constant: it moved.
+    let mut c = world_with_objects();
+    drive(&mut c, 0, 29);
+    assert!(c.snapshot().unwrap() != sa);
 }
 
 #[test]
-fn a_restored_snapshot_continues_bit_identically() {
+fn a_restored_snapshot_continues_to_the_same_whole_state() {
     let mut a = world_with_objects();
-    let mut ignore = Vec::new();
-    drive(&mut a, 0, 10, &mut ignore);
-    let bytes = a.snapshot().unwrap();
-    let mut b = World::restore(&bytes).unwrap();
-    let (mut ta, mut tb) = (Vec::new(), Vec::new());
-    drive(&mut a, 10, 20, &mut ta);
-    drive(&mut b, 10, 20, &mut tb);
-    assert!(ta == tb, "restored world diverged");
+    drive(&mut a, 0, 10);
+    let mut b = World::restore(&a.snapshot().unwrap()).unwrap();
+    drive(&mut a, 10, 20);
+    drive(&mut b, 10, 20);
     assert_eq!(a.tick(), b.tick());
+    assert!(
+        a.snapshot().unwrap() == b.snapshot().unwrap(),
+        "restored world diverged"
+    );
 }
 
 #[test]
@@ -77,47 +70,51 @@ fn a_corrupt_snapshot_is_an_error_not_a_panic() {
     assert!(World::restore(b"not a snapshot").is_err());
     bytes.truncate(bytes.len() / 2);
     assert!(World::restore(&bytes).is_err());
+    assert!(Episode::restore(b"not an episode").is_err());
+    assert!(ScriptedOperator::restore(&[0xff; 7]).is_err());
+}
+
+/// A scripted demonstration paused halfway (episode and operator snapshotted), resumed
+/// from the bytes alone, ends in the same whole state with the same verdict.
+fn paused_and_resumed(task: TaskName, split: Split, seed: u64) {
+    let (whole, demo) = {
+        let mut ep = Episode::new(task, split, seed).unwrap();
+        let mut op = ScriptedOperator::new(task, split, seed);
+        let demo = run(&mut ep, &mut op).unwrap();
+        (ep, demo)
+    };
+    let half = demo.commands.len() / 2;
+    assert!(half > 5, "{task}: {} commands", demo.commands.len());
+    let mut ep = Episode::new(task, split, seed).unwrap();
+    let mut op = ScriptedOperator::new(task, split, seed);
+    for _ in 0..half {
+        let c = op.next(&ep).unwrap();
+        ep.command(&c.target, c.closed).unwrap();
+    }
+    let (ep_bytes, op_bytes) = (ep.snapshot().unwrap(), op.snapshot().unwrap());
+    drop((ep, op));
+    let mut ep = Episode::restore(&ep_bytes).unwrap();
+    let mut op = ScriptedOperator::restore(&op_bytes).unwrap();
+    assert_eq!(ep.ticks as usize, half);
+    let rest = run(&mut ep, &mut op).unwrap();
+    assert_eq!(half + rest.commands.len(), demo.commands.len(), "{task}");
+    assert!(
+        rest.commands[..] == demo.commands[half..],
+        "{task}: the resumed operator commanded differently"
+    );
+    assert_eq!(rest.outcome, demo.outcome, "{task}");
+    assert!(
+        ep.world.snapshot().unwrap() == whole.world.snapshot().unwrap(),
+        "{task}: the resumed episode ended in another state"
+    );
 }
 
 #[test]
-fn a_restored_cloth_episode_continues_bit_identically() {
-    use vril_sim::operator::{Operator, ScriptedOperator};
-    use vril_sim::tasks::{Episode, Split, TaskName};
-    let mut ep = Episode::new(TaskName::Cloth, Split::Train, 4).unwrap();
-    let mut op = ScriptedOperator::new(TaskName::Cloth, Split::Train, 4).unwrap();
-    let mut commands = Vec::new();
-    while let Some(c) = op.next(&ep) {
-        commands.push(c);
-        ep.command(&c.target, c.closed).unwrap();
-    }
-    // Restore from halfway (the cloth being pinched), replay the rest on both.
-    let mut first = Episode::new(TaskName::Cloth, Split::Train, 4).unwrap();
-    let half = commands.len() / 2;
-    for c in &commands[..half] {
-        first.command(&c.target, c.closed).unwrap();
-    }
-    let mut second = World::restore(&first.world.snapshot().unwrap()).unwrap();
-    for c in &commands[half..] {
-        first.command(&c.target, c.closed).unwrap();
-        second
-            .robot_mut()
-            .set_target(Arm::Right, &c.target, c.closed)
-            .unwrap();
-        second.step();
-    }
-    let bits = |w: &World| -> Vec<u64> {
-        w.cloth_positions(0)
-            .iter()
-            .flat_map(|p| p.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
-            .collect()
-    };
-    assert_eq!(bits(&first.world).len(), 300);
-    assert!(
-        bits(&first.world) == bits(&second),
-        "restored cloth diverged"
-    );
-    assert!(
-        bits(&ep.world) == bits(&second),
-        "the replay differs from the run"
-    );
+fn a_paused_cloth_demonstration_resumes_bit_identically() {
+    paused_and_resumed(TaskName::Cloth, Split::Train, 4);
+}
+
+#[test]
+fn a_paused_grasp_drop_push_demonstration_resumes_bit_identically() {
+    paused_and_resumed(TaskName::GraspDropPush, Split::Test, 11);
 }

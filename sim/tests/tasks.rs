@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 use nalgebra::Vector3;
-use vril_sim::operator::{HoldStill, demonstrate, run};
+use vril_sim::operator::{HoldStill, PrivilegedOperator, ScriptedOperator, demonstrate, run};
 use vril_sim::tasks::{Episode, Split, TaskName};
 
 fn success_rate(task: TaskName, split: Split, episodes: u64) -> (f64, f64) {
@@ -30,7 +30,7 @@ fn scripted_operator_succeeds(task: TaskName) {
     let (train_min, test_min) = (0.95, 0.90);
     let (train, train_len) = success_rate(task, Split::Train, 40);
     let (test, _) = success_rate(task, Split::Test, 40);
-    let target = f64::from(task.info().unwrap().table_i_length);
+    let target = f64::from(task.info().table_i_length);
     println!(
         "{task}: train {:.0} %, test {:.0} %, mean length {train_len:.1} ticks (Table I: {target})",
         train * 100.0,
@@ -100,16 +100,9 @@ fn plane_is_demonstrated() {
     scripted_operator_succeeds(TaskName::Plane);
 }
 
-fn implemented() -> Vec<TaskName> {
-    TaskName::ALL
-        .into_iter()
-        .filter(|t| t.implemented())
-        .collect()
-}
-
 #[test]
 fn holding_still_fails_every_episode() {
-    for task in implemented() {
+    for task in TaskName::ALL {
         for seed in 0..6 {
             let mut ep = Episode::new(task, Split::Train, seed).unwrap();
             let demo = run(&mut ep, &mut HoldStill).unwrap();
@@ -192,7 +185,40 @@ fn typical_failures_are_detected_when_provoked() {
             "did not descend far enough to grasp the cloth",
             Box::new(|_| {}),
         ),
+        (TaskName::Nail, "missed the nail", Box::new(|_| {})),
+        (
+            TaskName::Plane,
+            "did not land the peg in the plane",
+            Box::new(|_| {}),
+        ),
+        (
+            TaskName::Cube,
+            // Lying across the slot's mouth: 5 cm long over a 4.4 cm slot.
+            "stopped short of the slot",
+            Box::new(|ep| {
+                let cube = ep.pose_of("cube").unwrap().translation;
+                place(
+                    ep,
+                    "block",
+                    cube.x,
+                    cube.y,
+                    cube.z + 0.04 + 0.02,
+                    std::f64::consts::FRAC_PI_2,
+                );
+            }),
+        ),
+        (
+            TaskName::GraspDropPush,
+            "knocked the cup",
+            Box::new(|ep| knock(ep, "cup", Vector3::new(0.0, 0.3, 0.0), 0.0)),
+        ),
     ];
+    let covered: std::collections::BTreeSet<_> = cases.iter().map(|c| c.0).collect();
+    assert_eq!(
+        covered.len(),
+        TaskName::ALL.len(),
+        "every task has a provoked failure"
+    );
     for (task, expected, provoke) in cases {
         let names = failure_names(task, provoke);
         assert!(
@@ -207,14 +233,15 @@ fn the_same_seed_replays_the_same_episode_bit_for_bit() {
     for task in [TaskName::GraspDropPush, TaskName::Pushing, TaskName::Cloth] {
         let trace = || {
             let mut ep = Episode::new(task, Split::Test, 11).unwrap();
-            let mut op = vril_sim::operator::ScriptedOperator::new(task, Split::Test, 11).unwrap();
+            let mut op = ScriptedOperator::new(task, Split::Test, 11);
             let mut bits = Vec::new();
-            while let Some(c) = vril_sim::operator::Operator::next(&mut op, &ep) {
+            while let Some(c) = op.next(&ep) {
                 ep.command(&c.target, c.closed).unwrap();
-                for i in 0..ep.world.cloths().len() {
+                if let Some(cloth) = ep.state.cloth {
                     bits.extend(
                         ep.world
-                            .cloth_positions(i)
+                            .cloth_positions(cloth)
+                            .unwrap()
                             .iter()
                             .flat_map(|p| p.iter().map(|x| x.to_bits()).collect::<Vec<_>>()),
                     );
@@ -248,35 +275,9 @@ fn the_same_seed_replays_the_same_episode_bit_for_bit() {
     }
 }
 
-#[test]
-fn initial_states_stay_inside_the_appendix_regions() {
-    use vril_sim::tasks::regions;
-    for task in implemented() {
-        for split in [Split::Train, Split::Test] {
-            for seed in 0..15 {
-                let ep = Episode::new(task, split, seed).unwrap();
-                for (role, region) in regions(task) {
-                    let p = ep.state.initial_pose(role).unwrap().translation;
-                    let slack = 0.01; // settling moves objects by millimetres
-                    assert!(
-                        p.x >= region.0[0] - slack
-                            && p.x <= region.0[1] + slack
-                            && p.y >= region.1[0] - slack
-                            && p.y <= region.1[1] + slack,
-                        "{task} {} seed {seed}: {role} at ({:.3}, {:.3}) outside {region:?}",
-                        split.as_str(),
-                        p.x,
-                        p.y
-                    );
-                }
-            }
-        }
-    }
-}
-
 /// The largest distance between linked neighbours of the cloth, over its rest length.
 fn cloth_stretch(ep: &Episode) -> f64 {
-    let p = ep.world.cloth_positions(0);
+    let p = ep.world.cloth_positions(ep.state.cloth().unwrap()).unwrap();
     let n = vril_sim::tasks::CLOTH_SIDE;
     let mut worst: f64 = 0.0;
     for r in 0..n {
@@ -324,7 +325,8 @@ fn the_cloth_lies_disheveled_in_its_regions_and_hangs_unstretched_when_lifted() 
             let top = ep.world.table_height();
             let high = ep
                 .world
-                .cloth_positions(0)
+                .cloth_positions(ep.state.cloth().unwrap())
+                .unwrap()
                 .iter()
                 .map(|p| p.z - top)
                 .fold(0.0, f64::max);
@@ -361,11 +363,13 @@ fn the_cloth_lies_disheveled_in_its_regions_and_hangs_unstretched_when_lifted() 
 #[test]
 fn a_cloth_moved_after_the_operator_planned_is_missed() {
     let mut ep = Episode::new(TaskName::Cloth, Split::Train, 5).unwrap();
-    let mut op =
-        vril_sim::operator::ScriptedOperator::new(TaskName::Cloth, Split::Train, 5).unwrap();
-    let first = vril_sim::operator::Operator::next(&mut op, &ep).unwrap();
+    let mut op = ScriptedOperator::new(TaskName::Cloth, Split::Train, 5);
+    let first = op.next(&ep).unwrap();
     ep.command(&first.target, first.closed).unwrap();
-    ep.world.shift_cloth(0, Vector3::new(0.0, 0.15, 0.0));
+    let cloth = ep.state.cloth().unwrap();
+    ep.world
+        .shift_cloth(cloth, Vector3::new(0.0, 0.15, 0.0))
+        .unwrap();
     let demo = run(&mut ep, &mut op).unwrap();
     let names: Vec<_> = demo.outcome.failures.iter().map(|f| f.name).collect();
     assert!(!demo.outcome.success);

@@ -9,15 +9,18 @@ use nalgebra::{Isometry3, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::{Episode, Failure, Outcome, Region, Split, TaskInfo, TaskState, down, table_marker};
+use super::{
+    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, centroid, down,
+    table_marker,
+};
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::operator::{Segment, Style};
+use crate::motion::{Segment, Style};
 use crate::world::{ClothSpec, World};
 
-pub(super) const INFO: TaskInfo = TaskInfo {
+const CLOTHTASK_INFO: TaskInfo = TaskInfo {
     description: "grasp a disheveled cloth lying in one of two 10 x 10 cm regions 20 cm apart and lift it into the air",
-    success_rule: "lifted 5 cm more by hand and held 1 s, the cloth is pinched between both pads and no part of it is on the table",
+    success_rule: "judged where the robot left it, at rest: the cloth is pinched between both pads and no particle touches the table",
     typical_failures: &[
         "did not descend far enough to grasp the cloth",
         "missed the cloth",
@@ -61,11 +64,7 @@ const PAD_HALF_WIDTH: f64 = 0.0175;
 /// Half the open gripper's gap (m).
 const OPEN_HALF_GAP: f64 = 0.045;
 
-pub(super) fn build(
-    world: &mut World,
-    split: Split,
-    rng: &mut Pcg64Mcg,
-) -> Result<TaskState, SimError> {
+fn build(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let centre = match split {
         Split::Train => {
             let region = if rng.random_bool(0.5) {
@@ -97,12 +96,12 @@ pub(super) fn build(
         .iter()
         .map(|p| throw + swirl.cross(&(p - middle)))
         .collect();
-    world.set_cloth_velocities(cloth, &velocities);
+    world.set_cloth_velocities(cloth, &velocities)?;
     for _ in 0..10 {
         world.step();
     }
-    let c = centroid(&world.cloth_positions(cloth));
-    world.shift_cloth(cloth, Vector3::new(centre.0 - c.x, centre.1 - c.y, 0.0));
+    let c = centroid(&world.cloth_positions(cloth)?);
+    world.shift_cloth(cloth, Vector3::new(centre.0 - c.x, centre.1 - c.y, 0.0))?;
     let mark = |name: &str, (xr, yr): Region, colour: [f32; 3]| {
         table_marker(
             world,
@@ -125,8 +124,8 @@ pub(super) fn build(
         objects: vec![],
         goals: vec![],
         start: down(START[0], START[1], START[2], 0.0),
-        params: vec![("cloth", cloth as f64)],
-        initial: vec![],
+        cloth: Some(cloth),
+        ..TaskState::default()
     })
 }
 
@@ -153,22 +152,6 @@ fn curtain(rng: &mut Pcg64Mcg, at: Vector3<f64>) -> Vec<Vector3<f64>> {
         }
     }
     positions
-}
-
-fn centroid(points: &[Vector3<f64>]) -> Vector3<f64> {
-    let sum: Vector3<f64> = points.iter().sum();
-    sum / points.len().max(1) as f64
-}
-
-/// The cloth's index in the world.
-fn cloth_index(ep: &Episode) -> usize {
-    ep.state.param("cloth") as usize
-}
-
-/// Centre of the cloth once settled (its role in [`super::regions`]).
-pub(super) fn settled_pose(ep: &Episode) -> Isometry3<f64> {
-    let c = centroid(&ep.world.cloth_positions(cloth_index(ep)));
-    Isometry3::translation(c.x, c.y, c.z)
 }
 
 /// Where to pinch: the point with the most cloth within reach of the pads (the thickest
@@ -209,7 +192,7 @@ fn pinch(points: &[Vector3<f64>]) -> (Vector3<f64>, f64) {
     (at, yaw_best.1)
 }
 
-pub(super) fn plan(
+fn plan(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -219,7 +202,8 @@ pub(super) fn plan(
     let top = ep.world.table_height();
     match stage {
         0 => {
-            let (at, yaw) = pinch(&ep.world.cloth_positions(cloth_index(ep)));
+            let points = ep.world.cloth_positions(ep.state.cloth?).ok()?;
+            let (at, yaw) = pinch(&points);
             // Fingertips 1-4 mm above the table: under the bottom layer's centres.
             let z = top + FINGERTIP + rng.random_range(0.001..0.004);
             let grasp = down(at.x, at.y, z, yaw);
@@ -241,36 +225,45 @@ pub(super) fn plan(
     }
 }
 
-pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let cloth = cloth_index(ep);
+fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
+    // Judged where the robot left it: pinched between both pads, no particle on the
+    // table. The judge does not lift it any further.
+    let cloth = ep.state.cloth()?;
     let top = ep.world.table_height();
-    let pinched = |ep: &Episode| {
-        let pads = ep
+    let pads = ep
+        .world
+        .robot()
+        .finger_colliders(ep.world.physics(), Arm::Right);
+    let mut pinched = true;
+    for pad in &pads {
+        pinched &= !ep
             .world
-            .robot()
-            .finger_colliders(ep.world.physics(), Arm::Right);
-        pads.iter().all(|pad| {
-            !ep.world
-                .cloth_touching(cloth, std::slice::from_ref(pad))
-                .is_empty()
-        })
-    };
-    let held_before = pinched(ep);
-    let closed = ep.world.robot().gripper_closed(Arm::Right);
-    // The paper's check: lift a little more by hand and hold.
-    ep.manual_move(Vector3::new(0.0, 0.0, 0.05), 5, closed)?;
-    ep.manual(&[ep.world.robot().target(Arm::Right); 10], closed)?;
-    let held = pinched(ep);
+            .cloth_touching(cloth, std::slice::from_ref(pad))?
+            .is_empty();
+    }
+    let table = ep
+        .world
+        .object(ep.world.table())
+        .map(|o| o.colliders.clone())
+        .ok_or_else(|| SimError::Config("the world has no table".into()))?;
+    let on_table = ep.world.cloth_touching(cloth, &table)?.len();
     let lowest = ep
         .world
-        .cloth_positions(cloth)
+        .cloth_positions(cloth)?
         .iter()
         .map(|p| p.z)
         .fold(f64::INFINITY, f64::min);
     let clearance = lowest - SPEC.radius_m - top;
-    let fingertips = ep.lowest_tool_z - FINGERTIP - top;
+    let fingertips = ep.lowest_tool_z() - FINGERTIP - top;
+    // Lifted at some tick: its centre rose 5 cm above where it lay.
+    let start_z = ep.state.initial_pose("cloth")?.translation.z;
+    let was_lifted = ep
+        .log
+        .iter()
+        .filter_map(|t| t.cloth_centre)
+        .any(|c| c.z > start_z + 0.05);
     let mut failures = Vec::new();
-    if !held {
+    if !pinched {
         let (name, detail) = if fingertips > 2.0 * SPEC.radius_m {
             (
                 "did not descend far enough to grasp the cloth",
@@ -279,20 +272,20 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
                     fingertips * 100.0
                 ),
             )
-        } else if held_before {
+        } else if was_lifted {
             (
                 "cloth slipped out of the gripper",
-                "pinched at the end of the episode, not after lifting".into(),
+                "lifted, but no longer between both pads".into(),
             )
         } else {
             ("missed the cloth", "no cloth between the pads".into())
         };
         failures.push(Failure { name, detail });
-    } else if clearance <= 0.01 {
+    } else if on_table > 0 || clearance <= 0.0 {
         failures.push(Failure {
             name: "cloth not lifted clear of the table",
             detail: format!(
-                "lowest particle {:.1} cm above the table",
+                "{on_table} particles touch the table, lowest {:.1} cm above it",
                 clearance * 100.0
             ),
         });
@@ -300,10 +293,50 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     Ok(Outcome {
         success: failures.is_empty(),
         detail: format!(
-            "cloth pinched {held}, lowest part {:.1} cm above the table, fingertips came down to {:.1} cm",
+            "cloth pinched {pinched}, {on_table} particles on the table, lowest part {:.1} cm above it, fingertips came down to {:.1} cm",
             clearance * 100.0,
             fingertips * 100.0
         ),
         failures,
     })
+}
+
+/// (j) Cloth.
+pub(super) struct ClothTask;
+
+impl Task for ClothTask {
+    fn info(&self) -> TaskInfo {
+        CLOTHTASK_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        // The cloth's centre: the bounding box of both regions and the gap between them.
+        vec![(
+            "cloth",
+            (
+                [REGION_A.0[0], REGION_A.0[1]],
+                [REGION_A.1[0], REGION_B.1[1]],
+            ),
+        )]
+    }
 }

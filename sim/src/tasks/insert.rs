@@ -7,21 +7,26 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, grasp_segments, planar_distance,
-    x_yaw,
+    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, grasp_segments,
+    planar_distance, x_yaw,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::operator::{Segment, Style};
+use crate::motion::{Segment, Style};
 use crate::scene::ShapeKind;
 use crate::world::{BodyKind, ObjectPart, World};
 
-pub(super) const CUBE_INFO: TaskInfo = TaskInfo {
+const CUBE_INFO: TaskInfo = TaskInfo {
     description: "insert a block into the matching slot of a shape-sorting cube held by the left gripper",
-    success_rule: "the block's centre is below the cube's top, inside the slot",
-    typical_failures: &["stopped short of the slot", "dropped the block"],
+    success_rule: "at rest, the whole block is below the cube's top face, inside the slot's footprint, and released (gripper open, pads off it)",
+    typical_failures: &[
+        "stopped short of the slot",
+        "dropped the block",
+        "block half in the slot",
+        "block still in the gripper",
+    ],
     train_states: Some(6),
-    test_states: Some(5),
+    test_states: Some(9),
     time_limit_ticks: 110,
     table_i_length: 37,
     uses_left_arm: true,
@@ -104,30 +109,43 @@ fn cube_parts() -> Vec<ObjectPart> {
     parts
 }
 
-pub(super) fn build_cube(
-    world: &mut World,
-    split: Split,
-    rng: &mut Pcg64Mcg,
-) -> Result<TaskState, SimError> {
-    let (ci, bi) = (rng.random_range(0..2), rng.random_range(0..3));
-    let (cube, block) = match split {
-        Split::Train => (CUBE_AT[ci], BLOCK_AT[bi]),
-        Split::Test => {
-            // Midpoints of two adjacent training positions, for the cube or the block.
-            let (a, b) = (BLOCK_AT[bi], BLOCK_AT[(bi + 1) % 3]);
-            if rng.random_bool(0.4) {
-                (
-                    [
-                        (CUBE_AT[0][0] + CUBE_AT[1][0]) / 2.0,
-                        (CUBE_AT[0][1] + CUBE_AT[1][1]) / 2.0,
-                    ],
-                    BLOCK_AT[bi],
-                )
-            } else {
-                (CUBE_AT[ci], [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0])
+fn mid(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0]
+}
+
+/// The split's initial states, `(cube, block)` positions, each drawn equally often.
+/// Train: both cube places with the three block places (6). Test (the appendix: "we
+/// additionally placed the cube and the block at the midpoints of two adjacent initial
+/// positions"): the cube midway between its places with the block at each of its three,
+/// and the cube at each place with the block midway between two adjacent ones (3 + 6 =
+/// 9).
+fn cube_states(split: Split) -> Vec<([f64; 2], [f64; 2])> {
+    let mut states = Vec::new();
+    match split {
+        Split::Train => {
+            for c in CUBE_AT {
+                for b in BLOCK_AT {
+                    states.push((c, b));
+                }
             }
         }
-    };
+        Split::Test => {
+            for b in BLOCK_AT {
+                states.push((mid(CUBE_AT[0], CUBE_AT[1]), b));
+            }
+            for c in CUBE_AT {
+                for k in 0..BLOCK_AT.len() {
+                    states.push((c, mid(BLOCK_AT[k], BLOCK_AT[(k + 1) % BLOCK_AT.len()])));
+                }
+            }
+        }
+    }
+    states
+}
+
+fn build_cube(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
+    let states = cube_states(split);
+    let (cube, block) = states[rng.random_range(0..states.len())];
     let top = world.table_height();
     let block_id = world.add_box(
         "block",
@@ -144,8 +162,7 @@ pub(super) fn build_cube(
             Isometry3::translation(cube[0], cube[1], top + CUBE_LIFT + CUBE_HALF),
         )],
         start: down(0.50, -0.23, top + 0.17, 0.0),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
@@ -229,11 +246,8 @@ fn put_in_left_hand(
 }
 
 /// Moves the left gripper to the cube's place, puts the cube in it and closes it.
-pub(super) fn put_cube_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
-    let cube_pose = ep
-        .state
-        .goal("cube")
-        .ok_or_else(|| SimError::Config("no cube place".into()))?;
+fn put_cube_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
+    let cube_pose = ep.state.goal("cube")?;
     put_in_left_hand(
         ep,
         "cube",
@@ -244,7 +258,7 @@ pub(super) fn put_cube_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
     )
 }
 
-pub(super) fn plan_cube(
+fn plan_cube(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -352,16 +366,53 @@ fn wiggle_down(xy: &Vector3<f64>, yaw: f64, z_from: f64, z_end: f64, steps: u32)
     segs
 }
 
-pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
     let block = ep.require_pose("block")?;
     let cube = ep.require_pose("cube")?;
+    let block_id = ep.object_id("block")?;
+    // Every corner of the block, in the cube's frame.
     let local = cube.inverse() * block;
-    let inside = local.translation.z < CUBE_HALF
+    let corners: Vec<Vector3<f64>> = (0..8)
+        .map(|k| {
+            let sign = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+            let c = Vector3::new(
+                sign(1) * BLOCK_HALF[0],
+                sign(2) * BLOCK_HALF[1],
+                sign(4) * BLOCK_HALF[2],
+            );
+            local.translation.vector + local.rotation * c
+        })
+        .collect();
+    let highest = corners
+        .iter()
+        .map(|c| c.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let in_footprint = corners
+        .iter()
+        .all(|c| c.x.abs() < SLOT_HALF && c.y.abs() < SLOT_HALF);
+    let fully_in = highest < CUBE_HALF && in_footprint;
+    let centre_in = local.translation.z < CUBE_HALF
         && local.translation.x.abs() < SLOT_HALF
         && local.translation.y.abs() < SLOT_HALF;
+    let released =
+        !ep.world.robot().gripper_closed(Arm::Right) && !ep.world.grasped_by(block_id, Arm::Right);
     let mut failures = Vec::new();
     let above = local.translation.z - CUBE_HALF;
-    if !inside {
+    if !released && (fully_in || centre_in) {
+        failures.push(Failure {
+            name: "block still in the gripper",
+            detail: "the block is in the slot but the gripper holds it".into(),
+        });
+    }
+    if centre_in && !fully_in {
+        failures.push(Failure {
+            name: "block half in the slot",
+            detail: format!(
+                "its top {:.1} cm above the cube's top",
+                (highest - CUBE_HALF) * 100.0
+            ),
+        });
+    } else if !centre_in {
         if planar_distance(&block, &cube) < 0.05 && above < 0.05 {
             failures.push(Failure {
                 name: "stopped short of the slot",
@@ -370,7 +421,7 @@ pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
         } else if ep
             .state
             .initial_pose("block")
-            .is_some_and(|b0| planar_distance(&b0, &block) > 0.03)
+            .is_ok_and(|b0| planar_distance(&b0, &block) > 0.03)
             && block.translation.z < ep.world.table_height() + BLOCK_HALF[2] + 0.01
         {
             failures.push(Failure {
@@ -380,11 +431,11 @@ pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
         }
     }
     Ok(Outcome {
-        success: inside,
+        success: fully_in && released,
         detail: format!(
-            "block centre {:.1} cm from the slot axis, {:.1} cm below the cube's top",
+            "block centre {:.1} cm from the slot axis, its top {:.1} cm below the cube's top, released {released}",
             planar_distance(&block, &cube) * 100.0,
-            -above * 100.0
+            (CUBE_HALF - highest) * 100.0
         ),
         failures,
     })
@@ -392,14 +443,15 @@ pub(super) fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
 
 // ---------------------------------------------------------------- (d) plane
 
-pub(super) const PLANE_INFO: TaskInfo = TaskInfo {
+const PLANE_INFO: TaskInfo = TaskInfo {
     description: "fit the wheels (a peg under a rectangular base) into the socket of a toy plane held by the left gripper",
-    success_rule: "peg and base sit fully in the socket (within 3 mm) and stay there when pushed",
+    success_rule: "at rest, peg and base sit fully in the socket (within 3 mm) and stay there through knocks on the hub from four sides",
     typical_failures: &[
         "did not land the peg in the plane",
         "wheels knocked out by the push",
     ],
-    train_states: Some(16),
+    // 4 x 4 corner pairs, but the wheels' yaw varies continuously.
+    train_states: None,
     test_states: None,
     time_limit_ticks: 120,
     table_i_length: 47,
@@ -433,6 +485,8 @@ const HUB_HALF: [f64; 3] = [0.01, 0.008, 0.01];
 /// Tool point above the base's centre when holding the hub (fingertips 1 mm above the
 /// base's top).
 const HUB_GRASP: f64 = 0.005 + 0.01 + 0.006;
+/// Each of the judge's four knocks on the seated wheels (N s).
+const KNOCK_IMPULSE_N_S: f64 = 0.01;
 /// Where the socket is along the fuselage (y, plane frame): the front half.
 const SOCKET_Y: f64 = -0.03;
 
@@ -614,11 +668,7 @@ fn holder_parts() -> Vec<ObjectPart> {
     parts
 }
 
-pub(super) fn build_plane(
-    world: &mut World,
-    split: Split,
-    rng: &mut Pcg64Mcg,
-) -> Result<TaskState, SimError> {
+fn build_plane(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let corner = |r: [f64; 4], k: usize| [r[k & 1], r[2 + (k >> 1)]];
     let (pk, wk) = (rng.random_range(0..4), rng.random_range(0..4));
     let mut plane = corner(PLANE_AT, pk);
@@ -660,17 +710,13 @@ pub(super) fn build_plane(
             Isometry3::translation(plane[0], plane[1], top + 0.10),
         )],
         start: down(0.485, -0.255, top + 0.17, 0.0),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
 /// Moves the left gripper to the plane's place, puts the plane (upside down) in it.
-pub(super) fn put_plane_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
-    let pose = ep
-        .state
-        .goal("plane")
-        .ok_or_else(|| SimError::Config("no plane place".into()))?;
+fn put_plane_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
+    let pose = ep.state.goal("plane")?;
     // Held by the tail: pointing along -y, fingers on the fuselage's sides.
     let hold = Isometry3::from_parts(
         Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.045, 0.0)),
@@ -679,7 +725,7 @@ pub(super) fn put_plane_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
     put_in_left_hand(ep, "plane", &pose, &hold, &plane_parts(), 0.15)
 }
 
-pub(super) fn plan_plane(
+fn plan_plane(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -813,7 +859,7 @@ fn seat_error(plane: &Isometry3<f64>, wheels: &Isometry3<f64>) -> Vector3<f64> {
         - Vector3::new(0.0, SOCKET_Y, PLANE_HALF[2] - RECESS_DEPTH + BASE_HALF[2])
 }
 
-pub(super) fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
     let plane_id = ep.object_id("plane")?;
     let wheels_id = ep.object_id("wheels")?;
     let pose = |ep: &Episode, id| {
@@ -841,32 +887,143 @@ pub(super) fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
             failures,
         });
     }
-    // The paper's check: the wheels cannot be moved. A sideways knock on them.
-    let w = pose(ep, wheels_id)?.translation.vector;
-    ep.world.apply_impulse_at(
-        wheels_id,
-        Vector3::new(0.01, 0.01, 0.0),
-        w + Vector3::new(0.0, 0.0, 0.01),
-    );
-    ep.manual(&[ep.world.robot().target(Arm::Right); 5], false)?;
-    let e2 = seat_error(&pose(ep, plane_id)?, &pose(ep, wheels_id)?);
-    let stays = e2.z.abs() < 0.003 && e2.x.abs() < 0.003 && e2.y.abs() < 0.003;
-    if !stays {
+    // The paper's check: the wheels cannot be moved. Knocks on the hub from four
+    // sides, each followed by a look; the base must stay seated after every one.
+    let mut worst = e.norm();
+    let mut knocked_out = None;
+    for (name, dir) in [
+        ("+x", Vector3::x()),
+        ("-x", -Vector3::x()),
+        ("+y", Vector3::y()),
+        ("-y", -Vector3::y()),
+    ] {
+        let w = pose(ep, wheels_id)?.translation.vector;
+        ep.world.apply_impulse_at(
+            wheels_id,
+            dir * KNOCK_IMPULSE_N_S,
+            w + Vector3::new(0.0, 0.0, 0.01),
+        );
+        ep.manual_hold(5, false)?;
+        let e2 = seat_error(&pose(ep, plane_id)?, &pose(ep, wheels_id)?);
+        worst = worst.max(e2.norm());
+        if !(e2.z.abs() < 0.003 && e2.x.abs() < 0.003 && e2.y.abs() < 0.003) {
+            knocked_out = Some((name, e2.norm()));
+            break;
+        }
+    }
+    if let Some((side, err)) = knocked_out {
         failures.push(Failure {
             name: "wheels knocked out by the push",
             detail: format!(
-                "base {:.1} mm from its seat after the push",
-                e2.norm() * 1000.0
+                "base {:.1} mm from its seat after a knock from {side}",
+                err * 1000.0
             ),
         });
     }
     Ok(Outcome {
-        success: stays,
+        success: knocked_out.is_none(),
         detail: format!(
-            "base {:.1} mm from its seat, {:.1} mm after a push",
+            "base {:.1} mm from its seat, at most {:.1} mm during four knocks",
             e.norm() * 1000.0,
-            e2.norm() * 1000.0
+            worst * 1000.0
         ),
         failures,
     })
+}
+
+/// (e) Cube.
+pub(super) struct Cube;
+
+impl Task for Cube {
+    fn info(&self) -> TaskInfo {
+        CUBE_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build_cube(world, split, rng)
+    }
+    fn prepare(&self, ep: &mut Episode) -> Result<(), SimError> {
+        put_cube_in_left_hand(ep)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan_cube(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate_cube(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        // The cube's two places and the block's triangle (midpoints lie inside too).
+        vec![
+            (
+                "cube",
+                (
+                    [CUBE_AT[0][0], CUBE_AT[0][0]],
+                    [CUBE_AT[0][1], CUBE_AT[1][1]],
+                ),
+            ),
+            (
+                "block",
+                (
+                    [BLOCK_AT[0][0], BLOCK_AT[1][0]],
+                    [BLOCK_AT[0][1], BLOCK_AT[2][1]],
+                ),
+            ),
+        ]
+    }
+}
+
+/// (d) Plane.
+pub(super) struct Plane;
+
+impl Task for Plane {
+    fn info(&self) -> TaskInfo {
+        PLANE_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build_plane(world, split, rng)
+    }
+    fn prepare(&self, ep: &mut Episode) -> Result<(), SimError> {
+        put_plane_in_left_hand(ep)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan_plane(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate_plane(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![
+            (
+                "plane",
+                ([PLANE_AT[0], PLANE_AT[1]], [PLANE_AT[2], PLANE_AT[3]]),
+            ),
+            (
+                "wheels",
+                ([WHEELS_AT[0], WHEELS_AT[1]], [WHEELS_AT[2], WHEELS_AT[3]]),
+            ),
+        ]
+    }
 }

@@ -2,8 +2,12 @@
 //! `train` and a `test` split, placement markers, success tests performed the way the
 //! paper's people checked them, and the typical failures each task reports.
 //!
-//! An [`Episode`] is one task from one initial state; an [`crate::operator::Operator`]
-//! (scripted, a person, a policy) drives it through the same 10 Hz target interface.
+//! Each task is a [`Task`] (scene, scripted planner, success test, regions), reached
+//! through [`TaskName::task`]. An [`Episode`] is one task from one initial state; a
+//! privileged operator ([`crate::operator::PrivilegedOperator`]: the scripted
+//! demonstrator) or a policy ([`crate::policy::Policy`], which sees only an
+//! [`crate::observation::Observation`]) drives it through the same 10 Hz target
+//! interface, and [`Episode::evaluate`] judges it once its objects are at rest.
 
 mod cloth;
 mod insert;
@@ -14,6 +18,7 @@ pub use cloth::{
 };
 mod nail;
 mod pick;
+mod props;
 mod push;
 mod reach;
 
@@ -23,9 +28,9 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::operator::{Segment, Style};
+use crate::motion::{Segment, Style, straight_line};
 use crate::scene::Marker;
-use crate::world::{ObjectId, World, WorldConfig};
+use crate::world::{ClothId, ObjectId, World, WorldConfig};
 
 /// The ten tasks, named as in the paper.
 #[derive(
@@ -85,26 +90,30 @@ impl TaskName {
         }
     }
 
-    /// Whether vril implements this task yet.
-    pub fn implemented(self) -> bool {
-        self.info().is_some()
+    /// The task's behaviour: its scene, scripted planner and success test.
+    pub fn task(self) -> &'static dyn Task {
+        match self {
+            TaskName::Reaching => &reach::Reaching,
+            TaskName::Pushing => &push::Pushing,
+            TaskName::Grasping => &pick::Grasping,
+            TaskName::GraspAndPlace => &pick::GraspAndPlace,
+            TaskName::GraspPlaceX2 => &pick::GraspPlaceX2,
+            TaskName::GraspDropPush => &pick::GraspDropPush,
+            TaskName::Nail => &nail::Nail,
+            TaskName::Cube => &insert::Cube,
+            TaskName::Plane => &insert::Plane,
+            TaskName::Cloth => &cloth::ClothTask,
+        }
     }
 
-    /// Description, split sizes, success rule and statistics; `None` for a task not yet
-    /// built.
-    pub fn info(self) -> Option<TaskInfo> {
-        match self {
-            TaskName::Reaching => Some(reach::INFO),
-            TaskName::Pushing => Some(push::INFO),
-            TaskName::Grasping => Some(pick::GRASPING_INFO),
-            TaskName::GraspAndPlace => Some(pick::GRASP_AND_PLACE_INFO),
-            TaskName::GraspPlaceX2 => Some(pick::GRASP_PLACE_X2_INFO),
-            TaskName::GraspDropPush => Some(pick::GRASP_DROP_PUSH_INFO),
-            TaskName::Nail => Some(nail::INFO),
-            TaskName::Cube => Some(insert::CUBE_INFO),
-            TaskName::Plane => Some(insert::PLANE_INFO),
-            TaskName::Cloth => Some(cloth::INFO),
-        }
+    /// Description, split sizes, success rule and statistics.
+    pub fn info(self) -> TaskInfo {
+        self.task().info()
+    }
+
+    /// The task's index in [`TaskName::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
     }
 }
 
@@ -195,12 +204,12 @@ pub struct Outcome {
 pub struct TaskState {
     /// Objects by role ("bottle", "apple", ...).
     pub objects: Vec<(&'static str, ObjectId)>,
+    /// The task's cloth, if it has one.
+    pub cloth: Option<ClothId>,
     /// Goal points by role ("plate", "zone", ...), world frame.
     pub goals: Vec<(&'static str, Isometry3<f64>)>,
     /// The gripper's start pose (base frame).
     pub start: Isometry3<f64>,
-    /// Numbers a success test needs (zone half sizes, radii), by name.
-    pub params: Vec<(&'static str, f64)>,
     /// Object poses once the scene settled, before the first command.
     pub initial: Vec<(&'static str, Isometry3<f64>)>,
 }
@@ -214,27 +223,95 @@ impl TaskState {
             .map(|(_, id)| *id)
     }
 
-    /// The goal with this role.
-    pub fn goal(&self, role: &str) -> Option<Isometry3<f64>> {
-        self.goals.iter().find(|(r, _)| *r == role).map(|(_, g)| *g)
+    /// The goal with this role, or an error naming it.
+    pub fn goal(&self, role: &str) -> Result<Isometry3<f64>, SimError> {
+        self.goals
+            .iter()
+            .find(|(r, _)| *r == role)
+            .map(|(_, g)| *g)
+            .ok_or_else(|| SimError::Config(format!("no goal {role:?} in this initial state")))
     }
 
-    /// The settled initial pose of an object.
-    pub fn initial_pose(&self, role: &str) -> Option<Isometry3<f64>> {
+    /// The settled initial pose of an object, or an error naming it.
+    pub fn initial_pose(&self, role: &str) -> Result<Isometry3<f64>, SimError> {
         self.initial
             .iter()
             .find(|(r, _)| *r == role)
             .map(|(_, p)| *p)
+            .ok_or_else(|| SimError::Config(format!("no initial pose of {role:?}")))
     }
 
-    /// The parameter with this name (0 if absent).
-    pub fn param(&self, name: &str) -> f64 {
-        self.params
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map_or(0.0, |(_, v)| *v)
+    /// The cloth, or an error (the task has none).
+    pub fn cloth(&self) -> Result<ClothId, SimError> {
+        self.cloth
+            .ok_or_else(|| SimError::Config("this task has no cloth".into()))
     }
 }
+
+/// One task of the paper: its scene and initial states, its scripted planner (privileged:
+/// it reads object poses) and its success test. [`TaskName::task`] gives each.
+pub trait Task: Sync {
+    /// Description, split sizes, success rule and statistics.
+    fn info(&self) -> TaskInfo;
+
+    /// Builds the scene of initial state `rng` draws from `split` into `world`.
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError>;
+
+    /// Runs once the scene settled and the gripper reached its start: puts what the
+    /// robot holds from the start into its hands (hammer, cube, plane).
+    fn prepare(&self, _episode: &mut Episode) -> Result<(), SimError> {
+        Ok(())
+    }
+
+    /// The scripted operator's next `stage` of moves from `from` (`None`: done).
+    fn plan(
+        &self,
+        episode: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>>;
+
+    /// The success test, done the way the paper's people did (it may act on the world:
+    /// close the gripper, lift, knock). Called by [`Episode::evaluate`] once the objects
+    /// came to rest.
+    fn judge(&self, episode: &mut Episode) -> Result<Outcome, SimError>;
+
+    /// The start regions of the task's objects, `(role, region)` in the base frame, as
+    /// the appendix describes them (fixed objects: a point region).
+    fn regions(&self) -> Vec<(&'static str, Region)>;
+}
+
+/// The start regions of a task's objects (see [`Task::regions`]).
+pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
+    task.task().regions()
+}
+
+/// What happened at one 10 Hz tick, for the judges (privileged: simulator state).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TickRecord {
+    /// The right tool point after the tick (base frame).
+    pub tool: Vector3<f64>,
+    /// The gripper command of the tick.
+    pub closed: bool,
+    /// Each task object's pose after the tick, in the order of [`TaskState::objects`].
+    pub objects: Vec<Isometry3<f64>>,
+    /// The centre of the task's cloth after the tick, if it has one.
+    pub cloth_centre: Option<Vector3<f64>>,
+}
+
+/// Linear speed under which an object counts as at rest (m/s).
+pub const REST_SPEED_M_S: f64 = 0.01;
+/// Angular speed under which an object counts as at rest (rad/s).
+pub const REST_TURN_RAD_S: f64 = 0.2;
+/// The longest the judge waits for the objects to come to rest (10 Hz ticks).
+pub const REST_WAIT_TICKS: u32 = 30;
 
 /// One task from one initial state.
 pub struct Episode {
@@ -250,15 +327,14 @@ pub struct Episode {
     pub state: TaskState,
     /// 10 Hz ticks commanded so far.
     pub ticks: u32,
-    /// Lowest height (base frame z) the right tool point reached during the episode's
-    /// commands, for failures like "did not descend far enough".
-    pub lowest_tool_z: f64,
+    /// One record per commanded tick.
+    pub log: Vec<TickRecord>,
 }
 
 /// A generator for `(task, split, seed)`: the same triple always gives the same stream.
 pub fn episode_rng(task: TaskName, split: Split, seed: u64, stream: u64) -> Pcg64Mcg {
     // SplitMix64 of the mixed inputs: portable and well spread.
-    let index = TaskName::ALL.iter().position(|t| *t == task).unwrap_or(0) as u64;
+    let index = task.index() as u64;
     let mut z = seed
         ^ (index << 56)
         ^ (u64::from(split == Split::Test) << 55)
@@ -268,31 +344,42 @@ pub fn episode_rng(task: TaskName, split: Split, seed: u64, stream: u64) -> Pcg6
     Pcg64Mcg::seed_from_u64(z ^ (z >> 31))
 }
 
+/// The world and task state of initial state `seed` of `split`, as drawn, before
+/// anything settles or the gripper moves to its start (cheap: for enumerating and
+/// checking initial states; [`Episode::new`] starts from it).
+pub fn draw_initial_state(
+    task: TaskName,
+    split: Split,
+    seed: u64,
+) -> Result<(World, TaskState), SimError> {
+    let behaviour = task.task();
+    let mut config = WorldConfig {
+        seed,
+        ..WorldConfig::default()
+    };
+    config.robot.left_arm_active = behaviour.info().uses_left_arm;
+    let mut rng = episode_rng(task, split, seed, 0);
+    let mut world = World::new(config)?;
+    let state = behaviour.build(&mut world, split, &mut rng)?;
+    Ok((world, state))
+}
+
+/// An episode's state beyond its world, for [`Episode::snapshot`].
+#[derive(serde::Serialize, serde::Deserialize)]
+struct EpisodeSnapshot {
+    task: TaskName,
+    split: Split,
+    seed: u64,
+    ticks: u32,
+    log: Vec<TickRecord>,
+    world: Vec<u8>,
+}
+
 impl Episode {
     /// Builds the world and the initial state `seed` of `split` for `task`.
     pub fn new(task: TaskName, split: Split, seed: u64) -> Result<Self, SimError> {
-        let info = task
-            .info()
-            .ok_or_else(|| SimError::Config(format!("task {task} is not implemented yet")))?;
-        let mut config = WorldConfig {
-            seed,
-            ..WorldConfig::default()
-        };
-        config.robot.left_arm_active = info.uses_left_arm;
-        let mut rng = episode_rng(task, split, seed, 0);
-        let mut world = World::new(config)?;
-        let state = match task {
-            TaskName::Reaching => reach::build(&mut world, split, &mut rng)?,
-            TaskName::Pushing => push::build(&mut world, split, &mut rng)?,
-            TaskName::Grasping => pick::build_grasping(&mut world, split, &mut rng)?,
-            TaskName::GraspAndPlace => pick::build_grasp_and_place(&mut world, split, &mut rng)?,
-            TaskName::GraspPlaceX2 => pick::build_grasp_place_x2(&mut world, split, &mut rng)?,
-            TaskName::GraspDropPush => pick::build_grasp_drop_push(&mut world, split, &mut rng)?,
-            TaskName::Nail => nail::build(&mut world, split, &mut rng)?,
-            TaskName::Cube => insert::build_cube(&mut world, split, &mut rng)?,
-            TaskName::Plane => insert::build_plane(&mut world, split, &mut rng)?,
-            TaskName::Cloth => cloth::build(&mut world, split, &mut rng)?,
-        };
+        let behaviour = task.task();
+        let (world, state) = draw_initial_state(task, split, seed)?;
         let mut ep = Self {
             task,
             split,
@@ -300,25 +387,23 @@ impl Episode {
             world,
             state,
             ticks: 0,
-            lowest_tool_z: f64::INFINITY,
+            log: Vec::new(),
         };
         ep.settle()?;
-        match task {
-            TaskName::Nail => nail::put_hammer_in_hand(&mut ep)?,
-            TaskName::Cube => insert::put_cube_in_left_hand(&mut ep)?,
-            TaskName::Plane => insert::put_plane_in_left_hand(&mut ep)?,
-            _ => {}
+        behaviour.prepare(&mut ep)?;
+        let mut initial = Vec::new();
+        for (role, id) in &ep.state.objects {
+            let pose = ep
+                .world
+                .object_pose(*id)
+                .ok_or_else(|| SimError::Config(format!("{task}: {role} has no body")))?;
+            initial.push((*role, pose));
         }
-        ep.state.initial = ep
-            .state
-            .objects
-            .iter()
-            .filter_map(|(role, id)| ep.world.object_pose(*id).map(|p| (*role, p)))
-            .collect();
-        if task == TaskName::Cloth {
-            ep.state.initial.push(("cloth", cloth::settled_pose(&ep)));
+        if let Some(cloth) = ep.state.cloth {
+            let c = centroid(&ep.world.cloth_positions(cloth)?);
+            initial.push(("cloth", Isometry3::translation(c.x, c.y, c.z)));
         }
-        ep.lowest_tool_z = ep.world.robot().tool_pose(Arm::Right).translation.z;
+        ep.state.initial = initial;
         Ok(ep)
     }
 
@@ -334,14 +419,9 @@ impl Episode {
             q.translation.z = q.translation.z.max(1.1);
             q
         };
-        let waypoints = [high(&here), high(&start), start];
         let mut from = here;
-        for to in waypoints {
-            for k in 1..=8 {
-                let s = f64::from(k) / 8.0;
-                let p = from.translation.vector.lerp(&to.translation.vector, s);
-                let r = from.rotation.slerp(&to.rotation, s);
-                let t = Isometry3::from_parts(nalgebra::Translation3::from(p), r);
+        for to in [high(&here), high(&start), start] {
+            for t in straight_line(&from, &to, 8) {
                 self.world.robot_mut().set_target(Arm::Right, &t, closed)?;
                 self.world.step();
             }
@@ -358,8 +438,7 @@ impl Episode {
 
     /// The task's description.
     pub fn info(&self) -> TaskInfo {
-        // Invariant: an Episode is only built for implemented tasks (see `new`).
-        self.task.info().unwrap_or(reach::INFO)
+        self.task.info()
     }
 
     /// Sends one 10 Hz command and steps the world.
@@ -373,9 +452,29 @@ impl Episode {
             .set_target(Arm::Right, base_from_target, closed)?;
         self.world.step();
         self.ticks += 1;
-        let z = self.world.robot().tool_pose(Arm::Right).translation.z;
-        self.lowest_tool_z = self.lowest_tool_z.min(z);
+        let record = TickRecord {
+            tool: self.world.robot().tool_pose(Arm::Right).translation.vector,
+            closed,
+            objects: self.object_poses()?,
+            cloth_centre: match self.state.cloth {
+                Some(c) => Some(centroid(&self.world.cloth_positions(c)?)),
+                None => None,
+            },
+        };
+        self.log.push(record);
         Ok(())
+    }
+
+    fn object_poses(&self) -> Result<Vec<Isometry3<f64>>, SimError> {
+        self.state
+            .objects
+            .iter()
+            .map(|(role, id)| {
+                self.world
+                    .object_pose(*id)
+                    .ok_or_else(|| SimError::Config(format!("{}: {role} has no body", self.task)))
+            })
+            .collect()
     }
 
     /// Whether the time limit is reached.
@@ -405,21 +504,93 @@ impl Episode {
             .and_then(|id| self.world.object_pose(id))
     }
 
-    /// Runs the task's success test. Like the paper's people, it may act on the world
-    /// (close the gripper, lift it, push): call it once, at the end.
-    pub fn evaluate(&mut self) -> Result<Outcome, SimError> {
-        match self.task {
-            TaskName::Reaching => reach::evaluate(self),
-            TaskName::Pushing => push::evaluate(self),
-            TaskName::Grasping => pick::evaluate_grasping(self),
-            TaskName::GraspAndPlace => pick::evaluate_grasp_and_place(self),
-            TaskName::GraspPlaceX2 => pick::evaluate_grasp_place_x2(self),
-            TaskName::GraspDropPush => pick::evaluate_grasp_drop_push(self),
-            TaskName::Nail => nail::evaluate(self),
-            TaskName::Cube => insert::evaluate_cube(self),
-            TaskName::Plane => insert::evaluate_plane(self),
-            TaskName::Cloth => cloth::evaluate(self),
+    /// The pose of the object with `role` at every commanded tick.
+    pub fn trajectory_of(&self, role: &str) -> Result<Vec<Isometry3<f64>>, SimError> {
+        let k = self
+            .state
+            .objects
+            .iter()
+            .position(|(r, _)| *r == role)
+            .ok_or_else(|| SimError::Config(format!("{} has no {role}", self.task)))?;
+        Ok(self.log.iter().map(|t| t.objects[k]).collect())
+    }
+
+    /// Lowest height (base frame z) the right tool point reached during the episode's
+    /// commands (for failures like "did not descend far enough").
+    pub fn lowest_tool_z(&self) -> f64 {
+        self.log.iter().map(|t| t.tool.z).fold(
+            self.world.robot().tool_pose(Arm::Right).translation.z,
+            f64::min,
+        )
+    }
+
+    /// Holds the last command until every task object (and cloth particle) is slower
+    /// than [`REST_SPEED_M_S`] and [`REST_TURN_RAD_S`], for at most [`REST_WAIT_TICKS`].
+    /// Returns the ticks waited, or `None` if they were still moving then.
+    pub fn come_to_rest(&mut self) -> Result<Option<u32>, SimError> {
+        let target = self.world.robot().target(Arm::Right);
+        let closed = self.world.robot().gripper_closed(Arm::Right);
+        for waited in 0..=REST_WAIT_TICKS {
+            if self.at_rest()? {
+                return Ok(Some(waited));
+            }
+            if waited == REST_WAIT_TICKS {
+                break;
+            }
+            self.world
+                .robot_mut()
+                .set_target(Arm::Right, &target, closed)?;
+            self.world.step();
         }
+        Ok(None)
+    }
+
+    fn at_rest(&self) -> Result<bool, SimError> {
+        let (v, w) = self.fastest_motion()?;
+        Ok(v < REST_SPEED_M_S && w < REST_TURN_RAD_S)
+    }
+
+    /// The fastest linear and angular speed of any task object or cloth particle.
+    pub fn fastest_motion(&self) -> Result<(f64, f64), SimError> {
+        let (mut v, mut w) = (0.0f64, 0.0f64);
+        for (role, id) in &self.state.objects {
+            let missing = || SimError::Config(format!("{}: {role} has no body", self.task));
+            v = v.max(self.world.object_velocity(*id).ok_or_else(missing)?.norm());
+            w = w.max(
+                self.world
+                    .object_angular_velocity(*id)
+                    .ok_or_else(missing)?
+                    .norm(),
+            );
+        }
+        if let Some(cloth) = self.state.cloth {
+            for p in self.world.cloth_velocities(cloth)? {
+                v = v.max(p.norm());
+            }
+        }
+        Ok((v, w))
+    }
+
+    /// Judges the episode: waits (bounded) until the objects are at rest, then runs the
+    /// task's success test. Like the paper's people, the test may act on the world
+    /// (close the gripper, lift it, knock): call it once, at the end.
+    pub fn evaluate(&mut self) -> Result<Outcome, SimError> {
+        let rest = self.come_to_rest()?;
+        let mut outcome = self.task.task().judge(self)?;
+        if rest.is_none() {
+            let (v, w) = self.fastest_motion()?;
+            outcome.success = false;
+            outcome.failures.push(Failure {
+                name: STILL_MOVING,
+                detail: format!(
+                    "after {:.1} s objects still moved at {:.2} m/s, {:.1} rad/s",
+                    f64::from(REST_WAIT_TICKS) * crate::CONTROL_PERIOD_S,
+                    v,
+                    w
+                ),
+            });
+        }
+        Ok(outcome)
     }
 
     /// Moves the gripper through `targets` (one per tick) with the gripper as given; used
@@ -444,89 +615,66 @@ impl Episode {
         closed: bool,
     ) -> Result<(), SimError> {
         let start = self.world.robot().target(Arm::Right);
-        let targets: Vec<_> = (1..=ticks)
-            .map(|k| {
-                let mut t = start;
-                t.translation.vector += offset * (f64::from(k) / f64::from(ticks));
-                t
-            })
-            .collect();
-        self.manual(&targets, closed)
+        let mut end = start;
+        end.translation.vector += offset;
+        self.manual(&straight_line(&start, &end, ticks), closed)
+    }
+
+    /// Holds the gripper's target for `ticks` ticks.
+    pub(crate) fn manual_hold(&mut self, ticks: u32, closed: bool) -> Result<(), SimError> {
+        let at = self.world.robot().target(Arm::Right);
+        self.manual(&vec![at; ticks as usize], closed)
     }
 
     /// The placement markers of this initial state.
     pub fn markers(&self) -> &[Marker] {
         self.world.markers()
     }
+
+    /// The episode's whole state (world, ticks, log) as bytes; with the operator's own
+    /// snapshot, a run resumes bit-identically from it ([`Episode::restore`]).
+    pub fn snapshot(&self) -> Result<Vec<u8>, SimError> {
+        let snap = EpisodeSnapshot {
+            task: self.task,
+            split: self.split,
+            seed: self.seed,
+            ticks: self.ticks,
+            log: self.log.clone(),
+            world: self.world.snapshot()?,
+        };
+        bincode::serde::encode_to_vec(&snap, bincode::config::standard())
+            .map_err(|e| SimError::Snapshot(format!("episode: {e}")))
+    }
+
+    /// An episode from [`Episode::snapshot`] bytes. Its objects' roles and goals are
+    /// those of its `(task, split, seed)`, rebuilt (deterministically) from the triple.
+    pub fn restore(bytes: &[u8]) -> Result<Self, SimError> {
+        let (snap, _): (EpisodeSnapshot, usize) =
+            bincode::serde::decode_from_slice(bytes, bincode::config::standard())
+                .map_err(|e| SimError::Snapshot(format!("episode: {e}")))?;
+        let mut ep = Self::new(snap.task, snap.split, snap.seed)?;
+        ep.world = World::restore(&snap.world)?;
+        ep.ticks = snap.ticks;
+        ep.log = snap.log;
+        Ok(ep)
+    }
+}
+
+/// The failure every task reports when its objects did not come to rest in time.
+pub const STILL_MOVING: &str = "objects still moving when judged";
+
+/// Mean of points.
+pub(crate) fn centroid(points: &[Vector3<f64>]) -> Vector3<f64> {
+    let sum: Vector3<f64> = points.iter().sum();
+    sum / points.len().max(1) as f64
 }
 
 /// An axis-aligned region of the table, `([x_min, x_max], [y_min, y_max])`, base frame.
 pub type Region = ([f64; 2], [f64; 2]);
 
-/// The start regions of a task's objects, `(role, ([x_min, x_max], [y_min, y_max]))` in
-/// the base frame, as the appendix describes them (fixed objects: a point region).
-pub fn regions(task: TaskName) -> Vec<(&'static str, Region)> {
-    let point = |p: [f64; 2], r: f64| ([p[0] - r, p[0] + r], [p[1] - r, p[1] + r]);
-    match task {
-        TaskName::Reaching => vec![("bottle", reach::REGION)],
-        TaskName::Pushing => vec![("block", push::REGION)],
-        TaskName::Grasping => vec![("hammer", pick::HAMMER_AREA)],
-        TaskName::GraspAndPlace => vec![
-            ("apple", pick::APPLE_AREA),
-            ("plate", point([pick::PLATE[0], pick::PLATE[1]], 0.0)),
-        ],
-        TaskName::GraspPlaceX2 => vec![
-            ("orange", point(pick::X2_ORANGE, 0.015)),
-            ("apple", point(pick::X2_APPLE, 0.015)),
-        ],
-        TaskName::GraspDropPush => vec![
-            ("apple", pick::GDP_APPLE_AREA),
-            ("bowl", pick::GDP_BOWL_AREA),
-            ("cup", point(pick::GDP_CUP, 0.0)),
-        ],
-        TaskName::Nail => vec![("nail", point(nail::NAIL, 0.0))],
-        // The cube's two places and the block's triangle (midpoints lie inside too).
-        TaskName::Cube => vec![
-            (
-                "cube",
-                (
-                    [insert::CUBE_AT[0][0], insert::CUBE_AT[0][0]],
-                    [insert::CUBE_AT[0][1], insert::CUBE_AT[1][1]],
-                ),
-            ),
-            (
-                "block",
-                (
-                    [insert::BLOCK_AT[0][0], insert::BLOCK_AT[1][0]],
-                    [insert::BLOCK_AT[0][1], insert::BLOCK_AT[2][1]],
-                ),
-            ),
-        ],
-        TaskName::Plane => vec![
-            (
-                "plane",
-                (
-                    [insert::PLANE_AT[0], insert::PLANE_AT[1]],
-                    [insert::PLANE_AT[2], insert::PLANE_AT[3]],
-                ),
-            ),
-            (
-                "wheels",
-                (
-                    [insert::WHEELS_AT[0], insert::WHEELS_AT[1]],
-                    [insert::WHEELS_AT[2], insert::WHEELS_AT[3]],
-                ),
-            ),
-        ],
-        // The cloth's centre: the bounding box of both regions and the gap between them.
-        TaskName::Cloth => vec![(
-            "cloth",
-            (
-                [cloth::REGION_A.0[0], cloth::REGION_A.0[1]],
-                [cloth::REGION_A.1[0], cloth::REGION_B.1[1]],
-            ),
-        )],
-    }
+/// A square region of half size `r` around `p`.
+pub(crate) fn point_region(p: [f64; 2], r: f64) -> Region {
+    ([p[0] - r, p[0] + r], [p[1] - r, p[1] + r])
 }
 
 /// Segments of a top-down pick at `at` (tool point), from `from`: over it, down, close
@@ -575,22 +723,6 @@ pub(crate) fn sample_region(rng: &mut Pcg64Mcg, split: Split, region: Region) ->
         y = (y + rng.random_range(-0.02..0.02)).clamp(yr[0], yr[1]);
     }
     (x, y)
-}
-
-/// The scripted operator's planner of a task.
-pub(crate) fn planner(task: TaskName) -> Option<crate::operator::Planner> {
-    match task {
-        TaskName::Reaching => Some(reach::plan),
-        TaskName::Pushing => Some(push::plan),
-        TaskName::Grasping => Some(pick::plan_grasping),
-        TaskName::GraspAndPlace => Some(pick::plan_grasp_and_place),
-        TaskName::GraspPlaceX2 => Some(pick::plan_grasp_place_x2),
-        TaskName::GraspDropPush => Some(pick::plan_grasp_drop_push),
-        TaskName::Nail => Some(nail::plan),
-        TaskName::Cube => Some(insert::plan_cube),
-        TaskName::Plane => Some(insert::plan_plane),
-        TaskName::Cloth => Some(cloth::plan),
-    }
 }
 
 /// A gripper pose pointing straight down with yaw `yaw` (fingers close across `yaw`'s

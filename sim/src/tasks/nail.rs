@@ -4,16 +4,17 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
-use rapier3d::prelude::*;
 
-use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, down};
+use super::{
+    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, point_region,
+};
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::operator::{Segment, Style};
-use crate::scene::{ShapeKind, colour_user_data};
-use crate::world::{BodyKind, Object, ObjectPart, World};
+use crate::motion::{Segment, Style};
+use crate::scene::ShapeKind;
+use crate::world::{BodyKind, ObjectPart, SliderSpec, World};
 
-pub(super) const INFO: TaskInfo = TaskInfo {
+const NAIL_INFO: TaskInfo = TaskInfo {
     description: "slide the claws of a hammer held in the gripper under the head of a nail",
     success_rule: "lifting the gripper 6 cm by hand pulls the nail at least 1.5 cm out of its board",
     typical_failures: &["missed the nail", "dropped the hammer"],
@@ -34,6 +35,8 @@ const HEAD_R: f64 = 0.0175;
 const HEAD_HALF: f64 = 0.003;
 /// Force holding the nail in its board (N).
 const NAIL_HOLD_N: f64 = 3.0;
+/// Steel nail: shank and head, 57 g.
+const NAIL_MASS_KG: f64 = 0.057;
 /// The three training start poses of the gripper (x, y, yaw of the hammer's handle):
 /// right of, behind-right of and behind the nail, as in the paper's Fig. 7a.
 pub const STARTS: [[f64; 3]; 3] = [[0.36, -0.36, 0.9], [0.30, -0.18, 0.35], [0.40, -0.42, 1.25]];
@@ -43,15 +46,34 @@ const GRASP_BEHIND: f64 = 0.05;
 const SLOT_AHEAD: f64 = 0.156;
 const SLOT_TOP_BELOW: f64 = 0.041;
 
+/// Bearing (rad, about the world's z) of a start's tool point seen from the nail.
+fn bearing(start: [f64; 3]) -> f64 {
+    (start[1] - NAIL[1]).atan2(start[0] - NAIL[0])
+}
+
+/// The pairs of training starts that are neighbours around the nail: the starts ordered
+/// by their bearing from the nail, each with the next (not the first with the last: the
+/// starts span less than a half turn, so those two lie across the whole fan).
+pub fn neighbour_pairs() -> Vec<(usize, usize)> {
+    let mut order: Vec<usize> = (0..STARTS.len()).collect();
+    order.sort_by(|a, b| bearing(STARTS[*a]).total_cmp(&bearing(STARTS[*b])));
+    order.windows(2).map(|w| (w[0], w[1])).collect()
+}
+
+/// The test start between two training starts: the midpoint of position and yaw.
+pub fn midpoint(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        (a[0] + b[0]) / 2.0,
+        (a[1] + b[1]) / 2.0,
+        (a[2] + b[2]) / 2.0,
+    ]
+}
+
 fn board_top(world: &World) -> f64 {
     world.table_height() + 2.0 * BOARD_HALF[2]
 }
 
-pub(super) fn build(
-    world: &mut World,
-    split: Split,
-    rng: &mut Pcg64Mcg,
-) -> Result<TaskState, SimError> {
+fn build(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let top = world.table_height();
     let wood = [0.6, 0.45, 0.3, 1.0];
     let board = world.add_fixed_box(
@@ -61,88 +83,52 @@ pub(super) fn build(
         0.8,
         wood,
     );
-    // The nail: a body on a prismatic joint out of the board, held by friction (a motor
-    // at zero speed with a force limit). Its shank does not collide with the board.
+    // The nail: a body on a slider out of the board, held by friction. Slider-joined
+    // bodies do not collide, so the shank passes into the board.
     let bt = board_top(world);
     let steel = [0.75, 0.75, 0.8, 1.0];
-    let physics = world.physics_mut();
-    let nail_body = physics.bodies.insert(
-        RigidBodyBuilder::dynamic()
-            .translation(Vec3::new(NAIL[0] as f32, NAIL[1] as f32, bt as f32))
-            .build(),
-    );
     let upright = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
-    let mut nail_colliders = Vec::new();
-    for (hh, r, z) in [
-        (SHANK_OUT / 2.0, SHANK_R, SHANK_OUT / 2.0),
-        (HEAD_HALF, HEAD_R, SHANK_OUT + HEAD_HALF),
-    ] {
-        let pose = crate::robot::to_rapier(&Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, z),
-            upright,
-        ));
-        let c = ColliderBuilder::cylinder(hh as f32, r as f32)
-            .position(pose)
-            .density(7800.0)
-            .friction(0.6)
-            .collision_groups(InteractionGroups::new(
-                Group::GROUP_3,
-                Group::ALL ^ Group::GROUP_4,
-                InteractionTestMode::And,
-            ))
-            .user_data(colour_user_data(steel))
-            .build();
-        nail_colliders.push(physics.colliders.insert_with_parent(
-            c,
-            nail_body,
-            &mut physics.bodies,
-        ));
-    }
-    let board_body = world
-        .object(board)
-        .map(|o| o.body)
-        .ok_or_else(|| SimError::Build("no board".into()))?;
-    if let Some(o) = world.object(board) {
-        for c in o.colliders.clone() {
-            if let Some(col) = world.physics_mut().colliders.get_mut(c) {
-                col.set_collision_groups(InteractionGroups::new(
-                    Group::GROUP_4,
-                    Group::ALL ^ Group::GROUP_3,
-                    InteractionTestMode::And,
-                ));
-            }
-        }
-    }
-    let joint = PrismaticJointBuilder::new(Vec3::Z)
-        .local_anchor1(Vec3::new(0.0, 0.0, BOARD_HALF[2] as f32))
-        .local_anchor2(Vec3::ZERO)
-        .limits([0.0, 0.05])
-        .motor_velocity(0.0, 1.0)
-        .motor_max_force(NAIL_HOLD_N as f32)
-        .contacts_enabled(false)
-        .build();
-    world
-        .physics_mut()
-        .impulse_joints
-        .insert(board_body, nail_body, joint, true);
-    let nail = world.register_object(Object {
-        name: "nail".into(),
-        body: nail_body,
-        colliders: nail_colliders,
-        colour: steel,
-    });
+    let part = |hh: f64, r: f64, z: f64| {
+        ObjectPart::new(
+            ShapeKind::Cylinder {
+                half_height: hh as f32,
+                radius: r as f32,
+            },
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, z), upright),
+            steel,
+        )
+    };
+    let parts = [
+        part(SHANK_OUT / 2.0, SHANK_R, SHANK_OUT / 2.0),
+        part(HEAD_HALF, HEAD_R, SHANK_OUT + HEAD_HALF),
+    ];
+    let nail = world.add_object(
+        "nail",
+        BodyKind::Dynamic,
+        &Isometry3::translation(NAIL[0], NAIL[1], bt),
+        &parts,
+        NAIL_MASS_KG,
+        0.6,
+    );
+    world.add_slider(
+        board,
+        nail,
+        &SliderSpec {
+            axis: Vector3::z(),
+            parent_anchor: Vector3::new(0.0, 0.0, BOARD_HALF[2]),
+            child_anchor: Vector3::zeros(),
+            travel_m: [0.0, 0.05],
+            holding_force_n: NAIL_HOLD_N,
+        },
+    )?;
 
     // Start: one of three poses (train) or the midpoint of two neighbouring ones (test).
-    let k = rng.random_range(0..3);
     let s = match split {
-        Split::Train => STARTS[k],
+        Split::Train => STARTS[rng.random_range(0..STARTS.len())],
         Split::Test => {
-            let (a, b) = (STARTS[k.min(1)], STARTS[k.min(1) + 1]);
-            [
-                (a[0] + b[0]) / 2.0,
-                (a[1] + b[1]) / 2.0,
-                (a[2] + b[2]) / 2.0,
-            ]
+            let pairs = neighbour_pairs();
+            let (a, b) = pairs[rng.random_range(0..pairs.len())];
+            midpoint(STARTS[a], STARTS[b])
         }
     };
     let z = bt + SHANK_OUT + SLOT_TOP_BELOW + 0.03;
@@ -150,55 +136,22 @@ pub(super) fn build(
         objects: vec![("nail", nail), ("board", board)],
         goals: vec![("nail", Isometry3::translation(NAIL[0], NAIL[1], bt))],
         start: down(s[0], s[1], z, s[2]),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
 /// Puts the hammer into the closed gripper at its start pose (after the arm got there).
-pub(super) fn put_hammer_in_hand(ep: &mut Episode) -> Result<(), SimError> {
+fn put_hammer_in_hand(ep: &mut Episode) -> Result<(), SimError> {
     let tool = ep.world.robot().tool_pose(Arm::Right);
     let dir = tool.rotation * Vector3::z();
     let yaw = dir.y.atan2(dir.x);
     let centre = tool.translation.vector + dir * GRASP_BEHIND;
-    let wood = [0.9, 0.75, 0.35, 1.0];
-    let steel = [0.35, 0.35, 0.4, 1.0];
-    let head_x = 0.11;
-    let prong = |y: f64| {
-        ObjectPart::new(
-            ShapeKind::Box {
-                half_extents: [0.025, 0.003, 0.004],
-            },
-            Isometry3::translation(head_x + 0.016 + 0.025, y, -0.045),
-            steel,
-        )
-    };
-    let hammer = ep.world.add_object(
-        "hammer",
-        BodyKind::Dynamic,
+    let hammer = super::props::hammer(
+        &mut ep.world,
         &Isometry3::from_parts(
             Translation3::from(centre),
             UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
         ),
-        &[
-            ObjectPart::at_origin(
-                ShapeKind::Box {
-                    half_extents: [0.11, 0.0125, 0.0125],
-                },
-                wood,
-            ),
-            ObjectPart::new(
-                ShapeKind::Box {
-                    half_extents: [0.016, 0.016, 0.045],
-                },
-                Isometry3::translation(head_x, 0.0, 0.0),
-                steel,
-            ),
-            prong(0.0075),
-            prong(-0.0075),
-        ],
-        0.15,
-        0.9,
     );
     ep.state.objects.push(("hammer", hammer));
     for _ in 0..8 {
@@ -210,7 +163,7 @@ pub(super) fn put_hammer_in_hand(ep: &mut Episode) -> Result<(), SimError> {
     Ok(())
 }
 
-pub(super) fn plan(
+fn plan(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -248,13 +201,12 @@ pub(super) fn plan(
     }
 }
 
-pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
-    let nail = ep.object_id("nail")?;
+fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     let hammer = ep.object_id("hammer")?;
-    let before = ep.world.object_pose(nail).map_or(0.0, |p| p.translation.z);
+    let before = ep.require_pose("nail")?.translation.z;
     ep.manual_move(Vector3::new(0.0, 0.0, 0.06), 8, true)?;
     ep.manual(&[ep.world.robot().target(Arm::Right); 4], true)?;
-    let rise = ep.world.object_pose(nail).map_or(0.0, |p| p.translation.z) - before;
+    let rise = ep.require_pose("nail")?.translation.z - before;
     let mut failures = Vec::new();
     if !ep.world.grasped_by(hammer, Arm::Right) {
         failures.push(Failure {
@@ -276,4 +228,40 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
         ),
         failures,
     })
+}
+
+/// (f) Nail.
+pub(super) struct Nail;
+
+impl Task for Nail {
+    fn info(&self) -> TaskInfo {
+        NAIL_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build(world, split, rng)
+    }
+    fn prepare(&self, ep: &mut Episode) -> Result<(), SimError> {
+        put_hammer_in_hand(ep)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![("nail", point_region(NAIL, 0.0))]
+    }
 }

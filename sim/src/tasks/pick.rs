@@ -6,16 +6,16 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, grasp_segments, planar_distance,
-    sample_region, table_marker, tilt_deg,
+    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, grasp_segments,
+    planar_distance, point_region, sample_region, table_marker, tilt_deg,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::operator::{Segment, Style};
+use crate::motion::{Segment, Style};
 use crate::scene::ShapeKind;
 use crate::world::{BodyKind, ObjectId, ObjectPart, World};
 
-pub(super) const GRASPING_INFO: TaskInfo = TaskInfo {
+const GRASPING_INFO: TaskInfo = TaskInfo {
     description: "grasp a toy hammer lying in a 15 x 15 cm area at up to 45 degrees from horizontal",
     success_rule: "moving the gripper 10 cm up and 10 cm sideways by hand, the hammer stays in it",
     typical_failures: &["did not close the gripper", "dropped the hammer"],
@@ -26,7 +26,7 @@ pub(super) const GRASPING_INFO: TaskInfo = TaskInfo {
     uses_left_arm: false,
 };
 
-pub(super) const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
+const GRASPANDPLACE_INFO: TaskInfo = TaskInfo {
     description: "grasp a toy apple, lift it and place it on a paper plate",
     success_rule: "the gripper is open and the apple rests within the plate's rim",
     typical_failures: &[
@@ -41,10 +41,14 @@ pub(super) const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
     uses_left_arm: false,
 };
 
-pub(super) const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
+const GRASPPLACEX2_INFO: TaskInfo = TaskInfo {
     description: "carry an orange, then an apple, to two fixed points",
-    success_rule: "both fruits rest within 4 cm of their points and the gripper is open",
-    typical_failures: &["failed to grasp the second fruit", "a fruit rolled away"],
+    success_rule: "at rest, both fruits lie within 4 cm of their points and the gripper is open; between the two placements the hand never stood still for more than 1.5 s",
+    typical_failures: &[
+        "failed to grasp the second fruit",
+        "a fruit rolled away",
+        "paused between the placements",
+    ],
     train_states: Some(1),
     test_states: None,
     time_limit_ticks: 220,
@@ -52,13 +56,14 @@ pub(super) const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
     uses_left_arm: false,
 };
 
-pub(super) const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
+const GRASPDROPPUSH_INFO: TaskInfo = TaskInfo {
     description: "grasp an apple, drop it into a bowl, push the bowl alongside a cup",
-    success_rule: "the apple is in the upright bowl and the bowl stands within 4 cm of its place beside the cup",
+    success_rule: "at rest, the apple is in the upright bowl, the bowl stands within 4 cm of its place beside the cup as the cup stands at the end, and the cup is upright and moved at most 2 cm",
     typical_failures: &[
         "apple not in the bowl",
         "toppled the bowl",
         "bowl not alongside the cup",
+        "knocked the cup",
     ],
     train_states: None,
     test_states: None,
@@ -130,10 +135,9 @@ fn place(
 
 /// Hammer area centre and half size (m); the hammer's yaw is within +-45 degrees of the
 /// y axis ("horizontal" in the head camera's image).
-pub const HAMMER_AREA: ([f64; 2], [f64; 2]) = ([0.475, 0.625], [-0.35, -0.20]);
-const HANDLE_HALF: [f32; 3] = [0.11, 0.0125, 0.0125];
+pub const HAMMER_AREA: Region = ([0.475, 0.625], [-0.35, -0.20]);
 
-pub(super) fn build_grasping(
+fn build_grasping(
     world: &mut World,
     split: Split,
     rng: &mut Pcg64Mcg,
@@ -142,47 +146,14 @@ pub(super) fn build_grasping(
     let yaw = std::f64::consts::FRAC_PI_2
         + rng.random_range(-std::f64::consts::FRAC_PI_4..std::f64::consts::FRAC_PI_4);
     let top = world.table_height();
-    let wood = [0.9, 0.75, 0.35, 1.0];
-    let steel = [0.35, 0.35, 0.4, 1.0];
-    let hammer = world.add_object(
-        "hammer",
-        BodyKind::Dynamic,
+    // Lying on the table: the head (the hammer's z) horizontal, across the handle.
+    let hammer = super::props::hammer(
+        world,
         &Isometry3::from_parts(
             Translation3::new(x, y, top + 0.016),
-            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+                * UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
         ),
-        &[
-            ObjectPart::at_origin(
-                ShapeKind::Box {
-                    half_extents: HANDLE_HALF,
-                },
-                wood,
-            ),
-            ObjectPart::new(
-                ShapeKind::Box {
-                    half_extents: [0.016, 0.045, 0.016],
-                },
-                Isometry3::translation(0.11, 0.0, 0.0),
-                steel,
-            ),
-            // claws: two prongs behind the head
-            ObjectPart::new(
-                ShapeKind::Box {
-                    half_extents: [0.004, 0.02, 0.01],
-                },
-                Isometry3::translation(0.11, -0.055, 0.0),
-                steel,
-            ),
-            ObjectPart::new(
-                ShapeKind::Box {
-                    half_extents: [0.004, 0.02, 0.01],
-                },
-                Isometry3::translation(0.11, 0.055, 0.0),
-                steel,
-            ),
-        ],
-        0.15,
-        0.8,
     );
     // The gripper starts pointing 45 degrees up, 45 degrees down or horizontally, toward
     // the area's centre.
@@ -211,8 +182,7 @@ pub(super) fn build_grasping(
         objects: vec![("hammer", hammer)],
         goals: vec![],
         start,
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
@@ -228,7 +198,7 @@ fn handle_grasp(hammer: &Isometry3<f64>, top: f64) -> Isometry3<f64> {
     down(p.x, p.y, top + 0.02, yaw)
 }
 
-pub(super) fn plan_grasping(
+fn plan_grasping(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -254,7 +224,7 @@ pub(super) fn plan_grasping(
     }
 }
 
-pub(super) fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
     let hammer = ep.object_id("hammer")?;
     let closed = ep.world.robot().gripper_closed(Arm::Right);
     let mut failures = Vec::new();
@@ -290,7 +260,7 @@ pub(super) fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
 // ---------------------------------------------------------------- (g) grasp-and-place
 
 /// Where the apple may start (m).
-pub const APPLE_AREA: ([f64; 2], [f64; 2]) = ([0.45, 0.62], [-0.45, -0.15]);
+pub const APPLE_AREA: Region = ([0.45, 0.62], [-0.45, -0.15]);
 /// The plate's fixed centre (x, y) and radius.
 pub const PLATE: [f64; 3] = [0.55, 0.05, 0.10];
 
@@ -311,7 +281,7 @@ fn add_plate(world: &mut World) -> ObjectId {
     )
 }
 
-pub(super) fn build_grasp_and_place(
+fn build_grasp_and_place(
     world: &mut World,
     split: Split,
     rng: &mut Pcg64Mcg,
@@ -332,8 +302,7 @@ pub(super) fn build_grasp_and_place(
         objects: vec![("apple", apple), ("plate", plate)],
         goals: vec![("plate", Isometry3::translation(PLATE[0], PLATE[1], top))],
         start: down(0.45, -0.5, top + 0.25, 0.0),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
@@ -346,7 +315,7 @@ fn fruit_grasp(pose: &Isometry3<f64>, top: f64, yaw: f64) -> Isometry3<f64> {
     )
 }
 
-pub(super) fn plan_grasp_and_place(
+fn plan_grasp_and_place(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -383,11 +352,11 @@ pub(super) fn plan_grasp_and_place(
     }
 }
 
-pub(super) fn evaluate_grasp_and_place(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate_grasp_and_place(ep: &mut Episode) -> Result<Outcome, SimError> {
     let apple = ep.require_pose("apple")?;
     let plate = ep.require_pose("plate")?;
-    let plate0 = ep.state.initial_pose("plate").unwrap_or(plate);
-    let apple0 = ep.state.initial_pose("apple").unwrap_or(apple);
+    let plate0 = ep.state.initial_pose("plate")?;
+    let apple0 = ep.state.initial_pose("apple")?;
     let open = !ep.world.robot().gripper_closed(Arm::Right);
     let off = planar_distance(&apple, &plate);
     let on_plate =
@@ -429,12 +398,16 @@ pub(super) fn evaluate_grasp_and_place(ep: &mut Episode) -> Result<Outcome, SimE
 pub const X2_ORANGE: [f64; 2] = [0.48, -0.40];
 /// The apple's fixed start.
 pub const X2_APPLE: [f64; 2] = [0.60, -0.25];
+/// A fruit within this distance of its point (m) is placed.
+const X2_PLACED_M: f64 = 0.04;
+/// The longest the hand may stand still between the two placements (10 Hz ticks).
+const X2_MAX_PAUSE_TICKS: u32 = 15;
 /// Where the orange goes.
 pub const X2_ORANGE_GOAL: [f64; 2] = [0.45, 0.00];
 /// Where the apple goes.
 pub const X2_APPLE_GOAL: [f64; 2] = [0.58, 0.10];
 
-pub(super) fn build_grasp_place_x2(
+fn build_grasp_place_x2(
     world: &mut World,
     split: Split,
     rng: &mut Pcg64Mcg,
@@ -493,12 +466,11 @@ pub(super) fn build_grasp_place_x2(
             ),
         ],
         start: down(0.42, -0.52, top + 0.25, 0.0),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
-pub(super) fn plan_grasp_place_x2(
+fn plan_grasp_place_x2(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -525,7 +497,7 @@ pub(super) fn plan_grasp_place_x2(
             regrasp,
         ))
     } else {
-        let goal = ep.state.goal(role)?;
+        let goal = ep.state.goal(role).ok()?;
         let at = down(
             goal.translation.x,
             goal.translation.y,
@@ -536,21 +508,19 @@ pub(super) fn plan_grasp_place_x2(
     }
 }
 
-pub(super) fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimError> {
     let open = !ep.world.robot().gripper_closed(Arm::Right);
     let mut failures = Vec::new();
     let mut ok = open;
     let mut detail = Vec::new();
+    let mut placed_at = Vec::new();
     for role in ["orange", "apple"] {
         let p = ep.require_pose(role)?;
-        let goal = ep
-            .state
-            .goal(role)
-            .ok_or_else(|| SimError::Config(format!("no {role} goal")))?;
-        let start = ep.state.initial_pose(role).unwrap_or(p);
+        let goal = ep.state.goal(role)?;
+        let start = ep.state.initial_pose(role)?;
         let d = planar_distance(&p, &goal);
         detail.push(format!("{role} {:.1} cm from its point", d * 100.0));
-        if d > 0.04 {
+        if d > X2_PLACED_M {
             ok = false;
             if role == "apple" && planar_distance(&p, &start) < 0.03 {
                 failures.push(Failure {
@@ -564,6 +534,39 @@ pub(super) fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimEr
                 });
             }
         }
+        // The tick it was set down: first within reach of its point with the hand open.
+        let trajectory = ep.trajectory_of(role)?;
+        placed_at.push(
+            trajectory
+                .iter()
+                .zip(&ep.log)
+                .position(|(pose, t)| !t.closed && planar_distance(pose, &goal) <= X2_PLACED_M),
+        );
+    }
+    // "Without pausing": between setting down the orange and setting down the apple the
+    // hand never stands still (tool slower than 1 cm/s) for longer than X2_MAX_PAUSE_TICKS.
+    if let [Some(first), Some(second)] = placed_at[..] {
+        let mut still = 0u32;
+        let mut longest = 0u32;
+        for k in (first + 1)..=second.min(ep.log.len().saturating_sub(1)) {
+            let speed = (ep.log[k].tool - ep.log[k - 1].tool).norm() / crate::CONTROL_PERIOD_S;
+            still = if speed < 0.01 { still + 1 } else { 0 };
+            longest = longest.max(still);
+        }
+        detail.push(format!(
+            "longest stop between the placements {:.1} s",
+            f64::from(longest) * crate::CONTROL_PERIOD_S
+        ));
+        if longest > X2_MAX_PAUSE_TICKS {
+            ok = false;
+            failures.push(Failure {
+                name: "paused between the placements",
+                detail: format!(
+                    "the hand stood still {:.1} s",
+                    f64::from(longest) * crate::CONTROL_PERIOD_S
+                ),
+            });
+        }
     }
     Ok(Outcome {
         success: ok,
@@ -575,9 +578,9 @@ pub(super) fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimEr
 // ---------------------------------------------------------------- (h) grasp-drop-push
 
 /// Apple area (20 x 30 cm).
-pub const GDP_APPLE_AREA: ([f64; 2], [f64; 2]) = ([0.42, 0.62], [-0.50, -0.20]);
+pub const GDP_APPLE_AREA: Region = ([0.42, 0.62], [-0.50, -0.20]);
 /// Bowl area (20 x 20 cm).
-pub const GDP_BOWL_AREA: ([f64; 2], [f64; 2]) = ([0.45, 0.65], [-0.12, 0.08]);
+pub const GDP_BOWL_AREA: Region = ([0.45, 0.65], [-0.12, 0.08]);
 /// The cup's fixed place.
 pub const GDP_CUP: [f64; 2] = [0.50, 0.36];
 const BOWL_R: f64 = 0.075;
@@ -613,12 +616,23 @@ fn add_bowl(world: &mut World, x: f64, y: f64) -> ObjectId {
     )
 }
 
+/// The most the cup may move before it counts as knocked (m).
+const CUP_MAX_MOVE_M: f64 = 0.02;
+
 /// Where the bowl must end: beside the cup, toward the robot's right.
 fn bowl_goal() -> [f64; 2] {
-    [GDP_CUP[0], GDP_CUP[1] - (BOWL_R + CUP_R + 0.03)]
+    bowl_goal_beside(&Isometry3::translation(GDP_CUP[0], GDP_CUP[1], 0.0))
 }
 
-pub(super) fn build_grasp_drop_push(
+/// The bowl's place beside a cup standing at `cup`.
+fn bowl_goal_beside(cup: &Isometry3<f64>) -> [f64; 2] {
+    [
+        cup.translation.x,
+        cup.translation.y - (BOWL_R + CUP_R + 0.03),
+    ]
+}
+
+fn build_grasp_drop_push(
     world: &mut World,
     split: Split,
     rng: &mut Pcg64Mcg,
@@ -649,12 +663,11 @@ pub(super) fn build_grasp_drop_push(
         objects: vec![("apple", apple), ("bowl", bowl), ("cup", cup)],
         goals: vec![("bowl", Isometry3::translation(g[0], g[1], top))],
         start: down(0.42, -0.55, top + 0.25, 0.0),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
-pub(super) fn plan_grasp_drop_push(
+fn plan_grasp_drop_push(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -712,16 +725,22 @@ pub(super) fn plan_grasp_drop_push(
     }
 }
 
-pub(super) fn evaluate_grasp_drop_push(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate_grasp_drop_push(ep: &mut Episode) -> Result<Outcome, SimError> {
     let apple = ep.require_pose("apple")?;
     let bowl = ep.require_pose("bowl")?;
-    let g = bowl_goal();
+    let cup = ep.require_pose("cup")?;
+    let cup0 = ep.state.initial_pose("cup")?;
+    // Alongside the cup as it stands now, not where it stood.
+    let g = bowl_goal_beside(&cup);
     let goal = Isometry3::translation(g[0], g[1], 0.0);
     let in_bowl = planar_distance(&apple, &bowl) < BOWL_R - 0.01
         && apple.translation.z < ep.world.table_height() + 0.06;
     let upright = tilt_deg(&bowl) < 20.0;
     let off = planar_distance(&bowl, &goal);
     let placed = off < 0.04;
+    let cup_moved = planar_distance(&cup, &cup0);
+    let cup_tilt = tilt_deg(&cup);
+    let cup_ok = cup_moved <= CUP_MAX_MOVE_M && cup_tilt < 20.0;
     let mut failures = Vec::new();
     if !upright {
         failures.push(Failure {
@@ -741,15 +760,167 @@ pub(super) fn evaluate_grasp_drop_push(ep: &mut Episode) -> Result<Outcome, SimE
     if !placed {
         failures.push(Failure {
             name: "bowl not alongside the cup",
-            detail: format!("bowl {:.1} cm from its place", off * 100.0),
+            detail: format!("bowl {:.1} cm from its place beside the cup", off * 100.0),
+        });
+    }
+    if !cup_ok {
+        failures.push(Failure {
+            name: "knocked the cup",
+            detail: format!(
+                "cup moved {:.1} cm, tilted {cup_tilt:.0} degrees",
+                cup_moved * 100.0
+            ),
         });
     }
     Ok(Outcome {
-        success: in_bowl && upright && placed,
+        success: in_bowl && upright && placed && cup_ok,
         detail: format!(
-            "apple in bowl: {in_bowl}, bowl {:.1} cm from its place",
-            off * 100.0
+            "apple in bowl: {in_bowl}, bowl {:.1} cm from its place beside the cup, cup moved {:.1} cm",
+            off * 100.0,
+            cup_moved * 100.0
         ),
         failures,
     })
+}
+
+/// (b) Grasping.
+pub(super) struct Grasping;
+
+impl Task for Grasping {
+    fn info(&self) -> TaskInfo {
+        GRASPING_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build_grasping(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan_grasping(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate_grasping(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![("hammer", HAMMER_AREA)]
+    }
+}
+
+/// (g) Grasp-and-place.
+pub(super) struct GraspAndPlace;
+
+impl Task for GraspAndPlace {
+    fn info(&self) -> TaskInfo {
+        GRASPANDPLACE_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build_grasp_and_place(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan_grasp_and_place(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate_grasp_and_place(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![
+            ("apple", APPLE_AREA),
+            ("plate", point_region([PLATE[0], PLATE[1]], 0.0)),
+        ]
+    }
+}
+
+/// (i) Grasp-place-x2.
+pub(super) struct GraspPlaceX2;
+
+impl Task for GraspPlaceX2 {
+    fn info(&self) -> TaskInfo {
+        GRASPPLACEX2_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build_grasp_place_x2(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan_grasp_place_x2(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate_grasp_place_x2(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![
+            ("orange", point_region(X2_ORANGE, 0.015)),
+            ("apple", point_region(X2_APPLE, 0.015)),
+        ]
+    }
+}
+
+/// (h) Grasp-drop-push.
+pub(super) struct GraspDropPush;
+
+impl Task for GraspDropPush {
+    fn info(&self) -> TaskInfo {
+        GRASPDROPPUSH_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build_grasp_drop_push(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan_grasp_drop_push(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate_grasp_drop_push(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![
+            ("apple", GDP_APPLE_AREA),
+            ("bowl", GDP_BOWL_AREA),
+            ("cup", point_region(GDP_CUP, 0.0)),
+        ]
+    }
 }

@@ -4,15 +4,23 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, down, table_marker, tilt_deg};
+use super::{
+    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, table_marker,
+    tilt_deg,
+};
 use crate::SimError;
-use crate::operator::{Segment, Style};
+use crate::motion::{Segment, Style};
 use crate::world::World;
 
-pub(super) const INFO: TaskInfo = TaskInfo {
+const PUSHING_INFO: TaskInfo = TaskInfo {
     description: "push a block from a 20 x 40 cm area into a fixed target zone with the closed gripper",
-    success_rule: "the block's centre lies inside the 16 x 16 cm zone and the block is upright",
-    typical_failures: &["block stuck at the zone's boundary", "block toppled"],
+    success_rule: "at rest, the block's centre lies inside the 16 x 16 cm zone and the block is upright; the gripper stayed closed all episode and the block never left the table",
+    typical_failures: &[
+        "block stuck at the zone's boundary",
+        "block toppled",
+        "opened the gripper",
+        "lifted the block off the table",
+    ],
     train_states: None,
     test_states: None,
     time_limit_ticks: 160,
@@ -26,20 +34,18 @@ pub const ZONE: [f64; 2] = [0.52, 0.15];
 pub const ZONE_HALF: f64 = 0.08;
 /// Where the block starts: a 40 x 20 cm area to the right (-y) of the zone, 40 cm along
 /// y and 20 cm along x (the PR2-like arm cannot push top-down beyond x = 0.65 m).
-pub const REGION: ([f64; 2], [f64; 2]) = ([0.42, 0.62], [-0.45, -0.05]);
+pub const REGION: Region = ([0.42, 0.62], [-0.45, -0.05]);
 /// Block half extents (a 2x4 brick, 6.4 x 3.2 x 2.4 cm).
 pub const BLOCK_HALF: [f64; 3] = [0.032, 0.016, 0.012];
 /// The gripper starts right of the block area, at top / middle / bottom positions.
 pub const START_X: [f64; 3] = [0.42, 0.52, 0.62];
 const START_Y: f64 = -0.55;
+/// How far the block's centre may rise above where it lay before it counts as lifted.
+const LIFT_TOLERANCE_M: f64 = 0.008;
 /// Tool-point height above the table while pushing (fingertips 1.3 cm above it).
 const PUSH_HEIGHT: f64 = 0.028;
 
-pub(super) fn build(
-    world: &mut World,
-    split: Split,
-    rng: &mut Pcg64Mcg,
-) -> Result<TaskState, SimError> {
+fn build(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let (x, y) = super::sample_region(rng, split, REGION);
     let yaw = rng.random_range(0.0..std::f64::consts::PI);
     let start_x = START_X[rng.random_range(0..3)];
@@ -68,12 +74,11 @@ pub(super) fn build(
         objects: vec![("block", block)],
         goals: vec![("zone", Isometry3::translation(ZONE[0], ZONE[1], top))],
         start: down(start_x, START_Y, top + PUSH_HEIGHT, 0.0),
-        params: vec![("zone_half", ZONE_HALF)],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
-pub(super) fn plan(
+fn plan(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -130,7 +135,7 @@ pub(super) fn plan(
     Some(segs)
 }
 
-pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     let block = ep.require_pose("block")?;
     let (dx, dy) = (block.translation.x - ZONE[0], block.translation.y - ZONE[1]);
     let inside = dx.abs() <= ZONE_HALF && dy.abs() <= ZONE_HALF;
@@ -144,6 +149,28 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
             detail: format!("block tilted {tilt:.0} degrees"),
         });
     }
+    // Pushed, not carried: the gripper closed at every tick, the block's centre never
+    // more than 8 mm above where it lay (a brick tipping onto an edge rises 1.4 cm).
+    let opened = ep.log.iter().filter(|t| !t.closed).count();
+    if opened > 0 {
+        failures.push(Failure {
+            name: "opened the gripper",
+            detail: format!("gripper open at {opened} ticks"),
+        });
+    }
+    let rest_z = ep.state.initial_pose("block")?.translation.z;
+    let highest = ep
+        .trajectory_of("block")?
+        .iter()
+        .map(|p| p.translation.z)
+        .fold(rest_z, f64::max);
+    let lifted = highest - rest_z > LIFT_TOLERANCE_M;
+    if lifted {
+        failures.push(Failure {
+            name: "lifted the block off the table",
+            detail: format!("block rose {:.1} cm", (highest - rest_z) * 100.0),
+        });
+    }
     let outside_by = (dx.abs() - ZONE_HALF).max(dy.abs() - ZONE_HALF);
     if !inside && outside_by < 0.03 {
         failures.push(Failure {
@@ -152,7 +179,7 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
         });
     }
     Ok(Outcome {
-        success: inside && upright,
+        success: inside && upright && opened == 0 && !lifted,
         detail: format!(
             "block {:.1} cm, {:.1} cm from the zone centre",
             dx * 100.0,
@@ -160,4 +187,37 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
         ),
         failures,
     })
+}
+
+/// (c) Pushing.
+pub(super) struct Pushing;
+
+impl Task for Pushing {
+    fn info(&self) -> TaskInfo {
+        PUSHING_INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![("block", REGION)]
+    }
 }

@@ -4,14 +4,16 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::{Episode, Failure, Outcome, Split, TaskInfo, TaskState, table_marker, tilt_deg};
+use super::{
+    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, table_marker, tilt_deg,
+};
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::operator::{Segment, Style};
+use crate::motion::{Segment, Style};
 use crate::scene::ShapeKind;
 use crate::world::{BodyKind, ObjectPart, World};
 
-pub(super) const INFO: TaskInfo = TaskInfo {
+const INFO: TaskInfo = TaskInfo {
     description: "reach a bottle placed anywhere in a 30 x 50 cm region left of the gripper",
     success_rule: "closing the gripper at the end (then lifting 5 cm) holds the bottle",
     typical_failures: &["knocked over the bottle", "bottle not between the fingers"],
@@ -24,7 +26,7 @@ pub(super) const INFO: TaskInfo = TaskInfo {
 
 /// Bottle region (x range, y range), base frame: 30 cm deep, 50 cm wide, left (+y) of the
 /// gripper's start.
-pub const REGION: ([f64; 2], [f64; 2]) = ([0.45, 0.75], [-0.40, 0.10]);
+pub const REGION: Region = ([0.45, 0.75], [-0.40, 0.10]);
 /// The gripper's fixed start: horizontal, pointing forward, at the bottle's mid-height.
 pub const START: [f64; 3] = [0.42, -0.52, 0.78];
 const RADIUS: f64 = 0.033;
@@ -33,11 +35,7 @@ const HALF_HEIGHT: f64 = 0.09;
 /// of the region), which keeps far bottles reachable and near ones clear of the torso.
 const APPROACH_FROM: [f64; 2] = [0.1, -0.45];
 
-pub(super) fn build(
-    world: &mut World,
-    split: Split,
-    rng: &mut Pcg64Mcg,
-) -> Result<TaskState, SimError> {
+fn build(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let (x, y) = super::sample_region(rng, split, REGION);
     let (xr, yr) = REGION;
     let top = world.table_height();
@@ -80,8 +78,7 @@ pub(super) fn build(
         objects: vec![("bottle", bottle)],
         goals: vec![],
         start: Isometry3::translation(START[0], START[1], START[2]),
-        params: vec![],
-        initial: vec![],
+        ..TaskState::default()
     })
 }
 
@@ -93,7 +90,7 @@ fn horizontal(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
     )
 }
 
-pub(super) fn plan(
+fn plan(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
@@ -140,7 +137,7 @@ pub(super) fn plan(
     }
 }
 
-pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
+fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     let mut failures = Vec::new();
     let bottle = ep.object_id("bottle")?;
     let before = ep.require_pose("bottle")?;
@@ -178,4 +175,37 @@ pub(super) fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
         ),
         failures,
     })
+}
+
+/// (a) Reaching.
+pub(super) struct Reaching;
+
+impl Task for Reaching {
+    fn info(&self) -> TaskInfo {
+        INFO
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        build(world, split, rng)
+    }
+    fn plan(
+        &self,
+        ep: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        plan(ep, stage, from, style, rng)
+    }
+    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
+        evaluate(ep)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        vec![("bottle", REGION)]
+    }
 }

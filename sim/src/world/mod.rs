@@ -8,9 +8,13 @@ use rand_pcg::Pcg64Mcg;
 use rapier3d::prelude::*;
 
 use crate::SimError;
+use crate::convert::{colour_user_data, from_rapier, to_rapier, vec3, vector3};
 use crate::kinematics::Arm;
-use crate::robot::{Robot, RobotConfig, from_rapier, to_rapier, vec3, vector3};
-use crate::scene::{ClothMesh, Marker, ShapeKind, colour_user_data};
+use crate::robot::{Robot, RobotConfig};
+pub use crate::scene::ObjectId;
+use crate::scene::{ClothMesh, Marker, ShapeKind};
+
+mod draw;
 
 /// The table in front of the robot.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -95,16 +99,6 @@ pub struct StepProfile {
     pub physics_s: f64,
     /// Physics steps measured.
     pub steps: u64,
-}
-
-/// Index of an object in the world.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-pub struct ObjectId(pub usize);
-
-impl From<usize> for ObjectId {
-    fn from(i: usize) -> Self {
-        Self(i)
-    }
 }
 
 /// A named body of the scene that is not part of the robot.
@@ -199,6 +193,25 @@ pub struct World {
     tick: u64,
     rng: Pcg64Mcg,
 }
+
+/// A friction-held slider between two objects ([`World::add_slider`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SliderSpec {
+    /// Sliding direction in the parent's frame.
+    pub axis: Vector3<f64>,
+    /// The joint's point in the parent's frame.
+    pub parent_anchor: Vector3<f64>,
+    /// The joint's point in the child's frame.
+    pub child_anchor: Vector3<f64>,
+    /// Allowed travel along the axis (m), `[min, max]`.
+    pub travel_m: [f64; 2],
+    /// Friction force that holds the child in place (N).
+    pub holding_force_n: f64,
+}
+
+/// Which cloth of a world: handed out by [`World::add_cloth`] only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct ClothId(usize);
 
 /// A cloth: a grid of small linked bodies.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -389,14 +402,14 @@ impl World {
     /// linked to their row and column neighbours by rope joints of length `spec.spacing_m`
     /// (the cloth cannot stretch, bends and folds freely). The balls collide with
     /// everything, each other included, so a cloth piles in layers; they do not rotate,
-    /// so friction holds a pile. Returns the cloth's index.
+    /// so friction holds a pile. Returns the cloth's id.
     pub fn add_cloth(
         &mut self,
         rows: usize,
         cols: usize,
         positions: &[Vector3<f64>],
         spec: &ClothSpec,
-    ) -> Result<usize, SimError> {
+    ) -> Result<ClothId, SimError> {
         if rows < 2 || cols < 2 || positions.len() != rows * cols {
             return Err(SimError::Config(format!(
                 "cloth of {rows} x {cols} particles given {} positions",
@@ -450,56 +463,86 @@ impl World {
             colliders,
             colour: spec.colour,
         });
-        Ok(self.cloths.len() - 1)
+        Ok(ClothId(self.cloths.len() - 1))
     }
 
-    /// Positions of cloth `index`'s particles (row-major, world frame); empty for an
-    /// unknown index.
-    pub fn cloth_positions(&self, index: usize) -> Vec<Vector3<f64>> {
-        self.cloths.get(index).map_or_else(Vec::new, |c| {
-            c.bodies
-                .iter()
-                .filter_map(|b| self.physics.bodies.get(*b))
-                .map(|b| vector3(b.translation()))
-                .collect()
-        })
+    /// The cloth `id`, or an error naming it (an id from another world).
+    fn cloth(&self, id: ClothId) -> Result<&Cloth, SimError> {
+        self.cloths
+            .get(id.0)
+            .ok_or_else(|| SimError::Config(format!("no cloth {} in this world", id.0)))
     }
 
-    /// Moves every particle of cloth `index` by `offset` and stops it (placing a cloth
+    /// Positions of cloth `id`'s particles (row-major, world frame).
+    pub fn cloth_positions(&self, id: ClothId) -> Result<Vec<Vector3<f64>>, SimError> {
+        let cloth = self.cloth(id)?;
+        Ok(cloth
+            .bodies
+            .iter()
+            .filter_map(|b| self.physics.bodies.get(*b))
+            .map(|b| vector3(b.translation()))
+            .collect())
+    }
+
+    /// Linear velocities of cloth `id`'s particles (row-major, world frame).
+    pub fn cloth_velocities(&self, id: ClothId) -> Result<Vec<Vector3<f64>>, SimError> {
+        let cloth = self.cloth(id)?;
+        Ok(cloth
+            .bodies
+            .iter()
+            .filter_map(|b| self.physics.bodies.get(*b))
+            .map(|b| vector3(b.linvel()))
+            .collect())
+    }
+
+    /// Moves every particle of cloth `id` by `offset` and stops it (placing a cloth
     /// that has come to rest, keeping its shape).
-    pub fn shift_cloth(&mut self, index: usize, offset: Vector3<f64>) {
-        let Some(cloth) = self.cloths.get(index) else {
-            return;
-        };
+    pub fn shift_cloth(&mut self, id: ClothId, offset: Vector3<f64>) -> Result<(), SimError> {
+        let cloth = self.cloth(id)?;
+        let bodies = cloth.bodies.clone();
         let d = vec3(&offset);
-        for handle in &cloth.bodies {
+        for handle in &bodies {
             if let Some(b) = self.physics.bodies.get_mut(*handle) {
                 let t = b.translation() + d;
                 b.set_translation(t, true);
                 b.set_linvel(Vec3::ZERO, true);
             }
         }
+        Ok(())
     }
 
-    /// Sets the velocities of cloth `index`'s particles (row-major; extra or missing
-    /// entries are ignored).
-    pub fn set_cloth_velocities(&mut self, index: usize, velocities: &[Vector3<f64>]) {
-        let Some(cloth) = self.cloths.get(index) else {
-            return;
-        };
-        for (handle, v) in cloth.bodies.iter().zip(velocities) {
+    /// Sets the velocities of cloth `id`'s particles (row-major, one per particle).
+    pub fn set_cloth_velocities(
+        &mut self,
+        id: ClothId,
+        velocities: &[Vector3<f64>],
+    ) -> Result<(), SimError> {
+        let cloth = self.cloth(id)?;
+        if velocities.len() != cloth.bodies.len() {
+            return Err(SimError::Config(format!(
+                "cloth {} has {} particles, given {} velocities",
+                id.0,
+                cloth.bodies.len(),
+                velocities.len()
+            )));
+        }
+        let bodies = cloth.bodies.clone();
+        for (handle, v) in bodies.iter().zip(velocities) {
             if let Some(b) = self.physics.bodies.get_mut(*handle) {
                 b.set_linvel(vec3(v), true);
             }
         }
+        Ok(())
     }
 
-    /// Indices of cloth `index`'s particles in contact with any of `others`.
-    pub fn cloth_touching(&self, index: usize, others: &[ColliderHandle]) -> Vec<usize> {
-        let Some(cloth) = self.cloths.get(index) else {
-            return Vec::new();
-        };
-        cloth
+    /// Indices of cloth `id`'s particles in contact with any of `others`.
+    pub fn cloth_touching(
+        &self,
+        id: ClothId,
+        others: &[ColliderHandle],
+    ) -> Result<Vec<usize>, SimError> {
+        let cloth = self.cloth(id)?;
+        Ok(cloth
             .colliders
             .iter()
             .enumerate()
@@ -510,20 +553,46 @@ impl World {
                 })
             })
             .map(|(i, _)| i)
-            .collect()
+            .collect())
     }
 
-    /// rapier's state, to build objects (tasks). Changing the robot's bodies through it
-    /// is outside the robot's contract.
-    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
-        &mut self.physics
-    }
-
-    /// Registers an object whose body and colliders are already in the physics.
-    pub fn register_object(&mut self, object: Object) -> ObjectId {
-        self.keep_sleep_speed();
-        self.objects.push(object);
-        ObjectId(self.objects.len() - 1)
+    /// Joins `child` to `parent` by a slider along `spec.axis` (parent frame), held in
+    /// place by friction: a motor at zero speed whose force is limited to
+    /// `spec.holding_force_n`, so a pull stronger than that slides it out (a nail in its
+    /// board). The two bodies do not collide with each other.
+    pub fn add_slider(
+        &mut self,
+        parent: ObjectId,
+        child: ObjectId,
+        spec: &SliderSpec,
+    ) -> Result<(), SimError> {
+        let body_of = |id: ObjectId| {
+            self.objects
+                .get(id.0)
+                .map(|o| o.body)
+                .ok_or_else(|| SimError::Config(format!("no object {} in this world", id.0)))
+        };
+        let (a, b) = (body_of(parent)?, body_of(child)?);
+        if !(spec.holding_force_n.is_finite() && spec.holding_force_n >= 0.0) {
+            return Err(SimError::Config(format!(
+                "slider holding force {} N",
+                spec.holding_force_n
+            )));
+        }
+        let axis = spec
+            .axis
+            .try_normalize(1e-9)
+            .ok_or_else(|| SimError::Config("slider axis is the zero vector".into()))?;
+        let joint = PrismaticJointBuilder::new(vec3(&axis))
+            .local_anchor1(vec3(&spec.parent_anchor))
+            .local_anchor2(vec3(&spec.child_anchor))
+            .limits([spec.travel_m[0] as f32, spec.travel_m[1] as f32])
+            .motor_velocity(0.0, 1.0)
+            .motor_max_force(spec.holding_force_n as f32)
+            .contacts_enabled(false)
+            .build();
+        self.physics.impulse_joints.insert(a, b, joint, true);
+        Ok(())
     }
 
     /// Bodies fall asleep below [`SLEEP_SPEED_M_S`] whatever the length unit (rapier
@@ -545,14 +614,17 @@ impl World {
     pub(crate) fn cloth_meshes(&self) -> Vec<ClothMesh> {
         self.cloths
             .iter()
-            .enumerate()
-            .map(|(i, c)| ClothMesh {
+            .map(|c| ClothMesh {
                 cols: c.cols,
                 rows: c.rows,
-                positions: self
-                    .cloth_positions(i)
+                positions: c
+                    .bodies
                     .iter()
-                    .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+                    .filter_map(|b| self.physics.bodies.get(*b))
+                    .map(|b| {
+                        let t = b.translation();
+                        [t.x, t.y, t.z]
+                    })
                     .collect(),
                 colour: c.colour,
             })
@@ -580,6 +652,12 @@ impl World {
             let v = b.linvel();
             Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
         })
+    }
+
+    /// Angular velocity of an object's body (rad/s, world frame).
+    pub fn object_angular_velocity(&self, id: ObjectId) -> Option<Vector3<f64>> {
+        let o = self.objects.get(id.0)?;
+        self.physics.bodies.get(o.body).map(|b| vector3(b.angvel()))
     }
 
     /// Adds an object made of `parts` (one collider each), of total `mass_kg` spread by

@@ -1,0 +1,109 @@
+//! The scripted hand's motion primitives: straight moves ([`Segment`]) timed by a
+//! demonstration's [`Style`], the minimum-jerk profile and the one pose interpolation
+//! every scripted move, settle and manual check uses. Task planners produce segments;
+//! the scripted operator plays them.
+
+use nalgebra::{Isometry3, Translation3};
+use rand::Rng;
+use rand_pcg::Pcg64Mcg;
+
+/// A straight move (minimum jerk) to a pose.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Segment {
+    /// Where it ends.
+    pub to: Isometry3<f64>,
+    /// Gripper during the move.
+    pub closed: bool,
+    /// Duration in ticks (at least 1).
+    pub ticks: u32,
+    /// Whether path noise applies (free-space moves; not the last centimetres of a grasp).
+    pub noisy: bool,
+}
+
+/// Personal style of one demonstration.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Style {
+    /// Speed factor (1 = nominal).
+    pub speed: f64,
+    /// Standard deviation of the path noise (m).
+    pub noise_m: f64,
+    /// Probability of a short pause after a move.
+    pub pause_probability: f64,
+    /// Probability of a re-grasp where a task allows one.
+    pub regrasp_probability: f64,
+}
+
+/// Nominal free-space speed (m/s) and turn rate (rad/s) of the scripted hand.
+pub const NOMINAL_SPEED: f64 = 0.35;
+const NOMINAL_TURN: f64 = 1.5;
+
+impl Style {
+    /// A random style.
+    pub fn sample(rng: &mut Pcg64Mcg) -> Self {
+        Self {
+            speed: rng.random_range(0.85..1.2),
+            noise_m: rng.random_range(0.002..0.006),
+            pause_probability: rng.random_range(0.0..0.25),
+            regrasp_probability: rng.random_range(0.0..0.15),
+        }
+    }
+
+    /// A move from `from` to `to`, timed by distance and this style's speed.
+    pub fn move_to(
+        &self,
+        from: &Isometry3<f64>,
+        to: &Isometry3<f64>,
+        closed: bool,
+        speed_scale: f64,
+        noisy: bool,
+    ) -> Segment {
+        let d = (to.translation.vector - from.translation.vector).norm();
+        let a = from.rotation.angle_to(&to.rotation);
+        let seconds = (d / (NOMINAL_SPEED * speed_scale)).max(a / NOMINAL_TURN) / self.speed;
+        let ticks = ((seconds / 0.1).ceil() as u32).max(2);
+        Segment {
+            to: *to,
+            closed,
+            ticks,
+            noisy,
+        }
+    }
+
+    /// Stay at `at` for `ticks` ticks.
+    pub fn hold(at: &Isometry3<f64>, closed: bool, ticks: u32) -> Segment {
+        Segment {
+            to: *at,
+            closed,
+            ticks: ticks.max(1),
+            noisy: false,
+        }
+    }
+}
+
+/// The pose a fraction `s` (0 to 1) of the way from `from` to `to`: position lerped,
+/// rotation slerped.
+pub fn interpolate(from: &Isometry3<f64>, to: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(from.translation.vector.lerp(&to.translation.vector, s)),
+        from.rotation.slerp(&to.rotation, s),
+    )
+}
+
+/// `ticks` evenly spaced poses from `from` (excluded) to `to` (included).
+pub fn straight_line(
+    from: &Isometry3<f64>,
+    to: &Isometry3<f64>,
+    ticks: u32,
+) -> Vec<Isometry3<f64>> {
+    let n = ticks.max(1);
+    (1..=n)
+        .map(|k| interpolate(from, to, f64::from(k) / f64::from(n)))
+        .collect()
+}
+
+/// The minimum-jerk progress at normalised time `tau` (0 to 1): zero velocity and
+/// acceleration at both ends.
+pub fn minimum_jerk(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5)
+}
