@@ -379,3 +379,80 @@ fn a_cloth_moved_after_the_operator_planned_is_missed() {
         demo.outcome.detail
     );
 }
+
+/// The scripted operator with a person's mistake spliced in: `tamper` is given the
+/// operator and returns this tick's command (privileged, like the operator: a fixture).
+struct Tampered<F: FnMut(&Episode, &mut ScriptedOperator) -> Option<Command>> {
+    inner: ScriptedOperator,
+    tamper: F,
+}
+
+impl<F: FnMut(&Episode, &mut ScriptedOperator) -> Option<Command>> PrivilegedOperator
+    for Tampered<F>
+{
+    fn next(&mut self, ep: &Episode) -> Option<Command> {
+        (self.tamper)(ep, &mut self.inner)
+    }
+}
+
+use vril_sim::operator::Command;
+
+fn tampered_failures(
+    task: TaskName,
+    seed: u64,
+    tamper: impl FnMut(&Episode, &mut ScriptedOperator) -> Option<Command>,
+) -> Vec<&'static str> {
+    // The same seed untampered succeeds, so the tampering is what fails it.
+    let (_, clean) = demonstrate(task, Split::Train, seed).unwrap();
+    assert!(
+        clean.outcome.success,
+        "{task} seed {seed}: {}",
+        clean.outcome.detail
+    );
+    let mut ep = Episode::new(task, Split::Train, seed).unwrap();
+    let mut op = Tampered {
+        inner: ScriptedOperator::new(task, Split::Train, seed),
+        tamper,
+    };
+    let demo = run(&mut ep, &mut op).unwrap();
+    assert!(!demo.outcome.success, "{task}: {}", demo.outcome.detail);
+    demo.outcome.failures.iter().map(|f| f.name).collect()
+}
+
+#[test]
+fn pushing_with_the_gripper_opened_on_the_way_fails() {
+    let names = tampered_failures(TaskName::Pushing, 2, |ep, op| {
+        let mut c = op.next(ep)?;
+        if (8..11).contains(&ep.ticks) {
+            c.closed = false;
+        }
+        Some(c)
+    });
+    assert!(names.contains(&"opened the gripper"), "{names:?}");
+}
+
+#[test]
+fn grasp_place_x2_with_a_pause_between_the_placements_fails() {
+    let mut paused = 0;
+    let names = tampered_failures(TaskName::GraspPlaceX2, 1, move |ep, op| {
+        let orange_placed = {
+            let p = ep.pose_of("orange").unwrap();
+            let g = ep.state.goal("orange").unwrap();
+            (p.translation.vector - g.translation.vector).xy().norm() < 0.04
+                && !ep.world.robot().gripper_closed(vril_sim::Arm::Right)
+        };
+        if orange_placed && paused < 25 {
+            // Stand still 2.5 s, then carry on.
+            paused += 1;
+            return Some(Command {
+                target: ep.world.robot().target(vril_sim::Arm::Right),
+                closed: false,
+            });
+        }
+        op.next(ep)
+    });
+    assert!(
+        names.contains(&"paused between the placements"),
+        "{names:?}"
+    );
+}

@@ -18,7 +18,7 @@ use crate::world::{BodyKind, ObjectPart, World};
 
 const CUBE_INFO: TaskInfo = TaskInfo {
     description: "insert a block into the matching slot of a shape-sorting cube held by the left gripper",
-    success_rule: "at rest, the whole block is below the cube's top face, inside the slot's footprint, and released (gripper open, pads off it)",
+    success_rule: "at rest, the whole block (every corner) is inside the cube, below its top face, and released (gripper open, pads off it)",
     typical_failures: &[
         "stopped short of the slot",
         "dropped the block",
@@ -387,13 +387,15 @@ fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
         .iter()
         .map(|c| c.z)
         .fold(f64::NEG_INFINITY, f64::max);
+    // Inside the hollow cube: below its top face, within its walls.
+    let inner = CUBE_HALF - WALL;
     let in_footprint = corners
         .iter()
-        .all(|c| c.x.abs() < SLOT_HALF && c.y.abs() < SLOT_HALF);
+        .all(|c| c.x.abs() < inner && c.y.abs() < inner);
     let fully_in = highest < CUBE_HALF && in_footprint;
     let centre_in = local.translation.z < CUBE_HALF
-        && local.translation.x.abs() < SLOT_HALF
-        && local.translation.y.abs() < SLOT_HALF;
+        && local.translation.x.abs() < inner
+        && local.translation.y.abs() < inner;
     let released =
         !ep.world.robot().gripper_closed(Arm::Right) && !ep.world.grasped_by(block_id, Arm::Right);
     let mut failures = Vec::new();

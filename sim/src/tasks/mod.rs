@@ -550,10 +550,16 @@ impl Episode {
         Ok(v < REST_SPEED_M_S && w < REST_TURN_RAD_S)
     }
 
-    /// The fastest linear and angular speed of any task object or cloth particle.
+    /// The fastest linear and angular speed of any task object or cloth particle that
+    /// the robot does not hold. Held things move with the hand (a hammer pivoting in the
+    /// pads, a cloth swaying) and their judges test the hold itself; loose ones must be
+    /// still before the judge looks.
     pub fn fastest_motion(&self) -> Result<(f64, f64), SimError> {
         let (mut v, mut w) = (0.0f64, 0.0f64);
         for (role, id) in &self.state.objects {
+            if Arm::BOTH.iter().any(|arm| self.world.grasped_by(*id, *arm)) {
+                continue;
+            }
             let missing = || SimError::Config(format!("{}: {role} has no body", self.task));
             v = v.max(self.world.object_velocity(*id).ok_or_else(missing)?.norm());
             w = w.max(
@@ -564,8 +570,14 @@ impl Episode {
             );
         }
         if let Some(cloth) = self.state.cloth {
-            for p in self.world.cloth_velocities(cloth)? {
-                v = v.max(p.norm());
+            let pads = self
+                .world
+                .robot()
+                .finger_colliders(self.world.physics(), Arm::Right);
+            if self.world.cloth_touching(cloth, &pads)?.is_empty() {
+                for p in self.world.cloth_velocities(cloth)? {
+                    v = v.max(p.norm());
+                }
             }
         }
         Ok((v, w))
@@ -576,9 +588,9 @@ impl Episode {
     /// (close the gripper, lift it, knock): call it once, at the end.
     pub fn evaluate(&mut self) -> Result<Outcome, SimError> {
         let rest = self.come_to_rest()?;
+        let (v, w) = self.fastest_motion()?;
         let mut outcome = self.task.task().judge(self)?;
         if rest.is_none() {
-            let (v, w) = self.fastest_motion()?;
             outcome.success = false;
             outcome.failures.push(Failure {
                 name: STILL_MOVING,

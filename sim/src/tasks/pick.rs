@@ -76,12 +76,20 @@ const RED: [f32; 4] = [0.85, 0.1, 0.1, 1.0];
 const ORANGE: [f32; 4] = [1.0, 0.55, 0.05, 1.0];
 /// Fruit radius (m): a 7 cm toy apple / orange.
 const FRUIT_R: f64 = 0.035;
+/// Angular damping of the fruits (1/s), their rolling resistance.
+const FRUIT_ROLLING_DAMPING: f64 = 1.5;
 /// Lift height of a carried object's tool point above the table (m).
 const CARRY: f64 = 0.16;
 
-fn fruit(world: &mut World, name: &str, x: f64, y: f64, colour: [f32; 4]) -> ObjectId {
+fn fruit(
+    world: &mut World,
+    name: &str,
+    x: f64,
+    y: f64,
+    colour: [f32; 4],
+) -> Result<ObjectId, SimError> {
     let top = world.table_height();
-    world.add_object(
+    let id = world.add_object(
         name,
         BodyKind::Dynamic,
         &Isometry3::translation(x, y, top + FRUIT_R),
@@ -93,7 +101,11 @@ fn fruit(world: &mut World, name: &str, x: f64, y: f64, colour: [f32; 4]) -> Obj
         )],
         0.08,
         0.9,
-    )
+    );
+    // A toy fruit is no perfect sphere: it has rolling resistance (rapier has none), so
+    // it rolls and comes to rest instead of circling a bowl for ever.
+    world.set_object_damping(id, 0.0, FRUIT_ROLLING_DAMPING)?;
+    Ok(id)
 }
 
 /// A vertical cylinder part (parry cylinders run along y).
@@ -287,7 +299,7 @@ fn build_grasp_and_place(
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
     let (x, y) = sample_region(rng, split, APPLE_AREA);
-    let apple = fruit(world, "apple", x, y, RED);
+    let apple = fruit(world, "apple", x, y, RED)?;
     let plate = add_plate(world);
     let top = world.table_height();
     world.set_markers(vec![table_marker(
@@ -426,14 +438,14 @@ fn build_grasp_place_x2(
         X2_ORANGE[0] + jitter(rng),
         X2_ORANGE[1] + jitter(rng),
         ORANGE,
-    );
+    )?;
     let apple = fruit(
         world,
         "apple",
         X2_APPLE[0] + jitter(rng),
         X2_APPLE[1] + jitter(rng),
         RED,
-    );
+    )?;
     let top = world.table_height();
     world.set_markers(vec![
         table_marker(
@@ -639,7 +651,7 @@ fn build_grasp_drop_push(
 ) -> Result<TaskState, SimError> {
     let (ax, ay) = sample_region(rng, split, GDP_APPLE_AREA);
     let (bx, by) = sample_region(rng, split, GDP_BOWL_AREA);
-    let apple = fruit(world, "apple", ax, ay, RED);
+    let apple = fruit(world, "apple", ax, ay, RED)?;
     let bowl = add_bowl(world, bx, by);
     let top = world.table_height();
     let cup = world.add_object(

@@ -654,6 +654,23 @@ impl World {
         })
     }
 
+    /// Sets an object's linear and angular velocity damping (1/s).
+    pub fn set_object_damping(
+        &mut self,
+        id: ObjectId,
+        linear: f64,
+        angular: f64,
+    ) -> Result<(), SimError> {
+        let body = self
+            .objects
+            .get(id.0)
+            .and_then(|o| self.physics.bodies.get_mut(o.body))
+            .ok_or_else(|| SimError::Config(format!("no object {} in this world", id.0)))?;
+        body.set_linear_damping(linear as f32);
+        body.set_angular_damping(angular as f32);
+        Ok(())
+    }
+
     /// Angular velocity of an object's body (rad/s, world frame).
     pub fn object_angular_velocity(&self, id: ObjectId) -> Option<Vector3<f64>> {
         let o = self.objects.get(id.0)?;
