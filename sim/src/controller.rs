@@ -1,7 +1,8 @@
 //! The 1 kHz Jacobian-transpose torque controller of one arm.
 //!
-//! `tau = J^T F + N tau_posture + tau_limits + tau_overspeed` (plus joint damping
-//! `-D q'` in the joints), clamped to the joint torque limits,
+//! `tau = J^T F + N tau_posture + tau_limits` (plus joint damping `-D q'` in the joints),
+//! clamped to the joint torque limits and to the PR2's velocity-dependent effort bounds
+//! (no effort in the direction of motion at the URDF velocity limit, braking past it),
 //! with the Cartesian wrench `F = K e + C (v_ref - v)` from the 6-D error `e` between the
 //! gripper's tool frame and its reference pose. Gravity is compensated exactly by the
 //! simulation (the PR2's arms are spring-counterbalanced), so `F` is all the arm pushes
@@ -42,8 +43,11 @@ pub struct ControllerConfig {
     pub limit_margin_rad: f64,
     /// Stiffness of the avoidance torque inside the margin (N m/rad).
     pub limit_stiffness: f64,
-    /// Damping applied to joint speed above the URDF velocity limit (N m s/rad).
-    pub overspeed_damping: f64,
+    /// Width of the speed band, as a fraction of each joint's URDF velocity limit
+    /// `v_max`, in which its effort bounds shrink (see [`speed_bounded_effort`]): no
+    /// effort in the direction of motion at `(1 - band / 2) v_max`, full braking from
+    /// `(1 + band / 2) v_max`.
+    pub overspeed_band: f64,
     /// Motor rotor inertia reflected through the gears (kg m^2), shoulder first.
     pub armature: [f64; ARM_DOF],
 }
@@ -61,7 +65,7 @@ impl Default for ControllerConfig {
             elbow_lift_n: 40.0,
             limit_margin_rad: 0.1,
             limit_stiffness: 30.0,
-            overspeed_damping: 6.0,
+            overspeed_band: 0.1,
             armature: [0.15, 0.15, 0.06, 0.06, 0.03, 0.03, 0.03],
         }
     }
@@ -217,13 +221,31 @@ pub fn arm_torques(
                 tau[i] -= config.limit_stiffness * (q - (hi - m)) + (2.0 * state.qd[i].max(0.0));
             }
         }
-        let vmax = kin.joints[i].velocity;
-        let qd = state.qd[i];
-        tau[i] -= config.overspeed_damping * (qd - qd.clamp(-vmax, vmax));
-        let limit = kin.joints[i].effort;
-        tau[i] = tau[i].clamp(-limit, limit);
+        // Centred half a band below the URDF limit: the speed a contact or a limit stop
+        // adds within one step stays inside the limit plus half a band.
+        let joint = &kin.joints[i];
+        let band = config.overspeed_band;
+        tau[i] = speed_bounded_effort(
+            tau[i],
+            state.qd[i],
+            joint.velocity * (1.0 - 0.5 * band),
+            joint.effort,
+            band,
+        );
     }
     tau
+}
+
+/// Clamps `effort` to the bounds with which the PR2's joints enforce their velocity
+/// limits (pr2_mechanism's `enforceLimits`): the effort in the direction of motion shrinks
+/// linearly from `limit` at `(1 - band) v_max` to zero at `v_max`, and past `v_max` the
+/// joint brakes, with the full `limit` at `(1 + band) v_max`. The gain is
+/// `limit / (band v_max)`; never beyond `[-limit, limit]`.
+pub fn speed_bounded_effort(effort: f64, qd: f64, v_max: f64, limit: f64, band: f64) -> f64 {
+    let kv = limit / (band * v_max).max(1e-9);
+    let hi = (kv * (v_max - qd)).clamp(-limit, limit);
+    let lo = (-kv * (v_max + qd)).clamp(-limit, limit);
+    effort.clamp(lo, hi)
 }
 
 /// Posture error of continuous joints wrapped into (-pi, pi].

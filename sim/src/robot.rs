@@ -205,6 +205,11 @@ struct ArmRig {
     state: ArmState,
     finger_q: [f64; 2],
     finger_qd: [f64; 2],
+    /// URDF velocity limit of the fingers (m/s).
+    finger_speed: f64,
+    /// Where the finger servo pulls each finger now: it moves toward the open or closed
+    /// command at `finger_speed`, so the fingers close at their velocity limit.
+    finger_setpoint: [f64; 2],
     rest: ArmVector,
     torques: ArmVector,
     history: VecDeque<GripperPoints>,
@@ -760,6 +765,9 @@ impl Robot {
                     msg: format!("no {p}gripper_tool_joint"),
                 })?;
             let palm_from_tool = tool_joint.parent_from_joint;
+            let finger_speed = desc
+                .joint(&format!("{p}gripper_l_finger_joint"))
+                .map_or(0.2, |j| j.velocity);
 
             let state = ArmState::new(&kin, q0, ArmVector::zeros());
             let points = gripper_points(&state.tool, config.gripper.point_offset_m);
@@ -776,6 +784,8 @@ impl Robot {
                 state,
                 finger_q: [open; 2],
                 finger_qd: [0.0; 2],
+                finger_speed,
+                finger_setpoint: [open; 2],
                 rest: q0,
                 torques: ArmVector::zeros(),
                 history: std::iter::repeat_n(points, POINT_HISTORY).collect(),
@@ -1086,8 +1096,17 @@ impl Robot {
             let g = &cfg.gripper;
             let target = if rig.gripper_closed { 0.0 } else { 0.045 };
             let (q, qd) = (rig.finger_q, rig.finger_qd);
+            // The setpoint runs toward the command at the fingers' URDF velocity limit
+            // (a finger driven straight at the command slammed shut at metres per second
+            // and its impact spun the wrist past its own limits); blocked by an object,
+            // the squeeze still grows to the same force as before.
+            let max_step = rig.finger_speed * tick_s / f64::from(self.steps_per_tick);
+            for sp in &mut rig.finger_setpoint {
+                *sp += (target - *sp).clamp(-max_step, max_step);
+            }
+            let setpoint = rig.finger_setpoint;
             for (k, f) in rig.fingers.iter().enumerate() {
-                let squeeze = (g.stiffness * (target - q[k]) - g.damping * qd[k])
+                let squeeze = (g.stiffness * (setpoint[k] - q[k]) - g.damping * qd[k])
                     .clamp(-g.max_force_n, g.max_force_n);
                 // Equal and opposite on the two fingers: it moves neither the gap nor
                 // the hand, only keeps the fingers centred.

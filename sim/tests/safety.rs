@@ -1,5 +1,5 @@
 //! Bad input never reaches physics: adversarial target streams keep the arm inside its
-//! joint limits with bounded velocities, and every intervention is reported.
+//! joint limits and within its URDF velocity limits, and every intervention is reported.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 mod common;
@@ -10,17 +10,27 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vril_sim::{Arm, SimError};
 
+/// The PR2's controllers enforce the URDF velocity limits; ours may overshoot them by at
+/// most this fraction (a contact or a limit stop changes a speed within one step).
+const SPEED_TOLERANCE: f64 = 0.1;
+
 #[test]
 fn adversarial_target_streams_stay_within_limits_and_are_reported() {
+    for seed in [7, 11, 23] {
+        adversarial_stream(seed);
+    }
+}
+
+fn adversarial_stream(seed: u64) {
     let mut w = world();
     let kin = w.robot().kinematics(Arm::Right).clone();
-    let mut rng = Pcg64Mcg::seed_from_u64(7);
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let mut sent_non_finite = 0u64;
     let mut rejected = 0u64;
     let mut clamped = 0u64;
     let mut limited = 0u64;
     let mut max_qd = 0.0f64;
-    let mut worst_speed_ratio = 0.0f64;
+    let mut speed_ratio = [0.0f64; vril_sim::ARM_DOF];
     let mut worst_violation = 0.0f64;
     for tick in 0..80 {
         let target: Isometry3<f64> = match tick % 4 {
@@ -86,7 +96,7 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
             );
             max_qd = max_qd.max(qd.amax());
             for (i, spec) in kin.joints.iter().enumerate() {
-                worst_speed_ratio = worst_speed_ratio.max(qd[i].abs() / spec.velocity);
+                speed_ratio[i] = speed_ratio[i].max(qd[i].abs() / spec.velocity);
             }
             for (i, spec) in kin.joints.iter().enumerate() {
                 if let Some((lo, hi)) = spec.limits {
@@ -96,8 +106,9 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
         }
     }
     let stats = w.robot().governor_stats(Arm::Right);
+    let worst_speed_ratio = speed_ratio.iter().copied().fold(0.0, f64::max);
     println!(
-        "rejected {rejected}, clamped {clamped}, limited {limited}, max |qd| {max_qd:.2} rad/s ({worst_speed_ratio:.2} x limit), worst limit violation {worst_violation:.4} rad; stats {stats:?}"
+        "seed {seed}: rejected {rejected}, clamped {clamped}, limited {limited}, max |qd| {max_qd:.2} rad/s ({worst_speed_ratio:.2} x limit), worst limit violation {worst_violation:.4} rad; stats {stats:?}"
     );
     assert_eq!(
         rejected, sent_non_finite,
@@ -112,8 +123,10 @@ fn adversarial_target_streams_stay_within_limits_and_are_reported() {
         "joint limits violated by {worst_violation:.4} rad"
     );
     assert!(
-        worst_speed_ratio < 2.0,
-        "joint velocities diverge: {worst_speed_ratio:.2} x the URDF limit (max {max_qd:.2} rad/s)"
+        worst_speed_ratio <= 1.0 + SPEED_TOLERANCE,
+        "seed {seed}: joint speeds exceed the URDF limits by more than {:.0} %: max |qd_i| / limit_i per joint {:?} (max |qd| {max_qd:.2} rad/s)",
+        SPEED_TOLERANCE * 100.0,
+        speed_ratio.map(|r| (r * 100.0).round() / 100.0)
     );
     // After the storm, a sane target is still reached.
     let home = pose(0.55, -0.25, 0.95, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
