@@ -10,8 +10,13 @@ use common::{hold, pose, world};
 use nalgebra::{Isometry3, Vector3};
 use vril_sim::Arm;
 
+/// How far the measured push may be from `K e` (the README's 8, 16, 32 N at 1, 2, 4 cm).
+const FORCE_TOLERANCE: f64 = 0.10;
+
 #[test]
-fn force_on_a_wall_grows_in_proportion_to_the_target_depth_behind_it() {
+fn blocked_gripper_pushes_a_wall_with_the_stiffness_times_the_target_depth() {
+    let stiffness = vril_sim::ControllerConfig::default().stiffness_translation;
+    assert_eq!(stiffness, 800.0, "the README promises K = 800 N/m");
     let mut forces = Vec::new();
     for depth in [0.01, 0.02, 0.04] {
         let mut w = world();
@@ -40,24 +45,15 @@ fn force_on_a_wall_grows_in_proportion_to_the_target_depth_behind_it() {
         forces.push(f / f64::from(samples));
     }
     println!("contact forces at 1, 2, 4 cm: {forces:?} N");
-    assert!(
-        forces[0] > 2.0,
-        "a 1 cm push should press, got {:.2} N",
-        forces[0]
-    );
-    assert!(
-        forces[0] < forces[1] && forces[1] < forces[2],
-        "forces not increasing: {forces:?}"
-    );
-    let (r2, r4) = (forces[1] / forces[0], forces[2] / forces[0]);
-    assert!(
-        (1.6..=2.4).contains(&r2),
-        "2 cm / 1 cm force ratio {r2:.2} is not about 2"
-    );
-    assert!(
-        (3.2..=4.8).contains(&r4),
-        "4 cm / 1 cm force ratio {r4:.2} is not about 4"
-    );
+    for (depth, f) in [0.01, 0.02, 0.04].into_iter().zip(&forces) {
+        let expected = stiffness * depth;
+        assert!(
+            (f - expected).abs() <= FORCE_TOLERANCE * expected,
+            "{:.0} cm behind the wall the gripper pushes {f:.2} N, not K e = {expected:.1} N +- {:.0} %",
+            depth * 100.0,
+            FORCE_TOLERANCE * 100.0
+        );
+    }
 }
 
 #[test]
