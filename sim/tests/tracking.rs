@@ -135,3 +135,107 @@ fn a_figure_eight_stream_is_tracked_within_a_centimetre_rms() {
     );
     assert!(rms <= 0.01, "RMS tracking error {rms:.4} m exceeds 1 cm");
 }
+
+/// Largest steady-state position error with a held load: the same centimetre the
+/// unloaded figure eight is held to.
+const LOADED_TOLERANCE_M: f64 = 0.01;
+
+#[test]
+fn holding_half_a_kilogram_the_gripper_still_reaches_its_targets_within_a_centimetre() {
+    // Exact gravity compensation removes the arm links' weight, not the load's: a held
+    // mass m pulls the tool down by about m g / K, which the stiffness must keep small.
+    let mass = 0.5;
+    let stiffness = vril_sim::ControllerConfig::default().stiffness_translation;
+    let expected_sag = mass * 9.81 / stiffness;
+    let mut w = world();
+    let top = w.table_height();
+    let (x, y) = (0.58, -0.25);
+    let cube = w.add_box(
+        "load",
+        nalgebra::Vector3::repeat(0.02),
+        &nalgebra::Isometry3::translation(x, y, top + 0.02),
+        mass,
+        0.8,
+        [0.9, 0.2, 0.2, 1.0],
+    );
+    let down = |x: f64, y: f64, z: f64| pose(x, y, z, 0.0, FRAC_PI_2, 0.0);
+    common::hold(&mut w, Arm::Right, &down(x, y, top + 0.15), false, 10);
+    for k in 0..=10 {
+        let z = top + 0.15 - 0.013 * f64::from(k);
+        common::hold(&mut w, Arm::Right, &down(x, y, z), false, 1);
+    }
+    common::hold(&mut w, Arm::Right, &down(x, y, top + 0.02), false, 5);
+    common::hold(&mut w, Arm::Right, &down(x, y, top + 0.02), true, 5);
+    assert!(w.grasped_by(cube, Arm::Right), "the load is grasped");
+
+    // Targets spread over the table, each held 2 s; the error is averaged over the last
+    // 0.5 s of each (steady state).
+    let targets = [
+        down(0.58, -0.25, 0.85),
+        down(0.50, -0.35, 0.80),
+        down(0.65, -0.15, 0.90),
+        down(0.62, -0.35, 0.95),
+        down(0.50, -0.15, 0.85),
+    ];
+    let mut worst = 0.0f64;
+    let mut sags = Vec::new();
+    // Lift 10 cm at 0.1 m/s, then move between targets at an operator's 0.2 m/s.
+    for k in 1..=10 {
+        let z = top + 0.02 + 0.01 * f64::from(k);
+        common::hold(&mut w, Arm::Right, &down(x, y, z), true, 1);
+    }
+    let mut at = w.robot().target(Arm::Right).translation.vector;
+    for target in &targets {
+        let to = target.translation.vector;
+        let ticks = ((to - at).norm() / 0.02).ceil().max(1.0);
+        for k in 1..=ticks as usize {
+            let p = at.lerp(&to, k as f64 / ticks);
+            common::hold(&mut w, Arm::Right, &down(p.x, p.y, p.z), true, 1);
+        }
+        at = to;
+        common::hold(&mut w, Arm::Right, target, true, 15);
+        let (mut err, mut sag, mut n) = (0.0, 0.0, 0.0);
+        for _ in 0..5 {
+            w.robot_mut().set_target(Arm::Right, target, true).unwrap();
+            for _ in 0..w.robot().steps_per_tick() {
+                w.step_physics();
+                let tool = w.robot().tool_pose(Arm::Right).translation.vector;
+                err += (tool - target.translation.vector).norm();
+                sag += target.translation.z - tool.z;
+                n += 1.0;
+            }
+        }
+        let (err, sag) = (err / n, sag / n);
+        println!(
+            "load {mass} kg at {:?}: steady-state error {:.2} mm, sag {:.2} mm (m g / K = {:.2} mm)",
+            target.translation.vector.as_slice(),
+            err * 1000.0,
+            sag * 1000.0,
+            expected_sag * 1000.0
+        );
+        let load = w.object_pose(cube).unwrap().translation.vector;
+        let tool = w.robot().tool_pose(Arm::Right).translation.vector;
+        assert!(
+            (load - tool).norm() < 0.015,
+            "load slipped in the gripper: {:.1} mm from the tool point",
+            (load - tool).norm() * 1000.0
+        );
+        worst = worst.max(err);
+        sags.push(sag);
+    }
+    assert!(
+        worst <= LOADED_TOLERANCE_M,
+        "with {mass} kg held the steady-state error reached {:.2} mm (tolerance {:.0} mm)",
+        worst * 1000.0,
+        LOADED_TOLERANCE_M * 1000.0
+    );
+    // And the load really weighs: the gripper sags by m g / K (+- 50 %), so the figure
+    // above is measured with the weight acting, not with it compensated away.
+    let mean_sag = sags.iter().sum::<f64>() / sags.len() as f64;
+    assert!(
+        (mean_sag - expected_sag).abs() <= 0.5 * expected_sag,
+        "mean sag {:.2} mm is not m g / K = {:.2} mm: is the load's weight acting?",
+        mean_sag * 1000.0,
+        expected_sag * 1000.0
+    );
+}
