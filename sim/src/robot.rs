@@ -41,6 +41,12 @@ pub struct GripperConfig {
     pub centring_damping: f64,
     /// Offset of the second and third gripper points from the tool point (m).
     pub point_offset_m: f64,
+    /// Fastest the finger servo's setpoint moves (m/s). Driven straight at the command,
+    /// a finger slammed shut at metres per second and its impact spun the wrist past its
+    /// velocity limits. Faster than the URDF's 0.2 m/s: at that speed an object the
+    /// tasks place into an open hand (hammer, plane, cube) falls out before the pads
+    /// reach it.
+    pub max_speed_m_s: f64,
 }
 
 impl Default for GripperConfig {
@@ -53,6 +59,7 @@ impl Default for GripperConfig {
             centring_stiffness: 20_000.0,
             centring_damping: 60.0,
             point_offset_m: 0.05,
+            max_speed_m_s: 1.0,
         }
     }
 }
@@ -205,10 +212,8 @@ struct ArmRig {
     state: ArmState,
     finger_q: [f64; 2],
     finger_qd: [f64; 2],
-    /// URDF velocity limit of the fingers (m/s).
-    finger_speed: f64,
     /// Where the finger servo pulls each finger now: it moves toward the open or closed
-    /// command at `finger_speed`, so the fingers close at their velocity limit.
+    /// command at `GripperConfig::max_speed_m_s`.
     finger_setpoint: [f64; 2],
     rest: ArmVector,
     torques: ArmVector,
@@ -765,9 +770,6 @@ impl Robot {
                     msg: format!("no {p}gripper_tool_joint"),
                 })?;
             let palm_from_tool = tool_joint.parent_from_joint;
-            let finger_speed = desc
-                .joint(&format!("{p}gripper_l_finger_joint"))
-                .map_or(0.2, |j| j.velocity);
 
             let state = ArmState::new(&kin, q0, ArmVector::zeros());
             let points = gripper_points(&state.tool, config.gripper.point_offset_m);
@@ -784,7 +786,6 @@ impl Robot {
                 state,
                 finger_q: [open; 2],
                 finger_qd: [0.0; 2],
-                finger_speed,
                 finger_setpoint: [open; 2],
                 rest: q0,
                 torques: ArmVector::zeros(),
@@ -1096,11 +1097,9 @@ impl Robot {
             let g = &cfg.gripper;
             let target = if rig.gripper_closed { 0.0 } else { 0.045 };
             let (q, qd) = (rig.finger_q, rig.finger_qd);
-            // The setpoint runs toward the command at the fingers' URDF velocity limit
-            // (a finger driven straight at the command slammed shut at metres per second
-            // and its impact spun the wrist past its own limits); blocked by an object,
-            // the squeeze still grows to the same force as before.
-            let max_step = rig.finger_speed * tick_s / f64::from(self.steps_per_tick);
+            // The setpoint runs toward the command at a bounded speed; blocked by an
+            // object, the squeeze still grows to the same force as before.
+            let max_step = g.max_speed_m_s * tick_s / f64::from(self.steps_per_tick);
             for sp in &mut rig.finger_setpoint {
                 *sp += (target - *sp).clamp(-max_step, max_step);
             }
