@@ -5,7 +5,8 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
-use vril_sim::{Arm, StepProfile, World, WorldConfig};
+use vril_sim::rapier3d::prelude::ColliderHandle;
+use vril_sim::{Arm, ObjectId, StepProfile, World, WorldConfig};
 
 use crate::machine::Machine;
 
@@ -16,9 +17,12 @@ pub struct SimScene {
     pub name: String,
     /// Loose objects besides robot and table.
     pub objects: usize,
+    /// Whether the left arm is simulated (false: parked as fixed colliders, as tasks that
+    /// use only the right arm have it).
+    pub left_arm_active: bool,
     /// Simulated seconds run.
     pub simulated_s: f64,
-    /// Wall seconds for them.
+    /// Wall seconds for them (physics steps only, not the measurements below).
     pub wall_s: f64,
     /// Real-time factor: simulated / wall time.
     pub rtf: f64,
@@ -28,6 +32,25 @@ pub struct SimScene {
     pub controller_us_per_step: f64,
     /// Microseconds per 1 kHz step in rapier.
     pub physics_us_per_step: f64,
+    /// RMS distance between the right gripper's tool point and its target at the end of
+    /// each 10 Hz tick, after the first second (mm).
+    pub tracking_rms_mm: f64,
+    /// Largest such distance (mm).
+    pub tracking_max_mm: f64,
+    /// Ticks at whose end a robot collider touched a loose object.
+    pub ticks_in_contact: u64,
+    /// Ticks measured.
+    pub ticks: u64,
+    /// Most loose objects touching the robot at the end of one tick.
+    pub max_objects_in_contact: usize,
+    /// Loose objects the robot touched at least once.
+    pub objects_touched: usize,
+    /// Loose objects that ended more than 1 cm from where they started.
+    pub objects_moved: usize,
+    /// Threads that used CPU time while the scene ran (measured, `/proc/self/task`).
+    pub threads: usize,
+    /// CPU seconds of all threads per wall second of the run (1.0 = one core busy).
+    pub cpu_per_wall: f64,
 }
 
 /// Result of `vril bench sim`.
@@ -44,10 +67,56 @@ pub struct SimBench {
     pub scenes: Vec<SimScene>,
     /// Physics rate.
     pub physics_hz: u32,
-    /// Threads used by the simulation.
+    /// Threads that used CPU time while the scenes ran, measured (the most of any scene;
+    /// rapier is built without its `parallel` feature, so the physics runs on the
+    /// calling thread).
     pub threads: usize,
+    /// Whether `threads` was measured (false where `/proc/self/task` is unreadable: then
+    /// it is the one calling thread).
+    pub threads_measured: bool,
     /// The host.
     pub machine: Machine,
+}
+
+/// Where the operator points at tick `k`: a sweep over the table with the closed gripper
+/// pointing down, its fingertips 1.5 cm above the top, through the boxes (3 to 5 cm tall).
+/// It starts in front of them (x = 0.47 m) and ploughs through their first rows.
+fn sweep_target(k: u64, top: f64) -> Isometry3<f64> {
+    let s = k as f64 * 0.1;
+    Isometry3::from_parts(
+        Translation3::new(
+            0.56 - 0.09 * (0.9 * s).cos(),
+            -0.25 + 0.16 * (0.6 * s).sin(),
+            top + 0.03,
+        ),
+        UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.3 * (0.5 * s).sin()),
+    )
+}
+
+/// `count` boxes, 3 to 5 cm, one layer on a 6 cm grid from 0.52 m over the table in
+/// front of the right arm (10 columns; the sweep crosses the first rows).
+fn place_boxes(world: &mut World, count: usize) -> Vec<ObjectId> {
+    let top = world.table_height();
+    let spacing = 0.06;
+    (0..count)
+        .map(|i| {
+            // A low-discrepancy sequence: sizes and offsets vary, the same every run.
+            let u = (i as f64 * 0.618_033_988_75).fract();
+            let v = (i as f64 * 0.754_877_666_2).fract();
+            let half = 0.015 + 0.01 * u;
+            let (row, col) = ((i / 10) as f64, (i % 10) as f64);
+            let x = 0.52 + spacing * row + 0.01 * (v - 0.5);
+            let y = -0.25 + spacing * (col - 4.5) + 0.01 * (u - 0.5);
+            world.add_box(
+                &format!("box{i}"),
+                Vector3::repeat(half),
+                &Isometry3::translation(x, y, top + half + 0.001),
+                0.05,
+                0.6,
+                [u as f32, v as f32, 0.5, 1.0],
+            )
+        })
+        .collect()
 }
 
 fn run_scene(
@@ -56,26 +125,40 @@ fn run_scene(
     left_arm_active: bool,
     seconds: f64,
     progress: bool,
-) -> Result<SimScene, vril_sim::SimError> {
+) -> Result<(SimScene, bool), vril_sim::SimError> {
     let mut config = WorldConfig {
         seed: 1,
         ..WorldConfig::default()
     };
     config.robot.left_arm_active = left_arm_active;
     let mut world = World::new(config)?;
-    if objects == 1 {
-        let top = world.table_height();
-        world.add_box(
+    if world.robot().arm_active(Arm::Left) != left_arm_active {
+        return Err(vril_sim::SimError::Config(format!(
+            "{name}: left arm active = {}, asked for {left_arm_active}",
+            world.robot().arm_active(Arm::Left)
+        )));
+    }
+    let top = world.table_height();
+    let loose = if objects == 1 {
+        vec![world.add_box(
             "cube",
             Vector3::repeat(0.02),
             &Isometry3::translation(0.7, 0.1, top + 0.02),
             0.1,
             0.8,
             [0.9, 0.2, 0.2, 1.0],
-        );
+        )]
     } else {
-        world.scatter_boxes(objects);
-    }
+        place_boxes(&mut world, objects)
+    };
+    let robot_colliders: Vec<ColliderHandle> = world
+        .robot()
+        .link_bodies()
+        .iter()
+        .filter_map(|&b| world.physics().bodies.get(b))
+        .flat_map(|b| b.colliders().iter().copied())
+        .collect();
+    let start_poses: Vec<_> = loose.iter().map(|&o| world.object_pose(o)).collect();
     let ticks = (seconds * 10.0).round() as u64;
     let bar = if progress {
         ProgressBar::new(ticks)
@@ -88,52 +171,98 @@ fn run_scene(
     );
     bar.set_message(name.to_owned());
     let mut profile = StepProfile::default();
-    let start = Instant::now();
+    let (mut sq, mut worst, mut measured) = (0.0, 0.0f64, 0u64);
+    let (mut ticks_in_contact, mut max_in_contact) = (0u64, 0usize);
+    let mut touched = vec![false; loose.len()];
+    let mut wall_s = 0.0;
+    let cpu_before = crate::machine::thread_cpu_ticks();
+    let run_start = Instant::now();
     for k in 0..ticks {
-        // The operator sweeps the gripper over the table, so the controller works.
-        let s = k as f64 * 0.1;
-        let target = Isometry3::from_parts(
-            Translation3::new(
-                0.58 + 0.08 * (0.9 * s).sin(),
-                -0.25 + 0.12 * (0.6 * s).sin(),
-                0.9,
-            ),
-            UnitQuaternion::from_euler_angles(0.0, 1.4, 0.3 * (0.5 * s).sin()),
-        );
-        world.robot_mut().set_target(Arm::Right, &target, false)?;
+        let target = sweep_target(k, top);
+        world.robot_mut().set_target(Arm::Right, &target, true)?;
+        let start = Instant::now();
         for _ in 0..world.robot().steps_per_tick() {
             world.step_physics_profiled(&mut profile);
         }
+        wall_s += start.elapsed().as_secs_f64();
+        // Measured outside the timed steps: the error to the accepted target (the
+        // governor's), and which loose objects the robot touches.
+        if k >= 10 {
+            let accepted = world.robot().target(Arm::Right).translation.vector;
+            let d = (world.robot().tool_pose(Arm::Right).translation.vector - accepted).norm();
+            sq += d * d;
+            worst = worst.max(d);
+            measured += 1;
+        }
+        let mut in_contact = 0;
+        for (i, &o) in loose.iter().enumerate() {
+            if world.touching(o, &robot_colliders) {
+                touched[i] = true;
+                in_contact += 1;
+            }
+        }
+        ticks_in_contact += u64::from(in_contact > 0);
+        max_in_contact = max_in_contact.max(in_contact);
         bar.inc(1);
     }
-    let wall_s = start.elapsed().as_secs_f64();
+    let run_wall_s = run_start.elapsed().as_secs_f64();
+    let cpu_after = crate::machine::thread_cpu_ticks();
     bar.finish_and_clear();
+    let (threads, cpu_s, threads_measured) = match (cpu_before, cpu_after) {
+        (Some(b), Some(a)) => {
+            let (n, cpu) = crate::machine::busy_threads(&b, &a);
+            (n.max(1), cpu, true)
+        }
+        _ => (1, run_wall_s, false),
+    };
+    let objects_moved = loose
+        .iter()
+        .zip(&start_poses)
+        .filter(|(o, p0)| match (world.object_pose(**o), **p0) {
+            (Some(p1), Some(p0)) => (p1.translation.vector - p0.translation.vector).norm() > 0.01,
+            _ => false,
+        })
+        .count();
     let simulated_s = world.time_s();
     let steps = profile.steps.max(1) as f64;
-    Ok(SimScene {
+    let scene = SimScene {
         name: name.to_owned(),
         objects,
+        left_arm_active,
         simulated_s,
         wall_s,
         rtf: simulated_s / wall_s,
         wall_ms_per_simulated_s: wall_s * 1000.0 / simulated_s,
         controller_us_per_step: profile.controller_s * 1e6 / steps,
         physics_us_per_step: profile.physics_s * 1e6 / steps,
-    })
+        tracking_rms_mm: (sq / measured.max(1) as f64).sqrt() * 1000.0,
+        tracking_max_mm: worst * 1000.0,
+        ticks_in_contact,
+        ticks,
+        max_objects_in_contact: max_in_contact,
+        objects_touched: touched.iter().filter(|t| **t).count(),
+        objects_moved,
+        threads,
+        cpu_per_wall: cpu_s / run_wall_s,
+    };
+    Ok((scene, threads_measured))
 }
 
-/// Measures the real-time factor of physics + controller at 1 kHz on one thread.
+/// Measures the real-time factor of physics + controller at 1 kHz, with the tracking
+/// error and the contacts of a sweep through the objects.
 pub fn sim(seconds: f64, progress: bool) -> Result<SimBench, vril_sim::SimError> {
-    let one = run_scene("robot + table + 1 object", 1, true, seconds, progress)?;
-    let hundred = run_scene("robot + table + 100 objects", 100, true, seconds, progress)?;
-    let parked = run_scene("1 object, left arm parked", 1, false, seconds, progress)?;
+    let (one, m1) = run_scene("robot + table + 1 object", 1, true, seconds, progress)?;
+    let (hundred, m2) = run_scene("robot + table + 100 objects", 100, true, seconds, progress)?;
+    let (parked, m3) = run_scene("1 object, left arm parked", 1, false, seconds, progress)?;
+    let threads = one.threads.max(hundred.threads).max(parked.threads);
     Ok(SimBench {
         rtf_one_object: one.rtf,
         rtf_hundred_objects: hundred.rtf,
         rtf_one_object_left_arm_parked: parked.rtf,
         scenes: vec![one, hundred, parked],
         physics_hz: WorldConfig::default().physics_hz,
-        threads: 1,
+        threads,
+        threads_measured: m1 && m2 && m3,
         machine: Machine::detect(),
     })
 }
@@ -142,8 +271,15 @@ impl SimBench {
     /// The human-readable report.
     pub fn report(&self) -> String {
         let mut s = format!(
-            "vril bench sim — {} Hz physics + controller, {} thread\n",
-            self.physics_hz, self.threads
+            "vril bench sim — {} Hz physics + controller, {} thread{} ({})\n",
+            self.physics_hz,
+            self.threads,
+            if self.threads == 1 { "" } else { "s" },
+            if self.threads_measured {
+                "measured"
+            } else {
+                "not measured"
+            }
         );
         s += &format!("machine: {}\n", self.machine.line());
         for sc in &self.scenes {
@@ -154,6 +290,22 @@ impl SimBench {
                 sc.wall_ms_per_simulated_s,
                 sc.controller_us_per_step,
                 sc.physics_us_per_step
+            );
+            s += &format!(
+                "{:<28} tracking RMS {:.1} mm, max {:.1} mm; in contact {}/{} ticks, {} of {} objects touched, {} moved; left arm {}\n",
+                "",
+                sc.tracking_rms_mm,
+                sc.tracking_max_mm,
+                sc.ticks_in_contact,
+                sc.ticks,
+                sc.objects_touched,
+                sc.objects,
+                sc.objects_moved,
+                if sc.left_arm_active {
+                    "active"
+                } else {
+                    "parked"
+                }
             );
         }
         s

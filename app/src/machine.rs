@@ -53,3 +53,52 @@ impl Machine {
         )
     }
 }
+
+/// CPU time (clock ticks) of each thread of this process, by thread id, from
+/// `/proc/self/task/*/stat`; `None` where that is not readable (not Linux).
+pub fn thread_cpu_ticks() -> Option<Vec<(u64, u64)>> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc/self/task").ok()? {
+        let Ok(entry) = entry else { continue };
+        let Some(tid) = entry
+            .file_name()
+            .to_str()
+            .and_then(|s| s.parse::<u64>().ok())
+        else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else {
+            continue;
+        };
+        // Fields after the command name (which may hold spaces, inside parentheses):
+        // state is field 3, utime 14, stime 15.
+        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+            continue;
+        };
+        let fields: Vec<&str> = rest.split_whitespace().collect();
+        let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<u64>().ok());
+        if let (Some(user), Some(system)) = (ticks(11), ticks(12)) {
+            out.push((tid, user + system));
+        }
+    }
+    Some(out)
+}
+
+/// Busy threads between two [`thread_cpu_ticks`] samples: threads whose CPU time grew
+/// (threads started in between count if they used any), and the CPU seconds they used
+/// together (at the usual 100 ticks per second).
+pub fn busy_threads(before: &[(u64, u64)], after: &[(u64, u64)]) -> (usize, f64) {
+    let mut busy = 0;
+    let mut ticks = 0;
+    for &(tid, t1) in after {
+        let t0 = before
+            .iter()
+            .find(|(id, _)| *id == tid)
+            .map_or(0, |&(_, t)| t);
+        if t1 > t0 {
+            busy += 1;
+            ticks += t1 - t0;
+        }
+    }
+    (busy, ticks as f64 / 100.0)
+}
