@@ -43,6 +43,12 @@ pub struct GripperConfig {
     pub centring_damping: f64,
     /// Offset of the second and third gripper points from the tool point (m).
     pub point_offset_m: f64,
+    /// Fastest the finger servo's setpoint moves (m/s). Driven straight at the command,
+    /// a finger slammed shut at metres per second and its impact spun the wrist past its
+    /// velocity limits. Faster than the URDF's 0.2 m/s: at that speed an object the
+    /// tasks place into an open hand (hammer, plane, cube) falls out before the pads
+    /// reach it.
+    pub max_speed_m_s: f64,
 }
 
 impl Default for GripperConfig {
@@ -55,6 +61,7 @@ impl Default for GripperConfig {
             centring_stiffness: 20_000.0,
             centring_damping: 60.0,
             point_offset_m: 0.05,
+            max_speed_m_s: 1.0,
         }
     }
 }
@@ -207,6 +214,9 @@ struct ArmRig {
     state: ArmState,
     finger_q: [f64; 2],
     finger_qd: [f64; 2],
+    /// Where the finger servo pulls each finger now: it moves toward the open or closed
+    /// command at `GripperConfig::max_speed_m_s`.
+    finger_setpoint: [f64; 2],
     rest: ArmVector,
     torques: ArmVector,
     history: VecDeque<GripperPoints>,
@@ -743,6 +753,7 @@ impl Robot {
                 state,
                 finger_q: [open; 2],
                 finger_qd: [0.0; 2],
+                finger_setpoint: [open; 2],
                 rest: q0,
                 torques: ArmVector::zeros(),
                 history: std::iter::repeat_n(points, POINT_HISTORY).collect(),
@@ -1053,8 +1064,15 @@ impl Robot {
             let g = &cfg.gripper;
             let target = if rig.gripper_closed { 0.0 } else { 0.045 };
             let (q, qd) = (rig.finger_q, rig.finger_qd);
+            // The setpoint runs toward the command at a bounded speed; blocked by an
+            // object, the squeeze still grows to the same force as before.
+            let max_step = g.max_speed_m_s * tick_s / f64::from(self.steps_per_tick);
+            for sp in &mut rig.finger_setpoint {
+                *sp += (target - *sp).clamp(-max_step, max_step);
+            }
+            let setpoint = rig.finger_setpoint;
             for (k, f) in rig.fingers.iter().enumerate() {
-                let squeeze = (g.stiffness * (target - q[k]) - g.damping * qd[k])
+                let squeeze = (g.stiffness * (setpoint[k] - q[k]) - g.damping * qd[k])
                     .clamp(-g.max_force_n, g.max_force_n);
                 // Equal and opposite on the two fingers: it moves neither the gap nor
                 // the hand, only keeps the fingers centred.
