@@ -219,7 +219,7 @@ fn cube_plane_and_cloth_places_have_the_appendix_geometry() {
         let s = span(r);
         assert!(s[0] * 100.0 <= CLOTH_REGION_CM + 0.5 && s[1] * 100.0 <= CLOTH_REGION_CM + 0.5);
     }
-    assert!(gap >= 0.19 && gap <= 0.21 + 2.0 * 0.01, "gap {gap:.3} m");
+    assert!((0.19..=0.23).contains(&gap), "gap {gap:.3} m");
     // Test: between the regions, in neither.
     for p in positions(TaskName::Cloth, Split::Test, "cloth") {
         let a_top = a.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);

@@ -60,7 +60,7 @@ fn the_head_camera_sees_the_cloth_on_the_table_where_the_physics_has_it() {
     // lies on the cloth (within 2 cm of a particle: a grid cell's half diagonal is 1.6).
     let cam = scene.head_camera;
     let k = cam.intrinsics;
-    let particles = ep.world.cloth_positions(0);
+    let particles = ep.world.cloth_positions(ep.state.cloth().unwrap()).unwrap();
     let (mut blue, mut on_cloth) = (0u32, 0u32);
     for y in 0..frame.height {
         for x in 0..frame.width {
