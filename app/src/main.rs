@@ -47,7 +47,8 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchArea {
-    /// Real-time factor of physics + controller at 1 kHz on one thread.
+    /// Real-time factor of physics + controller at 1 kHz, tracking error and contacts
+    /// per scene, with the threads measured.
     Sim {
         /// Print JSON instead of the readable report.
         #[arg(long)]

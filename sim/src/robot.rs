@@ -963,15 +963,18 @@ impl Robot {
     }
 
     /// Measured head (pan, tilt) in rad.
-    pub fn head_angles(&self, physics: &PhysicsWorld) -> (f64, f64) {
+    pub(crate) fn head_angles(&self, physics: &PhysicsWorld) -> (f64, f64) {
         (
             joint_coord(physics, &self.head.joints[0]).0,
             joint_coord(physics, &self.head.joints[1]).0,
         )
     }
 
-    /// The head camera's optical-frame pose and intrinsics.
-    pub fn head_camera(&self, physics: &PhysicsWorld) -> HeadCamera {
+    /// The head camera's optical-frame pose and intrinsics, read from `physics`, which
+    /// must be the robot's own ([`crate::World::head_camera`] is the public way in).
+    pub(crate) fn head_camera(&self, physics: &PhysicsWorld) -> HeadCamera {
+        // Invariant: the robot's bodies live in its world's physics, which only `World`
+        // mutates and never removes a robot body from; the fallback is unreachable.
         let tilt = physics
             .bodies
             .get(self.head.joints[1].child)
@@ -984,7 +987,8 @@ impl Robot {
 
     /// `base_from_tool` of `arm` read from the simulated bodies (not from the model):
     /// used to check that the controller's kinematics match the physics.
-    pub fn tool_pose_from_bodies(&self, physics: &PhysicsWorld, arm: Arm) -> Isometry3<f64> {
+    pub(crate) fn tool_pose_from_bodies(&self, physics: &PhysicsWorld, arm: Arm) -> Isometry3<f64> {
+        // Invariant as in `head_camera`: the palm body is in the robot's own physics.
         let r = self.rig(arm);
         let Some(palm) = r.joints.get(ARM_DOF - 1).map(|j| j.child) else {
             return r.state.tool;

@@ -23,7 +23,7 @@ fn controller_kinematics_match_the_simulated_bodies_while_moving() {
         hold(&mut w, Arm::Right, &target, false, 1);
         for arm in Arm::BOTH {
             let model = w.robot().tool_pose(arm);
-            let bodies = w.robot().tool_pose_from_bodies(w.physics(), arm);
+            let bodies = w.tool_pose_from_bodies(arm);
             assert!((model.translation.vector - bodies.translation.vector).norm() < 1e-4);
             assert!(model.rotation.angle_to(&bodies.rotation) < 1e-3);
         }
@@ -49,7 +49,7 @@ fn arms_hold_still_without_commands_because_gravity_is_compensated() {
 #[test]
 fn head_camera_follows_pan_and_tilt_and_sees_the_table() {
     let mut w = world();
-    let cam = w.robot().head_camera(w.physics());
+    let cam = w.head_camera();
     assert_eq!((cam.intrinsics.width, cam.intrinsics.height), (640, 480));
     assert!((cam.intrinsics.horizontal_fov().to_degrees() - 57.0).abs() < 1e-9);
     // Optical z (forward) points down toward the table in front of the robot.
@@ -67,7 +67,7 @@ fn head_camera_follows_pan_and_tilt_and_sees_the_table() {
     for _ in 0..10 {
         w.step();
     }
-    let (pan, tilt) = w.robot().head_angles(w.physics());
+    let (pan, tilt) = w.head_angles();
     assert!(
         (pan - 0.5).abs() < 0.02 && (tilt - 0.3).abs() < 0.02,
         "head at {pan}, {tilt}"
@@ -115,7 +115,7 @@ fn the_scene_snapshot_holds_robot_table_and_objects_with_their_colours() {
     assert!((c.colour[0] - 0.9).abs() < 0.01 && (c.colour[1] - 0.2).abs() < 0.01);
     assert!((c.world_from_shape.translation.z - (w.table_height() + 0.02)).abs() < 1e-3);
     assert_eq!(scene.grippers.len(), 2);
-    assert_eq!(scene.head_camera, w.robot().head_camera(w.physics()));
+    assert_eq!(scene.head_camera, w.head_camera());
 }
 
 #[test]

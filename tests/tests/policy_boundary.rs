@@ -70,8 +70,14 @@ fn a_policy_sees_rendered_frames_and_its_controls_move_the_gripper() {
         (0.07..0.13).contains(&rise),
         "the observed gripper rose {rise:.3} m in 2 s"
     );
-    // And the frames change with it (the arm moves through the view).
-    assert_ne!(policy.seen[0].frame(), policy.seen[20].frame());
+    // The first frame is the head camera's render of the initial state, nothing else.
+    let fresh = Episode::new(TaskName::Reaching, Split::Test, 2).unwrap();
+    let direct =
+        vril_sim::observation::Camera::capture(&mut camera(), &fresh.world.scene()).unwrap();
+    assert!(
+        first.frame() == &direct,
+        "the observation is not the camera's frame"
+    );
 }
 
 #[test]

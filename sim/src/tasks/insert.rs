@@ -14,11 +14,11 @@ use crate::SimError;
 use crate::kinematics::Arm;
 use crate::motion::{Segment, Style};
 use crate::scene::ShapeKind;
-use crate::world::{BodyKind, ObjectPart, World};
+use crate::world::{BodyKind, ObjectPart, SnapFitSpec, World};
 
 const CUBE_INFO: TaskInfo = TaskInfo {
     description: "insert a block into the matching slot of a shape-sorting cube held by the left gripper",
-    success_rule: "at rest, the whole block (every corner) is inside the cube, below its top face, and released (gripper open, pads off it)",
+    success_rule: "at rest, the whole block (every corner) is below the cube's top face, its centre inside the cube's walls, and released (gripper open, pads off it)",
     typical_failures: &[
         "stopped short of the slot",
         "dropped the block",
@@ -387,11 +387,11 @@ fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
         .iter()
         .map(|c| c.z)
         .fold(f64::NEG_INFINITY, f64::max);
-    // Inside the hollow cube: below its top face, within its walls.
+    // Inside the hollow cube: every corner below its top face, the centre within its
+    // walls (corners may press into a 4 mm wall by solver slop; a block beside the
+    // cube has its centre outside them).
     let inner = CUBE_HALF - WALL;
-    let in_footprint = corners
-        .iter()
-        .all(|c| c.x.abs() < inner && c.y.abs() < inner);
+    let in_footprint = local.translation.x.abs() < inner && local.translation.y.abs() < inner;
     let fully_in = highest < CUBE_HALF && in_footprint;
     let centre_in = local.translation.z < CUBE_HALF
         && local.translation.x.abs() < inner
@@ -447,10 +447,11 @@ fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
 
 const PLANE_INFO: TaskInfo = TaskInfo {
     description: "fit the wheels (a peg under a rectangular base) into the socket of a toy plane held by the left gripper",
-    success_rule: "at rest, peg and base sit fully in the socket (within 3 mm) and stay there through knocks on the hub from four sides",
+    success_rule: "at rest, peg and base sit fully in the socket (within 3 mm) and stay there through knocks on the hub from four sides and a 1 N pull straight up",
     typical_failures: &[
         "did not land the peg in the plane",
         "wheels knocked out by the push",
+        "wheels pulled out",
     ],
     // 4 x 4 corner pairs, but the wheels' yaw varies continuously.
     train_states: None,
@@ -489,6 +490,10 @@ const HUB_HALF: [f64; 3] = [0.01, 0.008, 0.01];
 const HUB_GRASP: f64 = 0.005 + 0.01 + 0.006;
 /// Each of the judge's four knocks on the seated wheels (N s).
 const KNOCK_IMPULSE_N_S: f64 = 0.01;
+/// The judge's upward pull on the seated wheels (N): five times their weight.
+const PULL_N: f64 = 1.0;
+/// The force that holds clicked-in wheels in the socket (N).
+const SNAP_HOLD_N: f64 = 3.0;
 /// Where the socket is along the fuselage (y, plane frame): the front half.
 const SOCKET_Y: f64 = -0.03;
 
@@ -724,7 +729,25 @@ fn put_plane_in_left_hand(ep: &mut Episode) -> Result<(), SimError> {
         Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.045, 0.0)),
         UnitQuaternion::from_euler_angles(0.0, 0.0, -std::f64::consts::FRAC_PI_2),
     );
-    put_in_left_hand(ep, "plane", &pose, &hold, &plane_parts(), 0.15)
+    put_in_left_hand(ep, "plane", &pose, &hold, &plane_parts(), 0.15)?;
+    // The wheels click into the socket when pushed home, as a toy's press fit does.
+    let (plane, wheels) = (ep.object_id("plane")?, ep.object_id("wheels")?);
+    ep.world.add_snap_fit(
+        plane,
+        wheels,
+        SnapFitSpec {
+            parent_from_seat: Isometry3::translation(0.0, SOCKET_Y, seat_height()),
+            capture_depth_m: 0.0015,
+            capture_lateral_m: 0.002,
+            holding_force_n: SNAP_HOLD_N,
+            release_m: 0.004,
+        },
+    )
+}
+
+/// The base centre's height in the plane's frame when seated.
+fn seat_height() -> f64 {
+    PLANE_HALF[2] - RECESS_DEPTH + BASE_HALF[2]
 }
 
 fn plan_plane(
@@ -857,8 +880,7 @@ fn seated(ep: &Episode) -> bool {
 /// Base centre in the plane's frame minus its seated place (m).
 fn seat_error(plane: &Isometry3<f64>, wheels: &Isometry3<f64>) -> Vector3<f64> {
     let local = plane.inverse() * wheels;
-    local.translation.vector
-        - Vector3::new(0.0, SOCKET_Y, PLANE_HALF[2] - RECESS_DEPTH + BASE_HALF[2])
+    local.translation.vector - Vector3::new(0.0, SOCKET_Y, seat_height())
 }
 
 fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
@@ -913,6 +935,29 @@ fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
             break;
         }
     }
+    // And a pull straight up, five times the wheels' weight, for half a second.
+    let mut pulled_out = None;
+    if knocked_out.is_none() {
+        ep.world
+            .add_force(wheels_id, Vector3::new(0.0, 0.0, PULL_N))?;
+        ep.manual_hold(5, false)?;
+        ep.world.clear_forces(wheels_id)?;
+        ep.manual_hold(3, false)?;
+        let e3 = seat_error(&pose(ep, plane_id)?, &pose(ep, wheels_id)?);
+        worst = worst.max(e3.norm());
+        if !(e3.z.abs() < 0.003 && e3.x.abs() < 0.003 && e3.y.abs() < 0.003) {
+            pulled_out = Some(e3.norm());
+        }
+    }
+    if let Some(err) = pulled_out {
+        failures.push(Failure {
+            name: "wheels pulled out",
+            detail: format!(
+                "base {:.1} mm from its seat after a {PULL_N} N pull",
+                err * 1000.0
+            ),
+        });
+    }
     if let Some((side, err)) = knocked_out {
         failures.push(Failure {
             name: "wheels knocked out by the push",
@@ -923,9 +968,9 @@ fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
         });
     }
     Ok(Outcome {
-        success: knocked_out.is_none(),
+        success: knocked_out.is_none() && pulled_out.is_none(),
         detail: format!(
-            "base {:.1} mm from its seat, at most {:.1} mm during four knocks",
+            "base {:.1} mm from its seat, at most {:.1} mm through four knocks and a pull",
             e.norm() * 1000.0,
             worst * 1000.0
         ),
@@ -963,6 +1008,9 @@ impl Task for Cube {
     }
     fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
         evaluate_cube(ep)
+    }
+    fn rests_in(&self, role: &str) -> Option<&'static str> {
+        (role == "block").then_some("cube")
     }
     fn regions(&self) -> Vec<(&'static str, Region)> {
         // The cube's two places and the block's triangle (midpoints lie inside too).
@@ -1015,6 +1063,9 @@ impl Task for Plane {
     }
     fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
         evaluate_plane(ep)
+    }
+    fn rests_in(&self, role: &str) -> Option<&'static str> {
+        (role == "wheels").then_some("plane")
     }
     fn regions(&self) -> Vec<(&'static str, Region)> {
         vec![

@@ -286,6 +286,13 @@ pub trait Task: Sync {
     /// The start regions of the task's objects, `(role, region)` in the base frame, as
     /// the appendix describes them (fixed objects: a point region).
     fn regions(&self) -> Vec<(&'static str, Region)>;
+
+    /// The object whose frame an object's rest is judged in, when it sits in something
+    /// the robot holds (the block in the cube): it moves with its holder's hand, and is
+    /// at rest when still relative to it. `None`: the world frame.
+    fn rests_in(&self, _role: &str) -> Option<&'static str> {
+        None
+    }
 }
 
 /// The start regions of a task's objects (see [`Task::regions`]).
@@ -306,12 +313,16 @@ pub struct TickRecord {
     pub cloth_centre: Option<Vector3<f64>>,
 }
 
-/// Linear speed under which an object counts as at rest (m/s).
-pub const REST_SPEED_M_S: f64 = 0.01;
-/// Angular speed under which an object counts as at rest (rad/s).
-pub const REST_TURN_RAD_S: f64 = 0.2;
+/// An object is at rest when over the last [`REST_WINDOW_TICKS`] it moved less than
+/// this (m)...
+pub const REST_MOVE_M: f64 = 0.002;
+/// ...and turned less than this (rad). A window, not an instantaneous speed: contact
+/// jitter is not motion, a fruit rolling at 1 cm/s is.
+pub const REST_TURN_RAD: f64 = 0.05;
+/// The window over which rest is judged (10 Hz ticks: 0.5 s).
+pub const REST_WINDOW_TICKS: usize = 5;
 /// The longest the judge waits for the objects to come to rest (10 Hz ticks).
-pub const REST_WAIT_TICKS: u32 = 30;
+pub const REST_WAIT_TICKS: u32 = 50;
 
 /// One task from one initial state.
 pub struct Episode {
@@ -524,63 +535,63 @@ impl Episode {
         )
     }
 
-    /// Holds the last command until every task object (and cloth particle) is slower
-    /// than [`REST_SPEED_M_S`] and [`REST_TURN_RAD_S`], for at most [`REST_WAIT_TICKS`].
-    /// Returns the ticks waited, or `None` if they were still moving then.
-    pub fn come_to_rest(&mut self) -> Result<Option<u32>, SimError> {
+    /// Holds the last command until every loose task object and cloth particle is at
+    /// rest ([`REST_MOVE_M`], [`REST_TURN_RAD`] over [`REST_WINDOW_TICKS`]), for at most
+    /// [`REST_WAIT_TICKS`]. Returns the ticks waited, or the largest motion over the last
+    /// window `(m, rad)` if they were still moving then.
+    pub fn come_to_rest(&mut self) -> Result<Result<u32, (f64, f64)>, SimError> {
         let target = self.world.robot().target(Arm::Right);
         let closed = self.world.robot().gripper_closed(Arm::Right);
-        for waited in 0..=REST_WAIT_TICKS {
-            if self.at_rest()? {
-                return Ok(Some(waited));
-            }
-            if waited == REST_WAIT_TICKS {
-                break;
-            }
+        let mut window = std::collections::VecDeque::new();
+        window.push_back(self.loose_poses()?);
+        let mut motion = (0.0, 0.0);
+        for waited in 1..=REST_WAIT_TICKS {
             self.world
                 .robot_mut()
                 .set_target(Arm::Right, &target, closed)?;
             self.world.step();
+            window.push_back(self.loose_poses()?);
+            if window.len() > REST_WINDOW_TICKS + 1 {
+                window.pop_front();
+            }
+            if window.len() == REST_WINDOW_TICKS + 1 {
+                motion = motion_between(&window[0], &window[REST_WINDOW_TICKS]);
+                if motion.0 < REST_MOVE_M && motion.1 < REST_TURN_RAD {
+                    return Ok(Ok(waited));
+                }
+            }
         }
-        Ok(None)
+        Ok(Err(motion))
     }
 
-    fn at_rest(&self) -> Result<bool, SimError> {
-        let (v, w) = self.fastest_motion()?;
-        Ok(v < REST_SPEED_M_S && w < REST_TURN_RAD_S)
-    }
-
-    /// The fastest linear and angular speed of any task object or cloth particle that
-    /// the robot does not hold. Held things move with the hand (a hammer pivoting in the
+    /// The poses of the task objects and cloth particles the robot does not hold
+    /// (`None` for held ones). Held things move with the hand (a hammer pivoting in the
     /// pads, a cloth swaying) and their judges test the hold itself; loose ones must be
     /// still before the judge looks.
-    pub fn fastest_motion(&self) -> Result<(f64, f64), SimError> {
-        let (mut v, mut w) = (0.0f64, 0.0f64);
+    fn loose_poses(&self) -> Result<Vec<Option<Isometry3<f64>>>, SimError> {
+        let mut out = Vec::new();
         for (role, id) in &self.state.objects {
             if Arm::BOTH.iter().any(|arm| self.world.grasped_by(*id, *arm)) {
+                out.push(None);
                 continue;
             }
-            let missing = || SimError::Config(format!("{}: {role} has no body", self.task));
-            v = v.max(self.world.object_velocity(*id).ok_or_else(missing)?.norm());
-            w = w.max(
-                self.world
-                    .object_angular_velocity(*id)
-                    .ok_or_else(missing)?
-                    .norm(),
-            );
+            let mut pose = self.require_pose(role)?;
+            if let Some(holder) = self.task.task().rests_in(role) {
+                pose = self.require_pose(holder)?.inverse() * pose;
+            }
+            out.push(Some(pose));
         }
         if let Some(cloth) = self.state.cloth {
             let pads = self
                 .world
                 .robot()
                 .finger_colliders(self.world.physics(), Arm::Right);
-            if self.world.cloth_touching(cloth, &pads)?.is_empty() {
-                for p in self.world.cloth_velocities(cloth)? {
-                    v = v.max(p.norm());
-                }
+            let held = !self.world.cloth_touching(cloth, &pads)?.is_empty();
+            for p in self.world.cloth_positions(cloth)? {
+                out.push((!held).then(|| Isometry3::translation(p.x, p.y, p.z)));
             }
         }
-        Ok((v, w))
+        Ok(out)
     }
 
     /// Judges the episode: waits (bounded) until the objects are at rest, then runs the
@@ -588,17 +599,17 @@ impl Episode {
     /// (close the gripper, lift it, knock): call it once, at the end.
     pub fn evaluate(&mut self) -> Result<Outcome, SimError> {
         let rest = self.come_to_rest()?;
-        let (v, w) = self.fastest_motion()?;
         let mut outcome = self.task.task().judge(self)?;
-        if rest.is_none() {
+        if let Err((moved, turned)) = rest {
             outcome.success = false;
             outcome.failures.push(Failure {
                 name: STILL_MOVING,
                 detail: format!(
-                    "after {:.1} s objects still moved at {:.2} m/s, {:.1} rad/s",
+                    "after {:.1} s a loose object still moved {:.1} mm and turned {:.2} rad in {:.1} s",
                     f64::from(REST_WAIT_TICKS) * crate::CONTROL_PERIOD_S,
-                    v,
-                    w
+                    moved * 1000.0,
+                    turned,
+                    REST_WINDOW_TICKS as f64 * crate::CONTROL_PERIOD_S
                 ),
             });
         }
@@ -670,6 +681,18 @@ impl Episode {
         ep.log = snap.log;
         Ok(ep)
     }
+}
+
+/// The largest translation and rotation of any thing present (`Some`) in both lists.
+fn motion_between(a: &[Option<Isometry3<f64>>], b: &[Option<Isometry3<f64>>]) -> (f64, f64) {
+    let (mut moved, mut turned) = (0.0f64, 0.0f64);
+    for (p, q) in a.iter().zip(b) {
+        if let (Some(p), Some(q)) = (p, q) {
+            moved = moved.max((q.translation.vector - p.translation.vector).norm());
+            turned = turned.max(p.rotation.angle_to(&q.rotation));
+        }
+    }
+    (moved, turned)
 }
 
 /// The failure every task reports when its objects did not come to rest in time.

@@ -92,7 +92,7 @@ impl World {
         Scene {
             tick: self.tick(),
             shapes,
-            head_camera: self.robot().head_camera(physics),
+            head_camera: self.head_camera(),
             grippers,
             markers: self.markers().to_vec(),
             cloths: self.cloth_meshes(),

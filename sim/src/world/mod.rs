@@ -180,6 +180,11 @@ pub enum BodyKind {
     Fixed,
 }
 
+/// Stiffness of a clicked-in snap fit along its axis (N/m): 1 mm out takes 2 N.
+const SNAP_STIFFNESS_N_M: f32 = 2000.0;
+/// Its damping (N s/m), near critical for a 20 g part.
+const SNAP_DAMPING_N_S_M: f32 = 10.0;
+
 /// The simulated world.
 #[derive(serde::Serialize, serde::Deserialize)]
 pub struct World {
@@ -190,8 +195,34 @@ pub struct World {
     objects: Vec<Object>,
     markers: Vec<Marker>,
     cloths: Vec<Cloth>,
+    snap_fits: Vec<SnapFit>,
     tick: u64,
     rng: Pcg64Mcg,
+}
+
+/// A snap fit between two objects ([`World::add_snap_fit`]): once the child sits in its
+/// seat it clicks in and is held there along the seat's z axis by up to
+/// `holding_force_n`; pulled further out than `release_m`, it lets go.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SnapFitSpec {
+    /// The child's pose in the parent's frame when seated (z: the insertion axis, out).
+    pub parent_from_seat: Isometry3<f64>,
+    /// It clicks in within this distance of the seat along z (m)...
+    pub capture_depth_m: f64,
+    /// ...and this far from it across z (m).
+    pub capture_lateral_m: f64,
+    /// Force holding a clicked-in child in its seat along z (N).
+    pub holding_force_n: f64,
+    /// Pulled this far out of the seat (m), the fit lets go.
+    pub release_m: f64,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct SnapFit {
+    parent: ObjectId,
+    child: ObjectId,
+    spec: SnapFitSpec,
+    joint: Option<ImpulseJointHandle>,
 }
 
 /// A friction-held slider between two objects ([`World::add_slider`]).
@@ -308,6 +339,7 @@ impl World {
             objects: Vec::new(),
             markers: Vec::new(),
             cloths: Vec::new(),
+            snap_fits: Vec::new(),
             tick: 0,
         };
         let t = world.config.table.clone();
@@ -654,6 +686,22 @@ impl World {
         })
     }
 
+    /// The head camera's optical-frame pose and intrinsics.
+    pub fn head_camera(&self) -> crate::HeadCamera {
+        self.robot.head_camera(&self.physics)
+    }
+
+    /// Measured head (pan, tilt) in rad.
+    pub fn head_angles(&self) -> (f64, f64) {
+        self.robot.head_angles(&self.physics)
+    }
+
+    /// `base_from_tool` of `arm` read from the simulated bodies (not from the model):
+    /// to check that the controller's kinematics match the physics.
+    pub fn tool_pose_from_bodies(&self, arm: Arm) -> Isometry3<f64> {
+        self.robot.tool_pose_from_bodies(&self.physics, arm)
+    }
+
     /// Sets an object's linear and angular velocity damping (1/s).
     pub fn set_object_damping(
         &mut self,
@@ -815,7 +863,124 @@ impl World {
         self.robot.actuate(&mut self.physics);
         self.physics.step();
         self.robot.sense(&self.physics);
+        self.update_snap_fits();
         self.tick += 1;
+    }
+
+    /// Adds a snap fit of `child` into `parent` (see [`SnapFitSpec`]): a toy's press-fit
+    /// part, which clicks in when pushed home and then takes a pull to come out.
+    pub fn add_snap_fit(
+        &mut self,
+        parent: ObjectId,
+        child: ObjectId,
+        spec: SnapFitSpec,
+    ) -> Result<(), SimError> {
+        for id in [parent, child] {
+            if self.objects.get(id.0).is_none() {
+                return Err(SimError::Config(format!(
+                    "no object {} in this world",
+                    id.0
+                )));
+            }
+        }
+        let numbers = [
+            spec.capture_depth_m,
+            spec.capture_lateral_m,
+            spec.holding_force_n,
+            spec.release_m,
+        ];
+        if !numbers.iter().all(|x| x.is_finite() && *x > 0.0) {
+            return Err(SimError::Config(format!(
+                "snap fit capture, force and release must be finite and positive: {numbers:?}"
+            )));
+        }
+        self.snap_fits.push(SnapFit {
+            parent,
+            child,
+            spec,
+            joint: None,
+        });
+        Ok(())
+    }
+
+    /// Whether the snap fit of `child` is clicked in.
+    pub fn snapped_in(&self, child: ObjectId) -> bool {
+        self.snap_fits
+            .iter()
+            .any(|s| s.child == child && s.joint.is_some())
+    }
+
+    /// Clicks snap fits in whose child reached its seat, lets go of those pulled out.
+    fn update_snap_fits(&mut self) {
+        for k in 0..self.snap_fits.len() {
+            let s = self.snap_fits[k].clone();
+            let (Some(parent), Some(child)) =
+                (self.object_pose(s.parent), self.object_pose(s.child))
+            else {
+                continue;
+            };
+            let seat_from_child = s.spec.parent_from_seat.inverse() * parent.inverse() * child;
+            let e = seat_from_child.translation.vector;
+            match s.joint {
+                None => {
+                    if e.z.abs() <= s.spec.capture_depth_m
+                        && e.xy().norm() <= s.spec.capture_lateral_m
+                    {
+                        let (Some(pb), Some(cb)) = (
+                            self.objects.get(s.parent.0).map(|o| o.body),
+                            self.objects.get(s.child.0).map(|o| o.body),
+                        ) else {
+                            continue;
+                        };
+                        let f = s.spec.holding_force_n as f32;
+                        let joint = GenericJointBuilder::new(JointAxesMask::empty())
+                            .local_frame1(to_rapier(&s.spec.parent_from_seat))
+                            .local_frame2(Pose::IDENTITY)
+                            .motor_model(JointAxis::LinZ, MotorModel::ForceBased)
+                            .motor_position(
+                                JointAxis::LinZ,
+                                0.0,
+                                SNAP_STIFFNESS_N_M,
+                                SNAP_DAMPING_N_S_M,
+                            )
+                            .motor_max_force(JointAxis::LinZ, f)
+                            .contacts_enabled(true)
+                            .build();
+                        let handle = self.physics.impulse_joints.insert(pb, cb, joint, true);
+                        self.snap_fits[k].joint = Some(handle);
+                    }
+                }
+                Some(handle) => {
+                    if e.z > s.spec.release_m {
+                        self.physics.impulse_joints.remove(handle, true);
+                        self.snap_fits[k].joint = None;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Adds a steady force (N, world frame) on an object's centre of mass until
+    /// [`World::clear_forces`] (a person's pull during a judge's check).
+    pub fn add_force(&mut self, id: ObjectId, force: Vector3<f64>) -> Result<(), SimError> {
+        let body = self
+            .objects
+            .get(id.0)
+            .and_then(|o| self.physics.bodies.get_mut(o.body))
+            .ok_or_else(|| SimError::Config(format!("no object {} in this world", id.0)))?;
+        body.add_force(vec3(&force), true);
+        Ok(())
+    }
+
+    /// Removes the forces added by [`World::add_force`] from an object.
+    pub fn clear_forces(&mut self, id: ObjectId) -> Result<(), SimError> {
+        let body = self
+            .objects
+            .get(id.0)
+            .and_then(|o| self.physics.bodies.get_mut(o.body))
+            .ok_or_else(|| SimError::Config(format!("no object {} in this world", id.0)))?;
+        body.reset_forces(true);
+        Ok(())
     }
 
     /// [`World::step_physics`], adding the wall time spent in the controller (sensing
