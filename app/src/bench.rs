@@ -321,6 +321,8 @@ pub struct TaskFigures {
     pub episodes: u64,
     /// Success rate of those episodes.
     pub success_rate: f64,
+    /// Success rate over as many episodes of the test split (seeds 0..episodes).
+    pub test_success_rate: f64,
     /// Mean demonstration length (10 Hz ticks).
     pub mean_length_ticks: f64,
     /// Table I's mean length for the task.
@@ -352,7 +354,7 @@ pub fn tasks(
         .collect();
     let runnable = chosen;
     let bar = if progress {
-        ProgressBar::new(runnable.len() as u64 * episodes)
+        ProgressBar::new(runnable.len() as u64 * episodes * 2)
     } else {
         ProgressBar::hidden()
     };
@@ -372,12 +374,19 @@ pub fn tasks(
             bar.inc(1);
         }
         let wall = start.elapsed().as_secs_f64();
+        let mut test_ok = 0u64;
+        for seed in 0..episodes {
+            let (_, demo) = vril_sim::operator::demonstrate(*task, Split::Test, seed)?;
+            test_ok += u64::from(demo.outcome.success);
+            bar.inc(1);
+        }
         out.insert(
             task.as_str().to_owned(),
             TaskFigures {
                 episodes_per_second: episodes as f64 / wall,
                 episodes,
                 success_rate: ok as f64 / episodes.max(1) as f64,
+                test_success_rate: test_ok as f64 / episodes.max(1) as f64,
                 mean_length_ticks: ticks as f64 / episodes.max(1) as f64,
                 table_i_length: task.info().table_i_length,
             },
@@ -401,9 +410,11 @@ impl TasksBench {
         s += &format!("machine: {}\n", self.machine.line());
         for (name, f) in &self.tasks {
             s += &format!(
-                "{name:<16} {:>6.2} episodes/s  success {:>5.1} %  mean length {:>5.1} ticks (Table I {})\n",
+                "{name:<16} {:>6.2} episodes/s  success train {:>5.1} % test {:>5.1} % ({} each)  mean length {:>5.1} ticks (Table I {})\n",
                 f.episodes_per_second,
                 f.success_rate * 100.0,
+                f.test_success_rate * 100.0,
+                f.episodes,
                 f.mean_length_ticks,
                 f.table_i_length
             );

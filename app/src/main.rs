@@ -57,7 +57,8 @@ enum BenchArea {
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
     },
-    /// Scripted episodes per second per task (physics only), with success and length.
+    /// Scripted episodes per second per task (physics only), with train and test
+    /// success (the same number of seeds of each split) and length.
     Tasks {
         /// Print JSON instead of the readable report.
         #[arg(long)]

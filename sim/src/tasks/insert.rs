@@ -12,7 +12,7 @@ use super::{
 };
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::motion::{Segment, Style};
+use crate::motion::{Segment, Style, straight_line};
 use crate::scene::ShapeKind;
 use crate::world::{BodyKind, ObjectPart, SnapFitSpec, World};
 
@@ -218,12 +218,7 @@ fn put_in_left_hand(
     from_high.translation.z = from_high.translation.z.max(over.translation.z);
     let right = ep.state.start;
     for (a, b) in [(from, from_high), (from_high, over), (over, hold)] {
-        for k in 1..=8 {
-            let s = f64::from(k) / 8.0;
-            let t = Isometry3::from_parts(
-                Translation3::from(a.translation.vector.lerp(&b.translation.vector, s)),
-                a.rotation.slerp(&b.rotation, s),
-            );
+        for t in straight_line(&a, &b, 8) {
             ep.world.robot_mut().set_target(Arm::Left, &t, false)?;
             ep.world.robot_mut().set_target(Arm::Right, &right, false)?;
             ep.world.step();
