@@ -5,5 +5,6 @@
 
 pub mod bench;
 pub mod bench_render;
+pub mod demo;
 pub mod machine;
 pub mod tasks_cli;

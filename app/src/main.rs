@@ -21,6 +21,37 @@ enum Command {
         #[command(subcommand)]
         area: BenchArea,
     },
+    /// Record scripted demonstrations into a dataset (MCAP episodes + dataset.json); run
+    /// it again after a crash to complete the dataset.
+    Demo {
+        /// The task (kebab-case name, see `vril tasks`).
+        #[arg(long)]
+        task: String,
+        /// Successful demonstrations wanted in the dataset.
+        #[arg(long)]
+        episodes: u64,
+        /// Dataset directory.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// `train` or `test`.
+        #[arg(long, default_value = "train")]
+        split: String,
+        /// The first initial-state seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Episodes run at once (default: the number of cores); the files are the same.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Record noise-free depth (the structured-light model is on by default).
+        #[arg(long)]
+        no_noise: bool,
+        /// Keep failed demonstrations in OUT/failures/.
+        #[arg(long)]
+        keep_failures: bool,
+        /// Print JSON instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// One scripted demonstration: its verdict and a hash of the whole final state
     /// (run it twice, or on two machines, to check determinism).
     Scripted {
@@ -95,6 +126,14 @@ fn print_result(json: bool, report: &str, result: &impl serde::Serialize) -> any
     Ok(())
 }
 
+fn parse_split(split: &str) -> anyhow::Result<vril_sim::tasks::Split> {
+    match split {
+        "train" => Ok(vril_sim::tasks::Split::Train),
+        "test" => Ok(vril_sim::tasks::Split::Test),
+        other => anyhow::bail!("--split must be train or test, got {other:?}"),
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -110,6 +149,39 @@ fn main() -> anyhow::Result<()> {
                 write!(out, "{}", vril::tasks_cli::listing())?;
             }
         }
+        Command::Demo {
+            task,
+            episodes,
+            out,
+            split,
+            seed,
+            jobs,
+            no_noise,
+            keep_failures,
+            json,
+        } => {
+            if !(1..=100_000).contains(&episodes) {
+                anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
+            }
+            let jobs = jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            });
+            if !(1..=256).contains(&jobs) {
+                anyhow::bail!("--jobs must be between 1 and 256, got {jobs}");
+            }
+            let config = vril::demo::DemoConfig {
+                task: task.parse()?,
+                split: parse_split(&split)?,
+                first_seed: seed,
+                episodes,
+                out,
+                jobs,
+                noise: !no_noise,
+                keep_failures,
+            };
+            let summary = vril::demo::demo(&config, !json)?;
+            print_result(json, &summary.report(), &summary)?;
+        }
         Command::Scripted {
             task,
             split,
@@ -117,11 +189,7 @@ fn main() -> anyhow::Result<()> {
             json,
         } => {
             let task = task.parse::<vril_sim::tasks::TaskName>()?;
-            let split = match split.as_str() {
-                "train" => vril_sim::tasks::Split::Train,
-                "test" => vril_sim::tasks::Split::Test,
-                other => anyhow::bail!("--split must be train or test, got {other:?}"),
-            };
+            let split = parse_split(&split)?;
             let run = vril::tasks_cli::scripted(task, split, seed)
                 .with_context(|| format!("running the scripted {task} demonstration"))?;
             print_result(json, &run.report(), &run)?;

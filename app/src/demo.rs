@@ -1,0 +1,324 @@
+//! `vril demo`: the scripted operator demonstrates a task, the renderer draws what the
+//! head camera sees (with the structured-light noise model on), and every episode is
+//! written as an MCAP file into a dataset. Only successes are kept (failures are counted
+//! and, with `keep_failures`, kept in `failures/`). Resumable: run the same command again
+//! after a crash and it completes the dataset. `jobs` runs episodes in parallel and
+//! gives the files `jobs = 1` gives, byte for byte.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use vril_learn::dataset::{Dataset, OpenReport};
+use vril_learn::episode::{
+    CAMERA_FRAME, EpisodeHeader, EpisodeOutcome, EpisodeWriter, FORMAT_VERSION, NoiseHeader,
+    TickRecord,
+};
+use vril_render::{Gpu, GpuConfig, PolicyCamera, SensorNoise};
+use vril_sim::observation::{POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
+use vril_sim::operator::{PrivilegedOperator, ScriptedOperator};
+use vril_sim::tasks::{Episode, Split, TaskName};
+use vril_sim::{Arm, compute_control};
+
+/// What `vril demo` does.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DemoConfig {
+    /// The task.
+    pub task: TaskName,
+    /// The split initial states come from.
+    pub split: Split,
+    /// The first seed tried.
+    pub first_seed: u64,
+    /// Successful demonstrations wanted in the dataset.
+    pub episodes: u64,
+    /// Dataset directory.
+    pub out: PathBuf,
+    /// Episodes run at once.
+    pub jobs: usize,
+    /// Depth through the structured-light noise model.
+    pub noise: bool,
+    /// Keep failed demonstrations in `failures/`.
+    pub keep_failures: bool,
+}
+
+/// What `vril demo` did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DemoSummary {
+    /// The task.
+    pub task: String,
+    /// Episodes in the dataset now.
+    pub episodes: usize,
+    /// Episodes recorded by this run.
+    pub recorded: u64,
+    /// Failed demonstrations this run (not in the dataset).
+    pub failures: u64,
+    /// Total demonstration minutes in the dataset.
+    pub total_minutes: f64,
+    /// Mean episode length in the dataset (10 Hz ticks).
+    pub mean_length_ticks: f64,
+    /// Table I's mean length for the task.
+    pub table_i_length: u32,
+    /// What opening the dataset found.
+    pub opened: OpenReport,
+    /// The dataset directory.
+    pub dir: String,
+}
+
+impl DemoSummary {
+    /// A Table-I-style report.
+    pub fn report(&self) -> String {
+        let mut s = String::new();
+        if !self.opened.is_clean() {
+            let o = &self.opened;
+            s += &format!(
+                "dataset repaired on open: partial files moved to partial/: {:?}; finished files added: {:?}; missing entries dropped: {:?}; unfinished work discarded: {:?}; unreadable files ignored: {:?}\n",
+                o.moved_partials, o.added, o.dropped, o.discarded, o.unreadable
+            );
+        }
+        s += &format!(
+            "{:<16} {:>8} {:>8} {:>12} {:>10}\n",
+            "task", "demos", "minutes", "mean length", "Table I"
+        );
+        s += &format!(
+            "{:<16} {:>8} {:>8.2} {:>9.1} tk {:>7} tk\n",
+            self.task,
+            self.episodes,
+            self.total_minutes,
+            self.mean_length_ticks,
+            self.table_i_length
+        );
+        s += &format!(
+            "this run: {} recorded, {} failed demonstrations not kept; dataset {}\n",
+            self.recorded, self.failures, self.dir
+        );
+        s
+    }
+}
+
+/// The file name of an episode.
+pub fn episode_name(task: TaskName, split: Split, seed: u64) -> String {
+    format!("{}-{}-{seed:06}", task.as_str(), split.as_str())
+}
+
+/// The noise model of an episode: seeded by its `(task, split, seed)`.
+fn noise_for(task: TaskName, split: Split, seed: u64) -> SensorNoise {
+    SensorNoise {
+        seed: seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(task.index() as u64 * 2 + u64::from(split == Split::Test)),
+        ..SensorNoise::default()
+    }
+}
+
+fn noise_header(n: &SensorNoise) -> NoiseHeader {
+    NoiseHeader {
+        model: "structured-light".to_owned(),
+        seed: n.seed,
+        parameters: serde_json::json!({
+            "baseline_m": n.baseline_m,
+            "disparity_step_px": n.disparity_step_px,
+            "disparity_sigma_px": n.disparity_sigma_px,
+            "grazing_limit_rad": n.grazing_limit_rad,
+            "edge_jump_m": n.edge_jump_m,
+            "edge_dropout": n.edge_dropout,
+        }),
+    }
+}
+
+/// Records one scripted demonstration of `seed` into `dir/NAME.mcap`. Returns its path
+/// and whether it succeeded.
+pub fn record_one(
+    gpu: &Gpu,
+    config: &DemoConfig,
+    seed: u64,
+    dir: &Path,
+) -> anyhow::Result<(PathBuf, EpisodeOutcome)> {
+    let (task, split) = (config.task, config.split);
+    let noise = config.noise.then(|| noise_for(task, split, seed));
+    let mut camera = PolicyCamera::new(gpu, noise).context("the head camera")?;
+    let mut ep = Episode::new(task, split, seed)?;
+    let mut op = ScriptedOperator::new(task, split, seed);
+    let initial_state = ep
+        .state
+        .initial
+        .iter()
+        .map(|(role, p)| {
+            let t = p.translation.vector;
+            let q = p.rotation.quaternion();
+            ((*role).to_owned(), [t.x, t.y, t.z, q.i, q.j, q.k, q.w])
+        })
+        .collect();
+    let header = EpisodeHeader {
+        format_version: FORMAT_VERSION,
+        task: task.as_str().to_owned(),
+        split: split.as_str().to_owned(),
+        seed,
+        operator: "scripted".to_owned(),
+        initial_state,
+        camera_width: POLICY_FRAME_WIDTH,
+        camera_height: POLICY_FRAME_HEIGHT,
+        noise: noise.as_ref().map(noise_header),
+        vril_version: env!("CARGO_PKG_VERSION").to_owned(),
+        config: serde_json::json!({
+            "world": ep.world.config(),
+            "style": format!("{:?}", op.style()),
+            "recording": { "noise": config.noise },
+        }),
+    };
+    let name = episode_name(task, split, seed);
+    let mut writer = EpisodeWriter::create(dir, &name, &header)?;
+    let k = ep
+        .world
+        .head_camera()
+        .intrinsics
+        .scaled(POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT);
+    let uses_left = task.info().uses_left_arm;
+    while !ep.timed_out() {
+        let observation = ep.observe(&mut camera)?;
+        let before = ep.world.robot().target(Arm::Right);
+        let Some(command) = op.next(&ep) else {
+            break;
+        };
+        ep.command(&command.target, command.closed)?;
+        let robot = ep.world.robot();
+        let after = robot.target(Arm::Right);
+        let camera_pose = ep.world.head_camera().world_from_camera;
+        let left = if uses_left {
+            robot
+                .gripper_points(Arm::Left)
+                .iter()
+                .flat_map(|p| p.iter().copied().collect::<Vec<_>>())
+                .collect()
+        } else {
+            Vec::new()
+        };
+        writer.write_tick(&TickRecord {
+            observation: &observation,
+            control: compute_control(&before, &after, command.closed),
+            base_from_target: after,
+            frames: vec![
+                ("base", "right_tool", robot.tool_pose(Arm::Right)),
+                ("base", "left_tool", robot.tool_pose(Arm::Left)),
+                ("base", CAMERA_FRAME, camera_pose),
+            ],
+            intrinsics: [k.fx, k.fy, k.cx, k.cy],
+            left_gripper_points: left,
+            governor: robot.governor_stats(Arm::Right),
+            source: "scripted",
+        })?;
+    }
+    // p_T: the gripper's points at the last commanded tick, before the judge moves it.
+    let final_points: Vec<f64> = ep
+        .world
+        .robot()
+        .gripper_points(Arm::Right)
+        .iter()
+        .flat_map(|p| p.iter().copied().collect::<Vec<_>>())
+        .collect();
+    let outcome = ep.evaluate()?;
+    let outcome = EpisodeOutcome {
+        success: outcome.success,
+        detail: outcome.detail,
+        failures: outcome.failures.iter().map(|f| f.name.to_owned()).collect(),
+        length_ticks: writer.ticks(),
+    };
+    let path = writer.finish(&outcome, &final_points)?;
+    Ok((path, outcome))
+}
+
+/// Runs `vril demo`.
+pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> {
+    let task = config.task.as_str();
+    let (mut dataset, opened) = Dataset::open(&config.out, task)
+        .with_context(|| format!("opening the dataset {}", config.out.display()))?;
+    let gpu = Gpu::new(&GpuConfig::default())
+        .context("a GPU (or Mesa's lavapipe) for the head camera")?;
+    let failures_dir = config.out.join("failures");
+    let work_dir = dataset.work_dir();
+    let have = |d: &Dataset| d.manifest().episodes.iter().filter(|e| e.success).count() as u64;
+    let bar = if progress {
+        ProgressBar::new(config.episodes)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>16} [{bar:30}] {pos}/{len} demonstrations ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message(task.to_owned());
+    bar.set_position(have(&dataset).min(config.episodes));
+    let (mut recorded, mut failures) = (0u64, 0u64);
+    let mut seed = config.first_seed;
+    let jobs = config.jobs.max(1);
+    while have(&dataset) < config.episodes {
+        // The next `jobs` seeds not yet in the dataset, run at once, committed in order.
+        let mut batch = Vec::new();
+        while batch.len() < jobs {
+            if !dataset.contains(config.split.as_str(), seed) {
+                batch.push(seed);
+            }
+            seed += 1;
+            if seed > config.first_seed + 100 * config.episodes.max(1) + 1000 {
+                anyhow::bail!(
+                    "{task}: {} seeds tried without {} successful demonstrations",
+                    seed - config.first_seed,
+                    config.episodes
+                );
+            }
+        }
+        let results: Vec<anyhow::Result<(PathBuf, EpisodeOutcome)>> = std::thread::scope(|s| {
+            let handles: Vec<_> = batch
+                .iter()
+                .map(|&sd| {
+                    let (gpu, work) = (&gpu, &work_dir);
+                    std::thread::Builder::new()
+                        .name(format!("demo-{sd}"))
+                        .spawn_scoped(s, move || record_one(gpu, config, sd, work))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| match h {
+                    Ok(h) => h.join().unwrap_or_else(|_| {
+                        Err(anyhow::anyhow!("a demonstration thread panicked"))
+                    }),
+                    Err(e) => Err(anyhow::anyhow!("starting a demonstration thread: {e}")),
+                })
+                .collect()
+        });
+        for (sd, result) in batch.iter().zip(results) {
+            let (path, outcome) = result.with_context(|| format!("{task} seed {sd}"))?;
+            let name = path
+                .file_name()
+                .map(|n| n.to_owned())
+                .context("an episode file without a name")?;
+            if outcome.success && have(&dataset) < config.episodes {
+                dataset.add(&path)?;
+                recorded += 1;
+                bar.inc(1);
+            } else if !outcome.success && config.keep_failures {
+                std::fs::create_dir_all(&failures_dir)?;
+                std::fs::rename(&path, failures_dir.join(&name))?;
+                failures += 1;
+            } else {
+                failures += u64::from(!outcome.success);
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("removing {}", path.display()))?;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let _ = std::fs::remove_dir(&work_dir);
+    let m = dataset.manifest();
+    Ok(DemoSummary {
+        task: task.to_owned(),
+        episodes: m.episodes.len(),
+        recorded,
+        failures,
+        total_minutes: m.total_minutes,
+        mean_length_ticks: m.mean_length_ticks,
+        table_i_length: config.task.info().table_i_length,
+        opened,
+        dir: config.out.display().to_string(),
+    })
+}

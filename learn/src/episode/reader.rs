@@ -1,0 +1,243 @@
+//! Reads an episode file back into samples `(o_t, u_t, labels)`, in order, every shape
+//! checked. A corrupt, truncated or foreign file, a missing topic or a wrong shape is an
+//! error naming the file and the problem, never a panic.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use foxglove::messages as fg;
+use nalgebra::Vector3;
+use prost::Message;
+use vril_sim::Control;
+use vril_sim::observation::{CameraFrame, GRIPPER_HISTORY_LEN, Observation};
+
+use super::schema::{AuxLabels, ControlStep, FinalLabels, GripperHistory};
+use super::{
+    EpisodeHeader, EpisodeOutcome, HEADER_METADATA, OUTCOME_METADATA, TOPIC_CONTROL, TOPIC_DEPTH,
+    TOPIC_FINAL, TOPIC_GRIPPER, TOPIC_LABELS, TOPIC_RGB, from_metadata_records,
+};
+use crate::LearnError;
+
+/// One training sample: what the policy saw, what was done, and the labels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    /// `o_t`.
+    pub observation: Observation,
+    /// `u_t`.
+    pub control: Control,
+    /// `p_t` (9).
+    pub gripper_points: Vec<f64>,
+    /// The left gripper's points (9; plane and cube, else empty).
+    pub left_gripper_points: Vec<f64>,
+}
+
+/// A whole episode file.
+#[derive(Clone, Debug)]
+pub struct EpisodeFile {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// Its header.
+    pub header: EpisodeHeader,
+    /// Its outcome.
+    pub outcome: EpisodeOutcome,
+    /// `p_T` (9).
+    pub final_gripper_points: Vec<f64>,
+    /// Every tick, in order.
+    pub samples: Vec<Sample>,
+}
+
+#[derive(Default)]
+struct TickParts {
+    rgb: Option<fg::RawImage>,
+    depth: Option<fg::RawImage>,
+    gripper: Option<GripperHistory>,
+    control: Option<ControlStep>,
+    labels: Option<AuxLabels>,
+}
+
+fn decode<M: Message + Default>(path: &Path, topic: &str, data: &[u8]) -> Result<M, LearnError> {
+    M::decode(data).map_err(|e| LearnError::format(path, format!("a {topic} message: {e}")))
+}
+
+fn three(path: &Path, what: &str, v: &[f64]) -> Result<Vector3<f64>, LearnError> {
+    match v {
+        [x, y, z] if v.iter().all(|a| a.is_finite()) => Ok(Vector3::new(*x, *y, *z)),
+        _ => Err(LearnError::format(
+            path,
+            format!("{what} has {} numbers, not 3 finite ones", v.len()),
+        )),
+    }
+}
+
+/// Reads the episode at `path`.
+pub fn read_episode(path: &Path) -> Result<EpisodeFile, LearnError> {
+    let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
+    parse_episode(path, &bytes)
+}
+
+/// Parses episode bytes (named `path` in errors).
+pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnError> {
+    let records = mcap::read::ChunkFlattener::new(bytes)
+        .map_err(|e| LearnError::format(path, format!("not an MCAP file: {e}")))?;
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut header = None;
+    let mut outcome = None;
+    let mut last = None;
+    let mut ticks: Vec<TickParts> = Vec::new();
+    let mut saw_footer = false;
+    for record in records {
+        let record =
+            record.map_err(|e| LearnError::format(path, format!("corrupt or truncated: {e}")))?;
+        match record {
+            mcap::records::Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            mcap::records::Record::Metadata(m) if m.name == HEADER_METADATA => {
+                header = Some(
+                    from_metadata_records::<EpisodeHeader>(&m.metadata)
+                        .map_err(|e| LearnError::format(path, format!("header: {e}")))?,
+                );
+            }
+            mcap::records::Record::Metadata(m) if m.name == OUTCOME_METADATA => {
+                outcome = Some(
+                    from_metadata_records::<EpisodeOutcome>(&m.metadata)
+                        .map_err(|e| LearnError::format(path, format!("outcome: {e}")))?,
+                );
+            }
+            mcap::records::Record::Message { header: h, data } => {
+                let Some(topic) = topics.get(&h.channel_id) else {
+                    return Err(LearnError::format(
+                        path,
+                        format!("a message on unknown channel {}", h.channel_id),
+                    ));
+                };
+                let tick = (h.log_time / super::tick_time_ns(1)) as usize;
+                if tick > 100_000 {
+                    return Err(LearnError::format(
+                        path,
+                        format!("tick {tick} out of range"),
+                    ));
+                }
+                if topic == TOPIC_FINAL {
+                    last = Some(decode::<FinalLabels>(path, topic, &data)?);
+                    continue;
+                }
+                if ticks.len() <= tick {
+                    ticks.resize_with(tick + 1, TickParts::default);
+                }
+                let parts = &mut ticks[tick];
+                match topic.as_str() {
+                    TOPIC_RGB => parts.rgb = Some(decode(path, topic, &data)?),
+                    TOPIC_DEPTH => parts.depth = Some(decode(path, topic, &data)?),
+                    TOPIC_GRIPPER => parts.gripper = Some(decode(path, topic, &data)?),
+                    TOPIC_CONTROL => parts.control = Some(decode(path, topic, &data)?),
+                    TOPIC_LABELS => parts.labels = Some(decode(path, topic, &data)?),
+                    _ => {}
+                }
+            }
+            mcap::records::Record::Footer(_) => saw_footer = true,
+            _ => {}
+        }
+    }
+    if !saw_footer {
+        return Err(LearnError::format(path, "truncated: no MCAP footer"));
+    }
+    let header = header.ok_or_else(|| {
+        LearnError::format(
+            path,
+            format!("not a vril episode: no {HEADER_METADATA} metadata"),
+        )
+    })?;
+    let outcome = outcome.ok_or_else(|| {
+        LearnError::format(path, format!("unfinished: no {OUTCOME_METADATA} metadata"))
+    })?;
+    let last = last.ok_or_else(|| LearnError::format(path, format!("no {TOPIC_FINAL} message")))?;
+    if last.gripper_points.len() != 9 {
+        return Err(LearnError::format(path, "p_T is not 9 numbers"));
+    }
+    if ticks.len() != outcome.length_ticks as usize {
+        return Err(LearnError::format(
+            path,
+            format!(
+                "{} ticks recorded, the outcome says {}",
+                ticks.len(),
+                outcome.length_ticks
+            ),
+        ));
+    }
+    let mut samples = Vec::with_capacity(ticks.len());
+    for (t, parts) in ticks.into_iter().enumerate() {
+        let missing =
+            |topic: &str| LearnError::format(path, format!("tick {t} has no {topic} message"));
+        let rgb = parts.rgb.ok_or_else(|| missing(TOPIC_RGB))?;
+        let depth = parts.depth.ok_or_else(|| missing(TOPIC_DEPTH))?;
+        let gripper = parts.gripper.ok_or_else(|| missing(TOPIC_GRIPPER))?;
+        let control = parts.control.ok_or_else(|| missing(TOPIC_CONTROL))?;
+        let labels = parts.labels.ok_or_else(|| missing(TOPIC_LABELS))?;
+        if rgb.encoding != "rgb8" || depth.encoding != "32FC1" {
+            return Err(LearnError::format(
+                path,
+                format!(
+                    "tick {t}: images are {} and {}, not rgb8 and 32FC1",
+                    rgb.encoding, depth.encoding
+                ),
+            ));
+        }
+        if (rgb.width, rgb.height) != (depth.width, depth.height)
+            || rgb.step != 3 * rgb.width
+            || depth.step != 4 * depth.width
+        {
+            return Err(LearnError::format(
+                path,
+                format!("tick {t}: image sizes disagree"),
+            ));
+        }
+        if depth.data.len() % 4 != 0 {
+            return Err(LearnError::format(
+                path,
+                format!("tick {t}: depth bytes not f32s"),
+            ));
+        }
+        let depth_m: Vec<f32> = depth
+            .data
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        let frame = CameraFrame::new(rgb.width, rgb.height, rgb.data.to_vec(), depth_m)
+            .map_err(|e| LearnError::format(path, format!("tick {t}: {e}")))?;
+        if gripper.history.len() != GRIPPER_HISTORY_LEN {
+            return Err(LearnError::format(
+                path,
+                format!(
+                    "tick {t}: gripper history of {} numbers",
+                    gripper.history.len()
+                ),
+            ));
+        }
+        let observation = Observation::new(t as u32, frame, &gripper.history, gripper.closed)
+            .map_err(|e| LearnError::format(path, format!("tick {t}: {e}")))?;
+        let control = Control {
+            omega: three(path, "omega", &control.omega)?,
+            v: three(path, "v", &control.v)?,
+            g: control.g,
+        };
+        if labels.gripper_points.len() != 9
+            || !(labels.left_gripper_points.is_empty() || labels.left_gripper_points.len() == 9)
+        {
+            return Err(LearnError::format(path, format!("tick {t}: label shapes")));
+        }
+        samples.push(Sample {
+            observation,
+            control,
+            gripper_points: labels.gripper_points,
+            left_gripper_points: labels.left_gripper_points,
+        });
+    }
+    Ok(EpisodeFile {
+        path: path.to_path_buf(),
+        header,
+        outcome,
+        final_gripper_points: last.gripper_points,
+        samples,
+    })
+}
