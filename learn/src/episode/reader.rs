@@ -75,10 +75,61 @@ pub fn read_episode(path: &Path) -> Result<EpisodeFile, LearnError> {
     parse_episode(path, &bytes)
 }
 
+/// The largest chunk vril reads (decompressed). vril writes 1 MiB chunks; a corrupt
+/// chunk header can claim exabytes.
+const MAX_CHUNK_BYTES: u64 = 64 << 20;
+
+/// Every record of the file in order, chunks decompressed. vril decompresses chunks
+/// itself rather than through `mcap`'s `ChunkFlattener`: that one trusts record lengths
+/// inside a chunk and tried to allocate 5 EB for a corrupted one (found by the mutation
+/// test). Here every length is bounded by the bytes actually there, and each chunk's CRC
+/// is checked.
+fn records<'a>(path: &Path, bytes: &'a [u8]) -> Result<Vec<mcap::records::Record<'a>>, LearnError> {
+    let corrupt =
+        |e: mcap::McapError| LearnError::format(path, format!("corrupt or truncated: {e}"));
+    let outer = mcap::read::LinearReader::new(bytes)
+        .map_err(|e| LearnError::format(path, format!("not an MCAP file: {e}")))?;
+    let mut out = Vec::new();
+    for record in outer {
+        match record.map_err(corrupt)? {
+            mcap::records::Record::Chunk { header, data } => {
+                if header.uncompressed_size > MAX_CHUNK_BYTES {
+                    return Err(LearnError::format(
+                        path,
+                        format!("a chunk claims {} bytes", header.uncompressed_size),
+                    ));
+                }
+                let size = header.uncompressed_size as usize;
+                let content: Vec<u8> = match header.compression.as_str() {
+                    "zstd" => zstd::bulk::decompress(&data, size)
+                        .map_err(|e| LearnError::format(path, format!("a corrupt chunk: {e}")))?,
+                    "" => data.to_vec(),
+                    other => {
+                        return Err(LearnError::format(
+                            path,
+                            format!("chunks compressed with {other:?} (vril writes zstd)"),
+                        ));
+                    }
+                };
+                if content.len() != size
+                    || (header.uncompressed_crc != 0
+                        && crc32fast::hash(&content) != header.uncompressed_crc)
+                {
+                    return Err(LearnError::format(path, "a corrupt chunk (size or CRC)"));
+                }
+                for inner in mcap::read::LinearReader::sans_magic(&content) {
+                    out.push(inner.map_err(corrupt)?.into_owned());
+                }
+            }
+            other => out.push(other),
+        }
+    }
+    Ok(out)
+}
+
 /// Parses episode bytes (named `path` in errors).
 pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnError> {
-    let records = mcap::read::ChunkFlattener::new(bytes)
-        .map_err(|e| LearnError::format(path, format!("not an MCAP file: {e}")))?;
+    let records = records(path, bytes)?;
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let mut header = None;
     let mut outcome = None;
@@ -86,8 +137,6 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
     let mut ticks: Vec<TickParts> = Vec::new();
     let mut saw_footer = false;
     for record in records {
-        let record =
-            record.map_err(|e| LearnError::format(path, format!("corrupt or truncated: {e}")))?;
         match record {
             mcap::records::Record::Channel(c) => {
                 topics.insert(c.id, c.topic);
