@@ -55,7 +55,7 @@ fn observation(tick: u32) -> Observation {
         tick,
         CameraFrame::new(160, 120, rgb, depth).unwrap(),
         &history,
-        tick % 3 == 0,
+        tick.is_multiple_of(3),
     )
     .unwrap()
 }
