@@ -1,0 +1,268 @@
+//! `vril demo` as a user runs it: the dataset it writes opens in another reader (the
+//! Python `mcap` package with its protobuf decoder), the same command gives the same
+//! bytes with any number of jobs, and `kill -9` in the middle of an episode loses
+//! nothing finished: the next run reports the partial and completes the dataset.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn vril() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_vril"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vril-demo-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn demo(out: &Path, episodes: u64, jobs: u64) -> serde_json::Value {
+    let o = vril()
+        .args(["demo", "--task", "reaching", "--episodes"])
+        .arg(episodes.to_string())
+        .arg("--out")
+        .arg(out)
+        .args(["--jobs", &jobs.to_string(), "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
+/// The Python the test suite installs `mcap` into (scripts/test sets VRIL_PYTHON).
+fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("VRIL_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let home = std::env::var_os("HOME").expect("HOME");
+    let p = Path::new(&home).join(".cache/vril-venv/bin/python");
+    assert!(
+        p.exists(),
+        "no Python with the mcap package: run scripts/test (it makes {})",
+        p.display()
+    );
+    p
+}
+
+/// The finished episodes in `dir` (none while it does not exist yet).
+fn mcaps(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut v: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_recorded_dataset_opens_in_python_mcap_with_what_vril_wrote() {
+    let out = temp_dir("interop");
+    let summary = demo(&out, 2, 1);
+    assert_eq!(summary["episodes"], 2);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("dataset.json")).unwrap()).unwrap();
+    assert_eq!(manifest["task"], "reaching");
+    assert_eq!(manifest["episodes"].as_array().unwrap().len(), 2);
+
+    let files = mcaps(&out);
+    assert_eq!(files.len(), 2);
+    let ours = vril_learn::episode::read_episode(&files[0]).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .arg(&files[0])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let theirs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+
+    let n = ours.samples.len() as u64;
+    assert!(n > 10);
+    for topic in [
+        "/camera/rgb",
+        "/camera/depth",
+        "/camera/calibration",
+        "/tf",
+        "/target",
+        "/vril/gripper_points",
+        "/vril/control",
+        "/vril/labels",
+        "/vril/governor",
+        "/vril/control_source",
+    ] {
+        assert_eq!(theirs["counts"][topic], n, "{topic}");
+    }
+    assert_eq!(theirs["counts"]["/vril/final"], 1);
+    assert_eq!(theirs["schemas"]["/camera/rgb"], "foxglove.RawImage");
+    assert_eq!(theirs["schemas"]["/tf"], "foxglove.FrameTransforms");
+    assert_eq!(theirs["schemas"]["/target"], "foxglove.PoseInFrame");
+    assert_eq!(
+        theirs["schemas"]["/camera/calibration"],
+        "foxglove.CameraCalibration"
+    );
+    assert_eq!(theirs["first"]["depth"]["encoding"], "32FC1");
+    assert_eq!(theirs["first"]["depth"]["bytes"], 160 * 120 * 4);
+    // The header says how to reproduce the episode.
+    let header = &theirs["metadata"]["vril.episode"];
+    assert_eq!(header["task"], "\"reaching\"");
+    assert!(
+        header["noise"]
+            .as_str()
+            .unwrap()
+            .contains("structured-light")
+    );
+    assert!(header["config"].as_str().unwrap().contains("physics_hz"));
+    // One decoded message of each vril schema equals what vril wrote (to the last
+    // digit JSON carries: Python prints the shortest round-trip form, serde_json's
+    // default parser may land one ulp away).
+    let nums = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let same = |a: Vec<f64>, b: &[f64]| {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-15 * y.abs().max(1.0), "{x} != {y}");
+        }
+    };
+    let first = &theirs["first"];
+    let s0 = &ours.samples[0];
+    same(
+        nums(&first["/vril/gripper_points"]["history"]),
+        s0.observation.gripper_history(),
+    );
+    assert_eq!(
+        first["/vril/gripper_points"]["closed"],
+        s0.observation.gripper_closed()
+    );
+    same(nums(&first["/vril/control"]["v"]), s0.control.v.as_slice());
+    same(
+        nums(&first["/vril/control"]["omega"]),
+        s0.control.omega.as_slice(),
+    );
+    same(
+        vec![first["/vril/control"]["g"].as_f64().unwrap()],
+        &[s0.control.g],
+    );
+    same(
+        nums(&first["/vril/labels"]["gripper_points"]),
+        &s0.gripper_points,
+    );
+    assert_eq!(first["/vril/control_source"]["source"], "scripted");
+    assert_eq!(first["/vril/governor"]["rejected_non_finite"], "0");
+    same(
+        nums(&first["/vril/final"]["gripper_points"]),
+        &ours.final_gripper_points,
+    );
+    assert_eq!(first["/vril/final"]["tick"].as_u64().unwrap(), n);
+}
+
+#[test]
+fn the_same_command_gives_the_same_bytes_with_one_job_or_two() {
+    let (a, b) = (temp_dir("jobs1"), temp_dir("jobs2"));
+    demo(&a, 3, 1);
+    demo(&b, 3, 2);
+    let (fa, fb) = (mcaps(&a), mcaps(&b));
+    assert_eq!(fa.len(), 3);
+    assert_eq!(
+        fa.iter()
+            .map(|p| p.file_name().unwrap())
+            .collect::<Vec<_>>(),
+        fb.iter()
+            .map(|p| p.file_name().unwrap())
+            .collect::<Vec<_>>()
+    );
+    for (x, y) in fa.iter().zip(&fb) {
+        assert!(
+            std::fs::read(x).unwrap() == std::fs::read(y).unwrap(),
+            "{} differs between --jobs 1 and --jobs 2",
+            x.display()
+        );
+    }
+    assert_eq!(
+        std::fs::read(a.join("dataset.json")).unwrap(),
+        std::fs::read(b.join("dataset.json")).unwrap()
+    );
+}
+
+#[test]
+fn kill_9_mid_episode_loses_nothing_finished_and_a_rerun_completes_the_dataset() {
+    let out = temp_dir("crash");
+    let episodes = 6;
+    let mut child = vril()
+        .args([
+            "demo",
+            "--task",
+            "reaching",
+            "--episodes",
+            &episodes.to_string(),
+            "--jobs",
+            "1",
+            "--json",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until at least two episodes are in and the next one is being written.
+    let work = out.join(".work");
+    let mut killed = false;
+    for _ in 0..20_000 {
+        let done = mcaps(&out).len();
+        let writing = std::fs::read_dir(&work).is_ok_and(|d| {
+            d.filter_map(Result::ok)
+                .any(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        });
+        if done >= 2 && writing {
+            child.kill().unwrap(); // SIGKILL
+            killed = true;
+            break;
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.wait().unwrap();
+    assert!(
+        killed,
+        "the run finished before it could be killed mid-episode"
+    );
+    // Every finished episode opens.
+    let finished = mcaps(&out);
+    assert!(finished.len() >= 2 && finished.len() < episodes);
+    for f in &finished {
+        vril_learn::episode::read_episode(f).unwrap();
+    }
+    // The same command again: reports the partial, completes the dataset to N.
+    let summary = demo(&out, episodes as u64, 1);
+    assert!(
+        !summary["opened"]["moved_partials"]
+            .as_array()
+            .unwrap()
+            .is_empty(),
+        "{summary}"
+    );
+    assert_eq!(summary["episodes"], episodes);
+    assert_eq!(mcaps(&out).len(), episodes);
+    // And it is the dataset an uninterrupted run makes, byte for byte.
+    let clean = temp_dir("clean");
+    demo(&clean, episodes as u64, 1);
+    for (x, y) in mcaps(&out).iter().zip(mcaps(&clean).iter()) {
+        assert!(
+            std::fs::read(x).unwrap() == std::fs::read(y).unwrap(),
+            "{}",
+            x.display()
+        );
+    }
+}
