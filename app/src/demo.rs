@@ -12,8 +12,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use vril_learn::dataset::{Dataset, OpenReport};
 use vril_learn::episode::{
     CAMERA_FRAME, EpisodeHeader, EpisodeOutcome, EpisodeWriter, FORMAT_VERSION, NoiseHeader,
-    TickRecord,
+    Sample, TickRecord,
 };
+use vril_learn::labels::{ObjectHandling, infer_object_positions};
 use vril_render::{Gpu, GpuConfig, PolicyCamera, SensorNoise};
 use vril_sim::observation::{POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
 use vril_sim::operator::{PrivilegedOperator, ScriptedOperator};
@@ -21,7 +22,7 @@ use vril_sim::tasks::{Episode, Split, TaskName};
 use vril_sim::{Arm, compute_control};
 
 /// What `vril demo` does.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, serde::Serialize)]
 pub struct DemoConfig {
     /// The task.
     pub task: TaskName,
@@ -39,6 +40,9 @@ pub struct DemoConfig {
     pub noise: bool,
     /// Keep failed demonstrations in `failures/`.
     pub keep_failures: bool,
+    /// Stream every tick to Rerun while recording.
+    #[serde(skip)]
+    pub rerun: Option<rerun::RecordingStream>,
 }
 
 /// What `vril demo` did.
@@ -92,6 +96,22 @@ impl DemoSummary {
             self.recorded, self.failures, self.dir
         );
         s
+    }
+}
+
+/// How the task's object moves, for the inferred-position label (appendix B: pushing,
+/// grasp-and-place and grasp-drop-push).
+pub fn object_handling(task: TaskName) -> Option<ObjectHandling> {
+    match task {
+        // Fingertips' front 2 cm ahead of the tool point; a pushed 6.4 x 3.2 cm brick
+        // turns its long axis along the push, so its centre is 3.2 cm beyond; the tool
+        // point 2.8 cm above the table, the brick's centre 1.2 cm.
+        TaskName::Pushing => Some(ObjectHandling::Pushed {
+            contact_ahead_m: 0.052,
+            below_tool_m: 0.016,
+        }),
+        TaskName::GraspAndPlace | TaskName::GraspDropPush => Some(ObjectHandling::Carried),
+        _ => None,
     }
 }
 
@@ -173,6 +193,7 @@ pub fn record_one(
         .intrinsics
         .scaled(POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT);
     let uses_left = task.info().uses_left_arm;
+    let (mut tool, mut closed) = (Vec::new(), Vec::new());
     while !ep.timed_out() {
         let observation = ep.observe(&mut camera)?;
         let before = ep.world.robot().target(Arm::Right);
@@ -192,7 +213,9 @@ pub fn record_one(
         } else {
             Vec::new()
         };
-        writer.write_tick(&TickRecord {
+        tool.push(observation.gripper_points()[..3].to_vec());
+        closed.push(observation.gripper_closed());
+        let record = TickRecord {
             observation: &observation,
             control: compute_control(&before, &after, command.closed),
             base_from_target: after,
@@ -205,7 +228,25 @@ pub fn record_one(
             left_gripper_points: left,
             governor: robot.governor_stats(Arm::Right),
             source: "scripted",
-        })?;
+        };
+        writer.write_tick(&record)?;
+        if let Some(rec) = &config.rerun {
+            let sample = Sample {
+                observation: observation.clone(),
+                control: record.control,
+                gripper_points: observation.gripper_points().to_vec(),
+                left_gripper_points: record.left_gripper_points.clone(),
+                object_position: None,
+                base_from_target: after,
+                frames: record
+                    .frames
+                    .iter()
+                    .map(|(p, c, f)| ((*p).to_owned(), (*c).to_owned(), *f))
+                    .collect(),
+                intrinsics: record.intrinsics,
+            };
+            crate::rerun_sink::log_sample(rec, &name, &sample)?;
+        }
     }
     // p_T: the gripper's points at the last commanded tick, before the judge moves it.
     let final_points: Vec<f64> = ep
@@ -222,7 +263,14 @@ pub fn record_one(
         failures: outcome.failures.iter().map(|f| f.name.to_owned()).collect(),
         length_ticks: writer.ticks(),
     };
-    let path = writer.finish(&outcome, &final_points)?;
+    let positions = object_handling(task).map(|h| {
+        let tool: Vec<nalgebra::Vector3<f64>> = tool
+            .iter()
+            .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
+            .collect();
+        infer_object_positions(h, &tool, &closed)
+    });
+    let path = writer.finish(&outcome, &final_points, positions.as_deref())?;
     Ok((path, outcome))
 }
 

@@ -4,7 +4,9 @@
 //! only parses arguments and calls into here.
 
 pub mod bench;
+pub mod bench_record;
 pub mod bench_render;
 pub mod demo;
 pub mod machine;
+pub mod rerun_sink;
 pub mod tasks_cli;

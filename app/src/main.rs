@@ -48,9 +48,20 @@ enum Command {
         /// Keep failed demonstrations in OUT/failures/.
         #[arg(long)]
         keep_failures: bool,
+        /// Stream to Rerun while recording: spawn, save:OUT.rrd or connect:HOST:PORT.
+        #[arg(long)]
+        rerun: Option<vril::rerun_sink::RerunTarget>,
         /// Print JSON instead of the readable summary.
         #[arg(long)]
         json: bool,
+    },
+    /// Show episodes (a file, or every episode of a dataset directory) in Rerun.
+    View {
+        /// An episode file or a dataset directory.
+        path: std::path::PathBuf,
+        /// spawn (a native viewer), save:OUT.rrd or connect:HOST:PORT.
+        #[arg(long, default_value = "spawn")]
+        rerun: vril::rerun_sink::RerunTarget,
     },
     /// One scripted demonstration: its verdict and a hash of the whole final state
     /// (run it twice, or on two machines, to check determinism).
@@ -100,6 +111,18 @@ enum BenchArea {
         /// Only this task (kebab-case name, see `vril tasks`).
         #[arg(long)]
         task: Option<String>,
+    },
+    /// Episode files: samples written and read per second, bytes per demonstration minute.
+    Record {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Episodes recorded.
+        #[arg(long, default_value_t = 5)]
+        episodes: u64,
+        /// The task recorded.
+        #[arg(long, default_value = "reaching")]
+        task: String,
     },
     /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
     Render {
@@ -158,6 +181,7 @@ fn main() -> anyhow::Result<()> {
             jobs,
             no_noise,
             keep_failures,
+            rerun,
             json,
         } => {
             if !(1..=100_000).contains(&episodes) {
@@ -178,9 +202,40 @@ fn main() -> anyhow::Result<()> {
                 jobs,
                 noise: !no_noise,
                 keep_failures,
+                rerun: rerun
+                    .as_ref()
+                    .map(|r| vril::rerun_sink::open(r, "vril demo"))
+                    .transpose()?,
             };
             let summary = vril::demo::demo(&config, !json)?;
+            if let Some(rec) = &config.rerun {
+                rec.flush_blocking()?;
+            }
             print_result(json, &summary.report(), &summary)?;
+        }
+        Command::View { path, rerun } => {
+            let files = if path.is_dir() {
+                let mut v: Vec<_> = std::fs::read_dir(&path)
+                    .with_context(|| format!("reading {}", path.display()))?
+                    .filter_map(Result::ok)
+                    .map(|e| e.path())
+                    .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+                    .collect();
+                v.sort();
+                v
+            } else {
+                vec![path.clone()]
+            };
+            if files.is_empty() {
+                anyhow::bail!("{} holds no episode files (*.mcap)", path.display());
+            }
+            let rec = vril::rerun_sink::open(&rerun, "vril")?;
+            for f in &files {
+                let episode = vril_learn::episode::read_episode(f)?;
+                vril::rerun_sink::log_episode(&rec, &episode)?;
+            }
+            rec.flush_blocking()?;
+            println!("{} episode(s) sent to Rerun ({rerun:?})", files.len());
         }
         Command::Scripted {
             task,
@@ -219,6 +274,21 @@ fn main() -> anyhow::Result<()> {
                 anyhow::bail!("--seconds must be between 0 and 3600, got {seconds}");
             }
             let result = vril::bench::sim(seconds, !json).context("running the sim benchmark")?;
+            print_result(json, &result.report(), &result)?;
+        }
+        Command::Bench {
+            area:
+                BenchArea::Record {
+                    json,
+                    episodes,
+                    task,
+                },
+        } => {
+            if !(1..=1000).contains(&episodes) {
+                anyhow::bail!("--episodes must be between 1 and 1000, got {episodes}");
+            }
+            let result = vril::bench_record::record(task.parse()?, episodes)
+                .context("running the record benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
         Command::Bench {

@@ -266,3 +266,69 @@ fn kill_9_mid_episode_loses_nothing_finished_and_a_rerun_completes_the_dataset()
         );
     }
 }
+
+/// The `rerun` executable of the Python package the test suite installs.
+fn rerun_cli() -> PathBuf {
+    let python = python();
+    let bin = python.parent().expect("a venv bin directory").join("rerun");
+    assert!(
+        bin.exists(),
+        "no rerun executable beside {}: run scripts/test (it installs rerun-sdk)",
+        python.display()
+    );
+    bin
+}
+
+#[test]
+fn a_dataset_saved_to_rrd_passes_rerun_rrd_verify() {
+    let out = temp_dir("rrd");
+    demo(&out, 2, 2);
+    let rrd = out.join("view.rrd");
+    let o = vril()
+        .arg("view")
+        .arg(&out)
+        .arg("--rerun")
+        .arg(format!("save:{}", rrd.display()))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("2 episode(s)"));
+    let size = std::fs::metadata(&rrd).unwrap().len();
+    assert!(size > 100_000, "an .rrd of {size} bytes for two episodes");
+    let v = Command::new(rerun_cli())
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        v.status.success(),
+        "rerun rrd verify: {}{}",
+        String::from_utf8_lossy(&v.stdout),
+        String::from_utf8_lossy(&v.stderr)
+    );
+    // And what it holds: the camera images, the depth and the robot's frames.
+    let p = Command::new(rerun_cli())
+        .args(["rrd", "print"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&p.stdout);
+    for needle in [
+        "head_camera_optical/rgb",
+        "head_camera_optical/depth",
+        "right_tool",
+        "control/v_x",
+    ] {
+        assert!(text.contains(needle), "the recording lacks {needle}");
+    }
+}
+
+#[test]
+fn a_wrong_rerun_flag_is_a_clear_error() {
+    let o = vril()
+        .args(["view", "/nonexistent", "--rerun", "telepathy"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("spawn, save:OUT.rrd or connect"));
+}

@@ -5,6 +5,7 @@
 
 pub mod dataset;
 pub mod episode;
+pub mod labels;
 
 /// The observation a policy sees: defined once, in vril-sim, and stored as it is.
 pub use vril_sim::observation::{CameraFrame, Observation};

@@ -86,7 +86,7 @@ fn write_episode(dir: &Path, name: &str, ticks: u32) -> PathBuf {
         failures: vec![],
         length_ticks: ticks,
     };
-    w.finish(&outcome, &[1.0; 9]).unwrap()
+    w.finish(&outcome, &[1.0; 9], None).unwrap()
 }
 
 #[test]

@@ -15,7 +15,7 @@ with open(path, "rb") as f:
     reader = make_reader(f, decoder_factories=[DecoderFactory()])
     summary = reader.get_summary()
     counts = {
-        channel.topic: summary.statistics.channel_message_counts[cid]
+        channel.topic: summary.statistics.channel_message_counts.get(cid, 0)
         for cid, channel in summary.channels.items()
     }
     schemas = {

@@ -6,7 +6,8 @@
 //! (`foxglove.CameraCalibration`), `/tf` (`foxglove.FrameTransforms`), `/target`
 //! (`foxglove.PoseInFrame`), and vril's own ([`schema`], protobuf with descriptors):
 //! `/vril/gripper_points`, `/vril/control`, `/vril/labels`, `/vril/governor`,
-//! `/vril/control_source`, `/vril/final` (once, at the end). Metadata records
+//! `/vril/control_source`, and at the end `/vril/final` (once) and `/vril/object_position`
+//! (a tick each, for the tasks that have the label). Metadata records
 //! `vril.episode` (the header) and `vril.outcome` (written at the end).
 
 mod reader;
@@ -42,6 +43,8 @@ pub const TOPIC_GOVERNOR: &str = "/vril/governor";
 pub const TOPIC_SOURCE: &str = "/vril/control_source";
 /// Labels known at the end (`p_T`).
 pub const TOPIC_FINAL: &str = "/vril/final";
+/// The inferred object position (written at the end).
+pub const TOPIC_OBJECT: &str = "/vril/object_position";
 /// Name of the header metadata record.
 pub const HEADER_METADATA: &str = "vril.episode";
 /// Name of the outcome metadata record.

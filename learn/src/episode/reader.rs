@@ -6,15 +6,16 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use foxglove::messages as fg;
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use prost::Message;
 use vril_sim::Control;
 use vril_sim::observation::{CameraFrame, GRIPPER_HISTORY_LEN, Observation};
 
-use super::schema::{AuxLabels, ControlStep, FinalLabels, GripperHistory};
+use super::schema::{AuxLabels, ControlStep, FinalLabels, GripperHistory, ObjectPosition};
 use super::{
-    EpisodeHeader, EpisodeOutcome, HEADER_METADATA, OUTCOME_METADATA, TOPIC_CONTROL, TOPIC_DEPTH,
-    TOPIC_FINAL, TOPIC_GRIPPER, TOPIC_LABELS, TOPIC_RGB, from_metadata_records,
+    EpisodeHeader, EpisodeOutcome, HEADER_METADATA, OUTCOME_METADATA, TOPIC_CALIBRATION,
+    TOPIC_CONTROL, TOPIC_DEPTH, TOPIC_FINAL, TOPIC_GRIPPER, TOPIC_LABELS, TOPIC_OBJECT, TOPIC_RGB,
+    TOPIC_TARGET, TOPIC_TF, from_metadata_records,
 };
 use crate::LearnError;
 
@@ -29,6 +30,15 @@ pub struct Sample {
     pub gripper_points: Vec<f64>,
     /// The left gripper's points (9; plane and cube, else empty).
     pub left_gripper_points: Vec<f64>,
+    /// The object's position inferred from the gripper's history (pushing,
+    /// grasp-and-place, grasp-drop-push; `None` where unknown or not recorded).
+    pub object_position: Option<Vector3<f64>>,
+    /// The commanded gripper target (base frame).
+    pub base_from_target: Isometry3<f64>,
+    /// Named frames `(parent, child, parent_from_child)`: robot links and the camera.
+    pub frames: Vec<(String, String, Isometry3<f64>)>,
+    /// The head camera's intrinsics `(fx, fy, cx, cy)` at the frames' size.
+    pub intrinsics: [f64; 4],
 }
 
 /// A whole episode file.
@@ -53,6 +63,35 @@ struct TickParts {
     gripper: Option<GripperHistory>,
     control: Option<ControlStep>,
     labels: Option<AuxLabels>,
+    object: Option<ObjectPosition>,
+    tf: Option<fg::FrameTransforms>,
+    target: Option<fg::PoseInFrame>,
+    calibration: Option<fg::CameraCalibration>,
+}
+
+fn isometry(
+    path: &Path,
+    what: &str,
+    t: Option<&fg::Vector3>,
+    q: Option<&fg::Quaternion>,
+) -> Result<Isometry3<f64>, LearnError> {
+    let (Some(t), Some(q)) = (t, q) else {
+        return Err(LearnError::format(
+            path,
+            format!("{what} lacks a translation or rotation"),
+        ));
+    };
+    let q = Quaternion::new(q.w, q.x, q.y, q.z);
+    let finite = [t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+        .iter()
+        .all(|x| x.is_finite());
+    if !finite || q.norm() < 1e-6 {
+        return Err(LearnError::format(path, format!("{what} is not a pose")));
+    }
+    Ok(Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::new_normalize(q),
+    ))
 }
 
 fn decode<M: Message + Default>(path: &Path, topic: &str, data: &[u8]) -> Result<M, LearnError> {
@@ -181,6 +220,10 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
                     TOPIC_GRIPPER => parts.gripper = Some(decode(path, topic, &data)?),
                     TOPIC_CONTROL => parts.control = Some(decode(path, topic, &data)?),
                     TOPIC_LABELS => parts.labels = Some(decode(path, topic, &data)?),
+                    TOPIC_OBJECT => parts.object = Some(decode(path, topic, &data)?),
+                    TOPIC_TF => parts.tf = Some(decode(path, topic, &data)?),
+                    TOPIC_TARGET => parts.target = Some(decode(path, topic, &data)?),
+                    TOPIC_CALIBRATION => parts.calibration = Some(decode(path, topic, &data)?),
                     _ => {}
                 }
             }
@@ -275,11 +318,43 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
         {
             return Err(LearnError::format(path, format!("tick {t}: label shapes")));
         }
+        let object_position = match parts.object {
+            Some(o) if o.position.is_empty() => None,
+            Some(o) => Some(three(path, "object position", &o.position)?),
+            None => None,
+        };
+        let tf = parts.tf.ok_or_else(|| missing(TOPIC_TF))?;
+        let mut frames = Vec::with_capacity(tf.transforms.len());
+        for f in &tf.transforms {
+            let what = format!("tick {t}: frame {}", f.child_frame_id);
+            let pose = isometry(path, &what, f.translation.as_ref(), f.rotation.as_ref())?;
+            frames.push((f.parent_frame_id.clone(), f.child_frame_id.clone(), pose));
+        }
+        let target = parts.target.ok_or_else(|| missing(TOPIC_TARGET))?;
+        let what = format!("tick {t}: the target");
+        let pose = target.pose.as_ref();
+        let base_from_target = isometry(
+            path,
+            &what,
+            pose.and_then(|p| p.position.as_ref()),
+            pose.and_then(|p| p.orientation.as_ref()),
+        )?;
+        let calibration = parts
+            .calibration
+            .ok_or_else(|| missing(TOPIC_CALIBRATION))?;
+        let k = &calibration.k;
+        if k.len() != 9 || !k.iter().all(|x| x.is_finite()) {
+            return Err(LearnError::format(path, format!("tick {t}: camera matrix")));
+        }
         samples.push(Sample {
             observation,
             control,
             gripper_points: labels.gripper_points,
             left_gripper_points: labels.left_gripper_points,
+            object_position,
+            base_from_target,
+            frames,
+            intrinsics: [k[0], k[4], k[2], k[5]],
         });
     }
     Ok(EpisodeFile {

@@ -93,3 +93,16 @@ pub struct FinalLabels {
     #[prost(double, repeated, tag = "2")]
     pub gripper_points: Vec<f64>,
 }
+
+/// The object's position inferred from the gripper's history (topic
+/// `/vril/object_position`, one message a tick, written when the episode ends: pushing,
+/// grasp-and-place and grasp-drop-push only). Empty before anything tells where it is.
+#[derive(Clone, PartialEq, foxglove::Encode, prost::Message)]
+pub struct ObjectPosition {
+    /// 10 Hz tick.
+    #[prost(uint32, tag = "1")]
+    pub tick: u32,
+    /// `[x, y, z]` in the base frame, or empty.
+    #[prost(double, repeated, tag = "2")]
+    pub position: Vec<f64>,
+}

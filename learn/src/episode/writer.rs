@@ -15,11 +15,12 @@ use vril_sim::observation::Observation;
 
 use super::schema::{
     AuxLabels, ControlSource, ControlStep, FinalLabels, GovernorCounts, GripperHistory,
+    ObjectPosition,
 };
 use super::{
     EpisodeHeader, EpisodeOutcome, PARTIAL_SUFFIX, TOPIC_CALIBRATION, TOPIC_CONTROL, TOPIC_DEPTH,
-    TOPIC_FINAL, TOPIC_GOVERNOR, TOPIC_GRIPPER, TOPIC_LABELS, TOPIC_RGB, TOPIC_SOURCE,
-    TOPIC_TARGET, TOPIC_TF, metadata_records, tick_time_ns,
+    TOPIC_FINAL, TOPIC_GOVERNOR, TOPIC_GRIPPER, TOPIC_LABELS, TOPIC_OBJECT, TOPIC_RGB,
+    TOPIC_SOURCE, TOPIC_TARGET, TOPIC_TF, metadata_records, tick_time_ns,
 };
 use crate::LearnError;
 
@@ -60,6 +61,7 @@ struct Channels {
     governor: u16,
     source: u16,
     last: u16,
+    object: u16,
 }
 
 /// An episode being written.
@@ -141,6 +143,7 @@ impl EpisodeWriter {
             governor: add::<GovernorCounts>(&mut mcap, TOPIC_GOVERNOR, &path)?,
             source: add::<ControlSource>(&mut mcap, TOPIC_SOURCE, &path)?,
             last: add::<FinalLabels>(&mut mcap, TOPIC_FINAL, &path)?,
+            object: add::<ObjectPosition>(&mut mcap, TOPIC_OBJECT, &path)?,
         };
         let header_record = mcap::records::Metadata {
             name: super::HEADER_METADATA.to_owned(),
@@ -297,14 +300,36 @@ impl EpisodeWriter {
         self.ticks
     }
 
-    /// Writes the footer (the outcome, `p_T`), finishes the file, syncs it and renames it
-    /// into place. Returns the final path.
+    /// Writes the labels known at the end (`p_T`; the inferred object position of every
+    /// tick, if the task has it: one per tick written, or none) and the outcome, finishes
+    /// the file, syncs it and renames it into place. Returns the final path.
     pub fn finish(
         mut self,
         outcome: &EpisodeOutcome,
         final_gripper_points: &[f64],
+        object_positions: Option<&[Option<nalgebra::Vector3<f64>>]>,
     ) -> Result<PathBuf, LearnError> {
         let path = self.partial_path.clone();
+        if let Some(positions) = object_positions {
+            if positions.len() != self.ticks as usize {
+                return Err(LearnError::format(
+                    &path,
+                    format!(
+                        "{} object positions for {} ticks",
+                        positions.len(),
+                        self.ticks
+                    ),
+                ));
+            }
+            for (t, p) in positions.iter().enumerate() {
+                let message = ObjectPosition {
+                    tick: t as u32,
+                    position: p.map_or_else(Vec::new, |v| vec![v.x, v.y, v.z]),
+                };
+                let channel = self.channels.object;
+                self.write(channel, t as u32, &message)?;
+            }
+        }
         let last = FinalLabels {
             tick: self.ticks,
             gripper_points: final_gripper_points.to_vec(),

@@ -1,0 +1,183 @@
+//! Rerun: the one `--rerun` flag every subcommand shares (`spawn`, `save:OUT.rrd`,
+//! `connect:ADDR`), and episodes drawn into a recording: colour and depth under the head
+//! camera's `Pinhole` (so the viewer shows the 3-D cloud), robot frames, the target and
+//! the intent arrow, controls and labels as time series, one timeline per episode.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use nalgebra::Isometry3;
+use vril_learn::episode::{EpisodeFile, Sample};
+
+/// Where a recording goes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RerunTarget {
+    /// Start a native viewer (the `rerun` executable, from `pip install rerun-sdk`).
+    Spawn,
+    /// Write an `.rrd` file.
+    Save(PathBuf),
+    /// Stream to a running viewer: `rerun+http://HOST:PORT/proxy`.
+    Connect(String),
+}
+
+impl std::str::FromStr for RerunTarget {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "spawn" {
+            Ok(Self::Spawn)
+        } else if let Some(path) = s.strip_prefix("save:") {
+            if path.is_empty() {
+                return Err("--rerun save: needs a file, e.g. save:out.rrd".into());
+            }
+            Ok(Self::Save(PathBuf::from(path)))
+        } else if let Some(addr) = s.strip_prefix("connect:") {
+            let url = if addr.starts_with("rerun") {
+                addr.to_owned()
+            } else {
+                format!("rerun+http://{addr}/proxy")
+            };
+            Ok(Self::Connect(url))
+        } else {
+            Err(format!(
+                "--rerun {s:?}: use spawn, save:OUT.rrd or connect:HOST:PORT"
+            ))
+        }
+    }
+}
+
+/// Opens a recording named `app` at `target`.
+pub fn open(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingStream> {
+    let builder =
+        rerun::RecordingStreamBuilder::new(rerun::ApplicationId::new_or_unknown(app.to_owned()));
+    let rec = match target {
+        RerunTarget::Spawn => builder.spawn().context(
+            "starting the Rerun viewer (install it with `pip install rerun-sdk==0.36.3`, or use --rerun save:OUT.rrd)",
+        )?,
+        RerunTarget::Save(path) => builder
+            .save(path)
+            .with_context(|| format!("creating {}", path.display()))?,
+        RerunTarget::Connect(url) => builder
+            .connect_grpc_opts(url.clone())
+            .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
+    };
+    rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    Ok(rec)
+}
+
+fn transform(p: &Isometry3<f64>) -> rerun::Transform3D {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    rerun::Transform3D::from_translation_rotation(
+        [t.x as f32, t.y as f32, t.z as f32],
+        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+    )
+}
+
+/// Logs one sample of episode `name` at its tick on the episode's own timeline.
+pub fn log_sample(rec: &rerun::RecordingStream, name: &str, s: &Sample) -> anyhow::Result<()> {
+    let o = &s.observation;
+    let timeline = rerun::TimelineName::try_new(name)
+        .map_err(|e| anyhow::anyhow!("timeline {name:?}: {e}"))?;
+    rec.set_time_sequence(timeline, i64::from(o.tick()));
+    let root = format!("episodes/{name}");
+    let f = o.frame();
+    let (w, h) = (f.width(), f.height());
+    for (_, child, pose) in &s.frames {
+        rec.log(format!("{root}/{child}"), &transform(pose))?;
+    }
+    let camera = format!("{root}/{}", vril_learn::episode::CAMERA_FRAME);
+    let [fx, fy, cx, cy] = s.intrinsics;
+    rec.log(
+        camera.clone(),
+        &rerun::Pinhole::from_focal_length_and_resolution(
+            [fx as f32, fy as f32],
+            [w as f32, h as f32],
+        )
+        .with_principal_point([cx as f32, cy as f32]),
+    )?;
+    rec.log(
+        format!("{camera}/rgb"),
+        &rerun::Image::from_rgb24(f.rgb().to_vec(), [w, h]),
+    )?;
+    let depth: Vec<u8> = f.depth_m().iter().flat_map(|d| d.to_le_bytes()).collect();
+    rec.log(
+        format!("{camera}/depth"),
+        &rerun::DepthImage::from_data_type_and_bytes(depth, [w, h], rerun::ChannelDatatype::F32)
+            .with_meter(1.0),
+    )?;
+    rec.log(format!("{root}/target"), &transform(&s.base_from_target))?;
+    let tool = &s.gripper_points;
+    let target = s.base_from_target.translation.vector;
+    rec.log(
+        format!("{root}/intent"),
+        &rerun::Arrows3D::from_vectors([[
+            (target.x - tool[0]) as f32,
+            (target.y - tool[1]) as f32,
+            (target.z - tool[2]) as f32,
+        ]])
+        .with_origins([[tool[0] as f32, tool[1] as f32, tool[2] as f32]]),
+    )?;
+    let points: Vec<[f32; 3]> = tool
+        .chunks(3)
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect();
+    rec.log(
+        format!("{root}/gripper_points"),
+        &rerun::Points3D::new(points).with_radii([0.006]),
+    )?;
+    if let Some(p) = s.object_position {
+        rec.log(
+            format!("{root}/object_inferred"),
+            &rerun::Points3D::new([[p.x as f32, p.y as f32, p.z as f32]]).with_radii([0.012]),
+        )?;
+    }
+    let u = &s.control;
+    for (label, value) in [
+        ("omega_x", u.omega.x),
+        ("omega_y", u.omega.y),
+        ("omega_z", u.omega.z),
+        ("v_x", u.v.x),
+        ("v_y", u.v.y),
+        ("v_z", u.v.z),
+        ("gripper", u.g),
+    ] {
+        rec.log(
+            format!("{root}/control/{label}"),
+            &rerun::Scalars::new([value]),
+        )?;
+    }
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        rec.log(
+            format!("{root}/labels/p_t/{axis}"),
+            &rerun::Scalars::new([tool[k]]),
+        )?;
+    }
+    Ok(())
+}
+
+/// Logs a whole episode file.
+pub fn log_episode(rec: &rerun::RecordingStream, file: &EpisodeFile) -> anyhow::Result<()> {
+    let name = file.path.file_stem().map_or_else(
+        || "episode".to_owned(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    rec.log_static(
+        format!("episodes/{name}/outcome"),
+        &rerun::TextDocument::new(format!(
+            "{} {} seed {}: {} ({})",
+            file.header.task,
+            file.header.split,
+            file.header.seed,
+            if file.outcome.success {
+                "success"
+            } else {
+                "failure"
+            },
+            file.outcome.detail
+        )),
+    )?;
+    for s in &file.samples {
+        log_sample(rec, &name, s)?;
+    }
+    Ok(())
+}
