@@ -40,7 +40,14 @@ impl CameraFrame {
                 depth_m.len()
             )));
         }
-        if let Some(bad) = depth_m.iter().find(|d| !d.is_finite() || **d < 0.0) {
+        // A branch-free pass first (it vectorises), the search only when it failed.
+        let any_bad = depth_m
+            .iter()
+            .fold(false, |bad, d| bad | !(d.is_finite() & (*d >= 0.0)));
+        if let Some(bad) = depth_m
+            .iter()
+            .find(|d| any_bad && (!d.is_finite() || **d < 0.0))
+        {
             return Err(SimError::Observation(format!(
                 "depth {bad} in a {width}x{height} frame (depths are finite and >= 0)"
             )));

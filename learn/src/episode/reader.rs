@@ -108,6 +108,22 @@ fn three(path: &Path, what: &str, v: &[f64]) -> Result<Vector3<f64>, LearnError>
     }
 }
 
+/// Little-endian f32s from bytes (a length that is a multiple of 4).
+fn f32s_from_le_bytes(bytes: &[u8]) -> Vec<f32> {
+    if cfg!(target_endian = "little") {
+        // One copy into aligned storage: the bytes are already the floats.
+        let n = bytes.len() / 4;
+        let mut out = vec![0f32; n];
+        bytemuck::cast_slice_mut::<f32, u8>(&mut out).copy_from_slice(&bytes[..n * 4]);
+        out
+    } else {
+        bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect()
+    }
+}
+
 /// Reads the episode at `path`.
 pub fn read_episode(path: &Path) -> Result<EpisodeFile, LearnError> {
     let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
@@ -123,12 +139,17 @@ const MAX_CHUNK_BYTES: u64 = 64 << 20;
 /// inside a chunk and tried to allocate 5 EB for a corrupted one (found by the mutation
 /// test). Here every length is bounded by the bytes actually there, and each chunk's CRC
 /// is checked.
-fn records<'a>(path: &Path, bytes: &'a [u8]) -> Result<Vec<mcap::records::Record<'a>>, LearnError> {
+fn for_each_record(
+    path: &Path,
+    bytes: &[u8],
+    mut visit: impl FnMut(mcap::records::Record<'_>) -> Result<(), LearnError>,
+) -> Result<(), LearnError> {
     let corrupt =
         |e: mcap::McapError| LearnError::format(path, format!("corrupt or truncated: {e}"));
     let outer = mcap::read::LinearReader::new(bytes)
         .map_err(|e| LearnError::format(path, format!("not an MCAP file: {e}")))?;
-    let mut out = Vec::new();
+    let mut decompressor = zstd::bulk::Decompressor::new()
+        .map_err(|e| LearnError::format(path, format!("zstd: {e}")))?;
     for record in outer {
         match record.map_err(corrupt)? {
             mcap::records::Record::Chunk { header, data } => {
@@ -140,7 +161,8 @@ fn records<'a>(path: &Path, bytes: &'a [u8]) -> Result<Vec<mcap::records::Record
                 }
                 let size = header.uncompressed_size as usize;
                 let content: Vec<u8> = match header.compression.as_str() {
-                    "zstd" => zstd::bulk::decompress(&data, size)
+                    "zstd" => decompressor
+                        .decompress(&data, size)
                         .map_err(|e| LearnError::format(path, format!("a corrupt chunk: {e}")))?,
                     "" => data.to_vec(),
                     other => {
@@ -157,25 +179,24 @@ fn records<'a>(path: &Path, bytes: &'a [u8]) -> Result<Vec<mcap::records::Record
                     return Err(LearnError::format(path, "a corrupt chunk (size or CRC)"));
                 }
                 for inner in mcap::read::LinearReader::sans_magic(&content) {
-                    out.push(inner.map_err(corrupt)?.into_owned());
+                    visit(inner.map_err(corrupt)?)?;
                 }
             }
-            other => out.push(other),
+            other => visit(other)?,
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Parses episode bytes (named `path` in errors).
 pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnError> {
-    let records = records(path, bytes)?;
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let mut header = None;
     let mut outcome = None;
     let mut last = None;
     let mut ticks: Vec<TickParts> = Vec::new();
     let mut saw_footer = false;
-    for record in records {
+    for_each_record(path, bytes, |record| {
         match record {
             mcap::records::Record::Channel(c) => {
                 topics.insert(c.id, c.topic);
@@ -208,7 +229,7 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
                 }
                 if topic == TOPIC_FINAL {
                     last = Some(decode::<FinalLabels>(path, topic, &data)?);
-                    continue;
+                    return Ok(());
                 }
                 if ticks.len() <= tick {
                     ticks.resize_with(tick + 1, TickParts::default);
@@ -230,7 +251,8 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
             mcap::records::Record::Footer(_) => saw_footer = true,
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     if !saw_footer {
         return Err(LearnError::format(path, "truncated: no MCAP footer"));
     }
@@ -290,12 +312,8 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
                 format!("tick {t}: depth bytes not f32s"),
             ));
         }
-        let depth_m: Vec<f32> = depth
-            .data
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        let frame = CameraFrame::new(rgb.width, rgb.height, rgb.data.to_vec(), depth_m)
+        let depth_m = f32s_from_le_bytes(&depth.data);
+        let frame = CameraFrame::new(rgb.width, rgb.height, Vec::from(rgb.data), depth_m)
             .map_err(|e| LearnError::format(path, format!("tick {t}: {e}")))?;
         if gripper.history.len() != GRIPPER_HISTORY_LEN {
             return Err(LearnError::format(
