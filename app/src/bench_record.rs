@@ -49,6 +49,7 @@ pub fn record(task: TaskName, episodes: u64) -> anyhow::Result<RecordBench> {
         jobs: 1,
         noise: true,
         keep_failures: true,
+        hd_camera: false,
         rerun: None,
     };
     let gpu = Gpu::new(&GpuConfig::default())?;

@@ -11,11 +11,12 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use vril_learn::dataset::{Dataset, OpenReport};
 use vril_learn::episode::{
-    CAMERA_FRAME, EpisodeHeader, EpisodeOutcome, EpisodeWriter, FORMAT_VERSION, NoiseHeader,
-    Sample, TickRecord,
+    CAMERA_FRAME, EpisodeHeader, EpisodeOutcome, EpisodeWriter, FORMAT_VERSION, HdCameraHeader,
+    NoiseHeader, Sample, TickRecord,
 };
 use vril_learn::labels::{ObjectHandling, infer_object_positions};
 use vril_render::{Gpu, GpuConfig, PolicyCamera, SensorNoise};
+use vril_sim::observation::Camera as _;
 use vril_sim::observation::{POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
 use vril_sim::operator::{PrivilegedOperator, ScriptedOperator};
 use vril_sim::tasks::{Episode, Split, TaskName};
@@ -40,6 +41,8 @@ pub struct DemoConfig {
     pub noise: bool,
     /// Keep failed demonstrations in `failures/`.
     pub keep_failures: bool,
+    /// Also record the Carmine's full 640x480 frames at 30 Hz (`/camera_hd/...`).
+    pub hd_camera: bool,
     /// Stream every tick to Rerun while recording.
     #[serde(skip)]
     pub rerun: Option<rerun::RecordingStream>,
@@ -115,6 +118,13 @@ pub fn object_handling(task: TaskName) -> Option<ObjectHandling> {
     }
 }
 
+/// The full-resolution camera: the Carmine's 640x480.
+const HD_WIDTH: u32 = 640;
+/// Its height.
+const HD_HEIGHT: u32 = 480;
+/// Its frames within a 100 ms tick, as 1 ms physics steps: 30 Hz.
+const HD_STEPS: [u32; 3] = [0, 33, 67];
+
 /// The file name of an episode.
 pub fn episode_name(task: TaskName, split: Split, seed: u64) -> String {
     format!("{}-{}-{seed:06}", task.as_str(), split.as_str())
@@ -156,6 +166,14 @@ pub fn record_one(
     let (task, split) = (config.task, config.split);
     let noise = config.noise.then(|| noise_for(task, split, seed));
     let mut camera = PolicyCamera::new(gpu, noise).context("the head camera")?;
+    let mut hd_camera = if config.hd_camera {
+        Some(
+            PolicyCamera::with_size(gpu, noise, HD_WIDTH, HD_HEIGHT)
+                .context("the full-resolution head camera")?,
+        )
+    } else {
+        None
+    };
     let mut ep = Episode::new(task, split, seed)?;
     let mut op = ScriptedOperator::new(task, split, seed);
     let initial_state = ep
@@ -178,6 +196,11 @@ pub fn record_one(
         camera_width: POLICY_FRAME_WIDTH,
         camera_height: POLICY_FRAME_HEIGHT,
         noise: noise.as_ref().map(noise_header),
+        hd_camera: config.hd_camera.then_some(HdCameraHeader {
+            width: HD_WIDTH,
+            height: HD_HEIGHT,
+            rate_hz: 30,
+        }),
         vril_version: env!("CARGO_PKG_VERSION").to_owned(),
         config: serde_json::json!({
             "world": ep.world.config(),
@@ -200,7 +223,26 @@ pub fn record_one(
         let Some(command) = op.next(&ep) else {
             break;
         };
-        ep.command(&command.target, command.closed)?;
+        let tick = ep.ticks;
+        let mut hd_frames = Vec::new();
+        match hd_camera.as_mut() {
+            Some(cam) => {
+                ep.command_observing(&command.target, command.closed, &HD_STEPS, &mut |world| {
+                    hd_frames.push(cam.capture(&world.scene())?);
+                    Ok(())
+                })?
+            }
+            None => ep.command(&command.target, command.closed)?,
+        }
+        let hd_k = ep
+            .world
+            .head_camera()
+            .intrinsics
+            .scaled(HD_WIDTH, HD_HEIGHT);
+        for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
+            let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
+            writer.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
+        }
         let robot = ep.world.robot();
         let after = robot.target(Arm::Right);
         let camera_pose = ep.world.head_camera().world_from_camera;

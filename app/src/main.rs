@@ -48,6 +48,9 @@ enum Command {
         /// Keep failed demonstrations in OUT/failures/.
         #[arg(long)]
         keep_failures: bool,
+        /// Also record the full 640x480 head camera at 30 Hz (the paper's Carmine rate).
+        #[arg(long)]
+        hd_camera: bool,
         /// Stream to Rerun while recording: spawn, save:OUT.rrd or connect:HOST:PORT.
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
@@ -181,6 +184,7 @@ fn main() -> anyhow::Result<()> {
             jobs,
             no_noise,
             keep_failures,
+            hd_camera,
             rerun,
             json,
         } => {
@@ -202,6 +206,7 @@ fn main() -> anyhow::Result<()> {
                 jobs,
                 noise: !no_noise,
                 keep_failures,
+                hd_camera,
                 rerun: rerun
                     .as_ref()
                     .map(|r| vril::rerun_sink::open(r, "vril demo"))

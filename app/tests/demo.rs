@@ -332,3 +332,56 @@ fn a_wrong_rerun_flag_is_a_clear_error() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("spawn, save:OUT.rrd or connect"));
 }
+
+#[test]
+fn the_full_resolution_camera_is_recorded_at_30_hz_behind_a_flag() {
+    let out = temp_dir("hd");
+    let o = vril()
+        .args([
+            "demo",
+            "--task",
+            "reaching",
+            "--episodes",
+            "1",
+            "--jobs",
+            "1",
+            "--hd-camera",
+            "--json",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files = mcaps(&out);
+    let ours = vril_learn::episode::read_episode(&files[0]).unwrap();
+    let n = ours.samples.len() as u64;
+    assert_eq!(
+        ours.header
+            .hd_camera
+            .map(|c| (c.width, c.height, c.rate_hz)),
+        Some((640, 480, 30))
+    );
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .arg(&files[0])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let theirs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for topic in [
+        "/camera_hd/rgb",
+        "/camera_hd/depth",
+        "/camera_hd/calibration",
+    ] {
+        assert_eq!(
+            theirs["counts"][topic],
+            3 * n,
+            "{topic}: three frames a 100 ms tick"
+        );
+    }
+    assert_eq!(theirs["counts"]["/camera/rgb"], n);
+    assert_eq!(theirs["first"]["hd_depth"]["width"], 640);
+    assert_eq!(theirs["first"]["hd_depth"]["bytes"], 640 * 480 * 4);
+}

@@ -22,6 +22,7 @@ fn worst_error(task: TaskName, role: &str, seed: u64) -> (f64, usize) {
         jobs: 1,
         noise: true,
         keep_failures: false,
+        hd_camera: false,
         rerun: None,
     };
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();

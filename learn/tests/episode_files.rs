@@ -34,6 +34,7 @@ fn header(seed: u64) -> EpisodeHeader {
         camera_width: 160,
         camera_height: 120,
         noise: None,
+        hd_camera: None,
         vril_version: "test".into(),
         config: serde_json::json!({"a": 1}),
     }

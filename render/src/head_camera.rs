@@ -20,8 +20,18 @@ pub struct PolicyCamera {
 impl PolicyCamera {
     /// A camera on `gpu`; `noise`, when given, is applied to every depth frame.
     pub fn new(gpu: &Gpu, noise: Option<SensorNoise>) -> Result<Self, RenderError> {
-        let intrinsics = vril_sim::CameraIntrinsics::carmine_1_09()
-            .scaled(POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT);
+        Self::with_size(gpu, noise, POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT)
+    }
+
+    /// The same head camera at another resolution (the Carmine's 640x480 for recording
+    /// at 30 Hz; only 160x120 frames go into an `Observation`).
+    pub fn with_size(
+        gpu: &Gpu,
+        noise: Option<SensorNoise>,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, RenderError> {
+        let intrinsics = vril_sim::CameraIntrinsics::carmine_1_09().scaled(width, height);
         Ok(Self {
             renderer: SceneRenderer::new(gpu),
             target: RgbdTarget::new(gpu, intrinsics)?,
@@ -29,14 +39,17 @@ impl PolicyCamera {
             frame: RgbdFrame::default(),
         })
     }
+
+    /// Width and height of the frames.
+    pub fn size(&self) -> (u32, u32) {
+        self.target.size()
+    }
 }
 
 impl vril_sim::observation::Camera for PolicyCamera {
     fn capture(&mut self, scene: &vril_sim::Scene) -> Result<CameraFrame, SimError> {
-        let intrinsics = scene
-            .head_camera
-            .intrinsics
-            .scaled(POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT);
+        let (w, h) = self.target.size();
+        let intrinsics = scene.head_camera.intrinsics.scaled(w, h);
         self.renderer.upload(scene);
         self.renderer
             .render(&mut self.target, &scene.head_camera.world_from_camera);

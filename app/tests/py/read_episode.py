@@ -29,6 +29,9 @@ with open(path, "rb") as f:
             first[channel.topic] = MessageToDict(
                 decoded, preserving_proto_field_name=True, always_print_fields_with_no_presence=True
             )
+        if channel.topic == "/camera_hd/depth" and "hd_depth" not in first:
+            first["hd_depth"] = {"encoding": decoded.encoding, "width": decoded.width,
+                                 "height": decoded.height, "bytes": len(decoded.data)}
         if channel.topic == "/camera/depth" and "depth" not in first:
             first["depth"] = {"encoding": decoded.encoding, "width": decoded.width, "height": decoded.height,
                               "bytes": len(decoded.data)}

@@ -68,6 +68,25 @@ pub struct NoiseHeader {
     pub parameters: serde_json::Value,
 }
 
+/// The full-resolution head camera recorded beside the policy's frames (topics
+/// `/camera_hd/rgb`, `/camera_hd/depth`, `/camera_hd/calibration`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HdCameraHeader {
+    /// Width (pixels).
+    pub width: u32,
+    /// Height (pixels).
+    pub height: u32,
+    /// Frames per second.
+    pub rate_hz: u32,
+}
+
+/// Full-resolution colour.
+pub const TOPIC_HD_RGB: &str = "/camera_hd/rgb";
+/// Full-resolution depth.
+pub const TOPIC_HD_DEPTH: &str = "/camera_hd/depth";
+/// Full-resolution intrinsics.
+pub const TOPIC_HD_CALIBRATION: &str = "/camera_hd/calibration";
+
 /// What an episode is and how to reproduce it (the `vril.episode` metadata record).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeHeader {
@@ -89,6 +108,9 @@ pub struct EpisodeHeader {
     pub camera_height: u32,
     /// The depth noise model, if any.
     pub noise: Option<NoiseHeader>,
+    /// The full-resolution camera recorded beside the policy's, if any.
+    #[serde(default)]
+    pub hd_camera: Option<HdCameraHeader>,
     /// vril's version.
     pub vril_version: String,
     /// The full configuration that made the episode (world, recording).

@@ -11,7 +11,7 @@ use foxglove::Encode;
 use foxglove::messages as fg;
 use nalgebra::Isometry3;
 use vril_sim::Control;
-use vril_sim::observation::Observation;
+use vril_sim::observation::{CameraFrame, Observation};
 
 use super::schema::{
     AuxLabels, ControlSource, ControlStep, FinalLabels, GovernorCounts, GripperHistory,
@@ -62,6 +62,8 @@ struct Channels {
     source: u16,
     last: u16,
     object: u16,
+    /// `(rgb, depth, calibration)` of the full-resolution camera, when recorded.
+    hd: Option<(u16, u16, u16)>,
 }
 
 /// An episode being written.
@@ -89,11 +91,59 @@ fn add<T: Encode>(
 }
 
 fn timestamp(tick: u32) -> Option<fg::Timestamp> {
-    let ns = tick_time_ns(tick);
+    timestamp_ns(tick_time_ns(tick))
+}
+
+fn timestamp_ns(ns: u64) -> Option<fg::Timestamp> {
     Some(fg::Timestamp::new(
         (ns / 1_000_000_000) as u32,
         (ns % 1_000_000_000) as u32,
     ))
+}
+
+/// The colour and depth images of a frame, stamped `ns`.
+fn images(f: &CameraFrame, ns: u64) -> (fg::RawImage, fg::RawImage) {
+    let (w, h) = (f.width(), f.height());
+    let rgb = fg::RawImage {
+        timestamp: timestamp_ns(ns),
+        frame_id: CAMERA_FRAME.to_owned(),
+        width: w,
+        height: h,
+        encoding: "rgb8".to_owned(),
+        step: 3 * w,
+        data: foxglove::bytes::Bytes::copy_from_slice(f.rgb()),
+    };
+    // 32FC1 is little-endian floats: on such a host the floats' bytes are the data.
+    let depth_bytes: Vec<u8> = if cfg!(target_endian = "little") {
+        bytemuck::cast_slice::<f32, u8>(f.depth_m()).to_vec()
+    } else {
+        f.depth_m().iter().flat_map(|d| d.to_le_bytes()).collect()
+    };
+    let depth = fg::RawImage {
+        timestamp: timestamp_ns(ns),
+        frame_id: CAMERA_FRAME.to_owned(),
+        width: w,
+        height: h,
+        encoding: "32FC1".to_owned(),
+        step: 4 * w,
+        data: foxglove::bytes::Bytes::from(depth_bytes),
+    };
+    (rgb, depth)
+}
+
+/// The camera's calibration message for `(fx, fy, cx, cy)` at `w` x `h`.
+fn calibration(w: u32, h: u32, [fx, fy, cx, cy]: [f64; 4], ns: u64) -> fg::CameraCalibration {
+    fg::CameraCalibration {
+        timestamp: timestamp_ns(ns),
+        frame_id: CAMERA_FRAME.to_owned(),
+        width: w,
+        height: h,
+        distortion_model: String::new(),
+        d: Vec::new(),
+        k: vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    }
 }
 
 fn pose(p: &Isometry3<f64>) -> (fg::Vector3, fg::Quaternion) {
@@ -144,6 +194,14 @@ impl EpisodeWriter {
             source: add::<ControlSource>(&mut mcap, TOPIC_SOURCE, &path)?,
             last: add::<FinalLabels>(&mut mcap, TOPIC_FINAL, &path)?,
             object: add::<ObjectPosition>(&mut mcap, TOPIC_OBJECT, &path)?,
+            hd: match header.hd_camera {
+                Some(_) => Some((
+                    add::<fg::RawImage>(&mut mcap, super::TOPIC_HD_RGB, &path)?,
+                    add::<fg::RawImage>(&mut mcap, super::TOPIC_HD_DEPTH, &path)?,
+                    add::<fg::CameraCalibration>(&mut mcap, super::TOPIC_HD_CALIBRATION, &path)?,
+                )),
+                None => None,
+            },
         };
         let header_record = mcap::records::Metadata {
             name: super::HEADER_METADATA.to_owned(),
@@ -167,12 +225,41 @@ impl EpisodeWriter {
         &self.final_path
     }
 
+    /// Records one frame of the full-resolution camera, `ns` after the episode began
+    /// (the header must have announced it).
+    pub fn write_hd_frame(
+        &mut self,
+        ns: u64,
+        frame: &CameraFrame,
+        intrinsics: [f64; 4],
+    ) -> Result<(), LearnError> {
+        let Some((rgb_channel, depth_channel, calibration_channel)) = self.channels.hd else {
+            return Err(LearnError::format(
+                &self.partial_path,
+                "a full-resolution frame, but the header announced no such camera",
+            ));
+        };
+        let (rgb, depth) = images(frame, ns);
+        self.write_at(rgb_channel, ns, &rgb)?;
+        self.write_at(depth_channel, ns, &depth)?;
+        let c = calibration(frame.width(), frame.height(), intrinsics, ns);
+        self.write_at(calibration_channel, ns, &c)
+    }
+
     fn write<T: Encode>(&mut self, channel: u16, tick: u32, message: &T) -> Result<(), LearnError> {
+        self.write_at(channel, tick_time_ns(tick), message)
+    }
+
+    fn write_at<T: Encode>(
+        &mut self,
+        channel: u16,
+        time: u64,
+        message: &T,
+    ) -> Result<(), LearnError> {
         let mut buf = Vec::new();
         message
             .encode(&mut buf)
             .map_err(|e| LearnError::format(&self.partial_path, format!("encoding: {e}")))?;
-        let time = tick_time_ns(tick);
         self.sequence += 1;
         self.mcap
             .write_to_known_channel(
@@ -198,40 +285,11 @@ impl EpisodeWriter {
             ));
         }
         let f = o.frame();
-        let (w, h) = (f.width(), f.height());
-        let rgb = fg::RawImage {
-            timestamp: timestamp(tick),
-            frame_id: CAMERA_FRAME.to_owned(),
-            width: w,
-            height: h,
-            encoding: "rgb8".to_owned(),
-            step: 3 * w,
-            data: foxglove::bytes::Bytes::copy_from_slice(f.rgb()),
-        };
+        let ns = tick_time_ns(tick);
+        let (rgb, depth) = images(f, ns);
         self.write(self.channels.rgb, tick, &rgb)?;
-        let depth_bytes: Vec<u8> = f.depth_m().iter().flat_map(|d| d.to_le_bytes()).collect();
-        let depth = fg::RawImage {
-            timestamp: timestamp(tick),
-            frame_id: CAMERA_FRAME.to_owned(),
-            width: w,
-            height: h,
-            encoding: "32FC1".to_owned(),
-            step: 4 * w,
-            data: foxglove::bytes::Bytes::from(depth_bytes),
-        };
         self.write(self.channels.depth, tick, &depth)?;
-        let [fx, fy, cx, cy] = r.intrinsics;
-        let calibration = fg::CameraCalibration {
-            timestamp: timestamp(tick),
-            frame_id: CAMERA_FRAME.to_owned(),
-            width: w,
-            height: h,
-            distortion_model: String::new(),
-            d: Vec::new(),
-            k: vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-            r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            p: vec![fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-        };
+        let calibration = calibration(f.width(), f.height(), r.intrinsics, ns);
         self.write(self.channels.calibration, tick, &calibration)?;
         let transforms = r
             .frames

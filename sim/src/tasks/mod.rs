@@ -458,10 +458,22 @@ impl Episode {
         base_from_target: &Isometry3<f64>,
         closed: bool,
     ) -> Result<(), SimError> {
+        self.command_observing(base_from_target, closed, &[], &mut |_| Ok(()))
+    }
+
+    /// [`Episode::command`], calling `between` with the world before the physics steps
+    /// `at_steps` of the tick (see [`World::step_observing`]).
+    pub fn command_observing(
+        &mut self,
+        base_from_target: &Isometry3<f64>,
+        closed: bool,
+        at_steps: &[u32],
+        between: &mut dyn FnMut(&World) -> Result<(), SimError>,
+    ) -> Result<(), SimError> {
         self.world
             .robot_mut()
             .set_target(Arm::Right, base_from_target, closed)?;
-        self.world.step();
+        self.world.step_observing(at_steps, between)?;
         self.ticks += 1;
         let record = TickRecord {
             tool: self.world.robot().tool_pose(Arm::Right).translation.vector,

@@ -1008,6 +1008,24 @@ impl World {
         self.robot.record_tick();
     }
 
+    /// [`World::step`], calling `between(self)` before each physics step `k` listed in
+    /// `at_steps` (1 ms steps into the tick): to watch the world between 10 Hz ticks, as
+    /// a 30 Hz camera does. An error from `between` stops the tick there.
+    pub fn step_observing(
+        &mut self,
+        at_steps: &[u32],
+        between: &mut dyn FnMut(&World) -> Result<(), SimError>,
+    ) -> Result<(), SimError> {
+        for k in 0..self.robot.steps_per_tick() {
+            if at_steps.contains(&k) {
+                between(self)?;
+            }
+            self.step_physics();
+        }
+        self.robot.record_tick();
+        Ok(())
+    }
+
     /// Sum of the contact forces (N) between the colliders of `object` and anything
     /// else, from the last physics step's impulses.
     pub fn contact_force_on(&self, object: ObjectId) -> Vector3<f64> {
