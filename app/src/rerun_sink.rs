@@ -1,7 +1,8 @@
 //! Rerun: the one `--rerun` flag every subcommand shares (`spawn`, `save:OUT.rrd`,
 //! `connect:ADDR`), and episodes drawn into a recording: colour and depth under the head
 //! camera's `Pinhole` (so the viewer shows the 3-D cloud), robot frames, the target and
-//! the intent arrow, controls and labels as time series, one timeline per episode.
+//! the intent arrow, controls and labels as time series, one timeline per episode, and
+//! a blueprint that lays them out.
 
 use std::path::PathBuf;
 
@@ -61,7 +62,35 @@ pub fn open(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingS
             .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
     };
     rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    layout().send(&rec, rerun::blueprint::BlueprintActivation::default())?;
     Ok(rec)
+}
+
+/// vril's layout: the robot, the target and the camera's 3-D cloud on the left; the head
+/// camera's colour image and the controls over time on the right.
+fn layout() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{
+        Blueprint, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical,
+    };
+    Blueprint::new(
+        Horizontal::new([
+            Spatial3DView::new("robot, target and cloud")
+                .with_origin("/episodes")
+                .into(),
+            Vertical::new([
+                Spatial2DView::new("head camera")
+                    .with_origin("/episodes")
+                    .with_contents(["/episodes/**/head_camera_optical/rgb"])
+                    .into(),
+                TimeSeriesView::new("control u_t")
+                    .with_origin("/episodes")
+                    .with_contents(["/episodes/**/control/**"])
+                    .into(),
+            ])
+            .into(),
+        ])
+        .with_column_shares([0.6, 0.4]),
+    )
 }
 
 fn transform(p: &Isometry3<f64>) -> rerun::Transform3D {

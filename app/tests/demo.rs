@@ -318,6 +318,7 @@ fn a_dataset_saved_to_rrd_passes_rerun_rrd_verify() {
         "head_camera_optical/depth",
         "right_tool",
         "control/v_x",
+        "ViewportBlueprint",
     ] {
         assert!(text.contains(needle), "the recording lacks {needle}");
     }
