@@ -386,3 +386,54 @@ fn the_full_resolution_camera_is_recorded_at_30_hz_behind_a_flag() {
     assert_eq!(theirs["first"]["hd_depth"]["width"], 640);
     assert_eq!(theirs["first"]["hd_depth"]["bytes"], 640 * 480 * 4);
 }
+
+#[test]
+fn the_inferred_object_position_decodes_in_python_as_vril_wrote_it() {
+    let out = temp_dir("object");
+    let o = vril()
+        .args([
+            "demo",
+            "--task",
+            "pushing",
+            "--episodes",
+            "1",
+            "--jobs",
+            "1",
+            "--json",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let files = mcaps(&out);
+    let ours = vril_learn::episode::read_episode(&files[0]).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .arg(&files[0])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let theirs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let n = ours.samples.len() as u64;
+    assert_eq!(theirs["counts"]["/vril/object_position"], n);
+    assert_eq!(
+        theirs["schemas"]["/vril/object_position"],
+        "objectposition.ObjectPosition"
+    );
+    let first = &theirs["first"]["/vril/object_position"]["position"];
+    let p = ours.samples[0]
+        .object_position
+        .expect("pushing has the label");
+    let got: Vec<f64> = first
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(got.len(), 3);
+    for (x, y) in got.iter().zip([p.x, p.y, p.z]) {
+        assert!((x - y).abs() <= 1e-15 * y.abs().max(1.0), "{x} != {y}");
+    }
+}
