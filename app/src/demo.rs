@@ -255,7 +255,8 @@ pub fn record_one(
         } else {
             Vec::new()
         };
-        tool.push(observation.gripper_points()[..3].to_vec());
+        let p = observation.gripper_points();
+        tool.push(nalgebra::Vector3::new(p[0], p[1], p[2]));
         closed.push(observation.gripper_closed());
         let record = TickRecord {
             observation: &observation,
@@ -305,13 +306,7 @@ pub fn record_one(
         failures: outcome.failures.iter().map(|f| f.name.to_owned()).collect(),
         length_ticks: writer.ticks(),
     };
-    let positions = object_handling(task).map(|h| {
-        let tool: Vec<nalgebra::Vector3<f64>> = tool
-            .iter()
-            .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
-            .collect();
-        infer_object_positions(h, &tool, &closed)
-    });
+    let positions = object_handling(task).map(|h| infer_object_positions(h, &tool, &closed));
     let path = writer.finish(&outcome, &final_points, positions.as_deref())?;
     Ok((path, outcome))
 }

@@ -17,17 +17,50 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn demo(out: &Path, episodes: u64, jobs: u64) -> serde_json::Value {
+/// `vril demo` of `task` into `out` with `extra` flags; its JSON summary.
+fn demo_of(task: &str, out: &Path, episodes: u64, jobs: u64, extra: &[&str]) -> serde_json::Value {
     let o = vril()
-        .args(["demo", "--task", "reaching", "--episodes"])
+        .args(["demo", "--task", task, "--episodes"])
         .arg(episodes.to_string())
         .arg("--out")
         .arg(out)
         .args(["--jobs", &jobs.to_string(), "--json"])
+        .args(extra)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
+fn demo(out: &Path, episodes: u64, jobs: u64) -> serde_json::Value {
+    demo_of("reaching", out, episodes, jobs, &[])
+}
+
+/// What the Python `mcap` reader finds in an episode (`tests/py/read_episode.py`).
+fn read_in_python(file: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
+    let o = Command::new(python())
+        .arg(&script)
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// Numbers equal to the last digit JSON carries: Python prints the shortest round-trip
+/// form, serde_json's default parser may land one ulp away.
+fn assert_same_floats(json: &serde_json::Value, ours: &[f64]) {
+    let theirs: Vec<f64> = json
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(theirs.len(), ours.len());
+    for (x, y) in theirs.iter().zip(ours) {
+        assert!((x - y).abs() <= 1e-15 * y.abs().max(1.0), "{x} != {y}");
+    }
 }
 
 /// The Python the test suite installs `mcap` into (scripts/test sets VRIL_PYTHON).
@@ -72,14 +105,7 @@ fn a_recorded_dataset_opens_in_python_mcap_with_what_vril_wrote() {
     let files = mcaps(&out);
     assert_eq!(files.len(), 2);
     let ours = vril_learn::episode::read_episode(&files[0]).unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
-    let o = Command::new(python())
-        .arg(&script)
-        .arg(&files[0])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let theirs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let theirs = read_in_python(&files[0]);
 
     let n = ours.samples.len() as u64;
     assert!(n > 10);
@@ -117,49 +143,31 @@ fn a_recorded_dataset_opens_in_python_mcap_with_what_vril_wrote() {
             .contains("structured-light")
     );
     assert!(header["config"].as_str().unwrap().contains("physics_hz"));
-    // One decoded message of each vril schema equals what vril wrote (to the last
-    // digit JSON carries: Python prints the shortest round-trip form, serde_json's
-    // default parser may land one ulp away).
-    let nums = |v: &serde_json::Value| -> Vec<f64> {
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect()
-    };
-    let same = |a: Vec<f64>, b: &[f64]| {
-        assert_eq!(a.len(), b.len());
-        for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() <= 1e-15 * y.abs().max(1.0), "{x} != {y}");
-        }
-    };
+    // One decoded message of each vril schema equals what vril wrote.
     let first = &theirs["first"];
     let s0 = &ours.samples[0];
-    same(
-        nums(&first["/vril/gripper_points"]["history"]),
+    assert_same_floats(
+        &first["/vril/gripper_points"]["history"],
         s0.observation.gripper_history(),
     );
     assert_eq!(
         first["/vril/gripper_points"]["closed"],
         s0.observation.gripper_closed()
     );
-    same(nums(&first["/vril/control"]["v"]), s0.control.v.as_slice());
-    same(
-        nums(&first["/vril/control"]["omega"]),
+    assert_same_floats(&first["/vril/control"]["v"], s0.control.v.as_slice());
+    assert_same_floats(
+        &first["/vril/control"]["omega"],
         s0.control.omega.as_slice(),
     );
-    same(
-        vec![first["/vril/control"]["g"].as_f64().unwrap()],
+    assert_same_floats(
+        &serde_json::json!([first["/vril/control"]["g"]]),
         &[s0.control.g],
     );
-    same(
-        nums(&first["/vril/labels"]["gripper_points"]),
-        &s0.gripper_points,
-    );
+    assert_same_floats(&first["/vril/labels"]["gripper_points"], &s0.gripper_points);
     assert_eq!(first["/vril/control_source"]["source"], "scripted");
     assert_eq!(first["/vril/governor"]["rejected_non_finite"], "0");
-    same(
-        nums(&first["/vril/final"]["gripper_points"]),
+    assert_same_floats(
+        &first["/vril/final"]["gripper_points"],
         &ours.final_gripper_points,
     );
     assert_eq!(first["/vril/final"]["tick"].as_u64().unwrap(), n);
@@ -337,23 +345,7 @@ fn a_wrong_rerun_flag_is_a_clear_error() {
 #[test]
 fn the_full_resolution_camera_is_recorded_at_30_hz_behind_a_flag() {
     let out = temp_dir("hd");
-    let o = vril()
-        .args([
-            "demo",
-            "--task",
-            "reaching",
-            "--episodes",
-            "1",
-            "--jobs",
-            "1",
-            "--hd-camera",
-            "--json",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    demo_of("reaching", &out, 1, 1, &["--hd-camera"]);
     let files = mcaps(&out);
     let ours = vril_learn::episode::read_episode(&files[0]).unwrap();
     let n = ours.samples.len() as u64;
@@ -363,14 +355,7 @@ fn the_full_resolution_camera_is_recorded_at_30_hz_behind_a_flag() {
             .map(|c| (c.width, c.height, c.rate_hz)),
         Some((640, 480, 30))
     );
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
-    let o = Command::new(python())
-        .arg(&script)
-        .arg(&files[0])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let theirs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let theirs = read_in_python(&files[0]);
     for topic in [
         "/camera_hd/rgb",
         "/camera_hd/depth",
@@ -390,32 +375,10 @@ fn the_full_resolution_camera_is_recorded_at_30_hz_behind_a_flag() {
 #[test]
 fn the_inferred_object_position_decodes_in_python_as_vril_wrote_it() {
     let out = temp_dir("object");
-    let o = vril()
-        .args([
-            "demo",
-            "--task",
-            "pushing",
-            "--episodes",
-            "1",
-            "--jobs",
-            "1",
-            "--json",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    demo_of("pushing", &out, 1, 1, &[]);
     let files = mcaps(&out);
     let ours = vril_learn::episode::read_episode(&files[0]).unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_episode.py");
-    let o = Command::new(python())
-        .arg(&script)
-        .arg(&files[0])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let theirs: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let theirs = read_in_python(&files[0]);
     let n = ours.samples.len() as u64;
     assert_eq!(theirs["counts"]["/vril/object_position"], n);
     assert_eq!(
@@ -426,14 +389,5 @@ fn the_inferred_object_position_decodes_in_python_as_vril_wrote_it() {
     let p = ours.samples[0]
         .object_position
         .expect("pushing has the label");
-    let got: Vec<f64> = first
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
-    assert_eq!(got.len(), 3);
-    for (x, y) in got.iter().zip([p.x, p.y, p.z]) {
-        assert!((x - y).abs() <= 1e-15 * y.abs().max(1.0), "{x} != {y}");
-    }
+    assert_same_floats(first, &[p.x, p.y, p.z]);
 }

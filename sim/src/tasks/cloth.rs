@@ -10,7 +10,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, centroid, down,
+    Episode, Failure, Outcome, Region, Split, TaskFns, TaskInfo, TaskState, centroid, down,
     table_marker,
 };
 use crate::SimError;
@@ -18,7 +18,7 @@ use crate::kinematics::Arm;
 use crate::motion::{Segment, Style};
 use crate::world::{ClothSpec, World};
 
-const CLOTHTASK_INFO: TaskInfo = TaskInfo {
+const CLOTH_INFO: TaskInfo = TaskInfo {
     description: "grasp a disheveled cloth lying in one of two 10 x 10 cm regions 20 cm apart and lift it into the air",
     success_rule: "judged where the robot left it, at rest: the cloth is pinched between both pads and no particle touches the table",
     typical_failures: &[
@@ -302,34 +302,13 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
 }
 
 /// (j) Cloth.
-pub(super) struct ClothTask;
-
-impl Task for ClothTask {
-    fn info(&self) -> TaskInfo {
-        CLOTHTASK_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
+pub(super) const CLOTH_TASK: TaskFns = TaskFns {
+    info: CLOTH_INFO,
+    build,
+    prepare: super::nothing_to_prepare,
+    plan,
+    judge: evaluate,
+    regions: || {
         // The cloth's centre: the bounding box of both regions and the gap between them.
         vec![(
             "cloth",
@@ -338,5 +317,6 @@ impl Task for ClothTask {
                 [REGION_A.1[0], REGION_B.1[1]],
             ),
         )]
-    }
-}
+    },
+    rests_in: super::rests_in_world,
+};

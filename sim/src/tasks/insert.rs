@@ -7,7 +7,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, grasp_segments,
+    Episode, Failure, Outcome, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
     planar_distance, x_yaw,
 };
 use crate::SimError;
@@ -974,40 +974,13 @@ fn evaluate_plane(ep: &mut Episode) -> Result<Outcome, SimError> {
 }
 
 /// (e) Cube.
-pub(super) struct Cube;
-
-impl Task for Cube {
-    fn info(&self) -> TaskInfo {
-        CUBE_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build_cube(world, split, rng)
-    }
-    fn prepare(&self, ep: &mut Episode) -> Result<(), SimError> {
-        put_cube_in_left_hand(ep)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan_cube(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate_cube(ep)
-    }
-    fn rests_in(&self, role: &str) -> Option<&'static str> {
-        (role == "block").then_some("cube")
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
+pub(super) const CUBE_TASK: TaskFns = TaskFns {
+    info: CUBE_INFO,
+    build: build_cube,
+    prepare: put_cube_in_left_hand,
+    plan: plan_cube,
+    judge: evaluate_cube,
+    regions: || {
         // The cube's two places and the block's triangle (midpoints lie inside too).
         vec![
             (
@@ -1025,44 +998,18 @@ impl Task for Cube {
                 ),
             ),
         ]
-    }
-}
+    },
+    rests_in: |role| (role == "block").then_some("cube"),
+};
 
 /// (d) Plane.
-pub(super) struct Plane;
-
-impl Task for Plane {
-    fn info(&self) -> TaskInfo {
-        PLANE_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build_plane(world, split, rng)
-    }
-    fn prepare(&self, ep: &mut Episode) -> Result<(), SimError> {
-        put_plane_in_left_hand(ep)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan_plane(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate_plane(ep)
-    }
-    fn rests_in(&self, role: &str) -> Option<&'static str> {
-        (role == "wheels").then_some("plane")
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
+pub(super) const PLANE_TASK: TaskFns = TaskFns {
+    info: PLANE_INFO,
+    build: build_plane,
+    prepare: put_plane_in_left_hand,
+    plan: plan_plane,
+    judge: evaluate_plane,
+    regions: || {
         vec![
             (
                 "plane",
@@ -1073,5 +1020,6 @@ impl Task for Plane {
                 ([WHEELS_AT[0], WHEELS_AT[1]], [WHEELS_AT[2], WHEELS_AT[3]]),
             ),
         ]
-    }
-}
+    },
+    rests_in: |role| (role == "wheels").then_some("plane"),
+};

@@ -93,16 +93,16 @@ impl TaskName {
     /// The task's behaviour: its scene, scripted planner and success test.
     pub fn task(self) -> &'static dyn Task {
         match self {
-            TaskName::Reaching => &reach::Reaching,
-            TaskName::Pushing => &push::Pushing,
-            TaskName::Grasping => &pick::Grasping,
-            TaskName::GraspAndPlace => &pick::GraspAndPlace,
-            TaskName::GraspPlaceX2 => &pick::GraspPlaceX2,
-            TaskName::GraspDropPush => &pick::GraspDropPush,
-            TaskName::Nail => &nail::Nail,
-            TaskName::Cube => &insert::Cube,
-            TaskName::Plane => &insert::Plane,
-            TaskName::Cloth => &cloth::ClothTask,
+            TaskName::Reaching => &reach::REACHING_TASK,
+            TaskName::Pushing => &push::PUSHING_TASK,
+            TaskName::Grasping => &pick::GRASPING_TASK,
+            TaskName::GraspAndPlace => &pick::GRASP_AND_PLACE_TASK,
+            TaskName::GraspPlaceX2 => &pick::GRASP_PLACE_X2_TASK,
+            TaskName::GraspDropPush => &pick::GRASP_DROP_PUSH_TASK,
+            TaskName::Nail => &nail::NAIL_TASK,
+            TaskName::Cube => &insert::CUBE_TASK,
+            TaskName::Plane => &insert::PLANE_TASK,
+            TaskName::Cloth => &cloth::CLOTH_TASK,
         }
     }
 
@@ -293,6 +293,68 @@ pub trait Task: Sync {
     fn rests_in(&self, _role: &str) -> Option<&'static str> {
         None
     }
+}
+
+/// A scripted planner: the next stage's moves from where the hand is (see [`Task::plan`]).
+pub(crate) type PlanFn =
+    fn(&Episode, usize, &Isometry3<f64>, &Style, &mut Pcg64Mcg) -> Option<Vec<Segment>>;
+
+/// A task made of its module's functions: how every task module provides its [`Task`]
+/// (one value, no forwarding boilerplate).
+pub(crate) struct TaskFns {
+    pub(crate) info: TaskInfo,
+    pub(crate) build: fn(&mut World, Split, &mut Pcg64Mcg) -> Result<TaskState, SimError>,
+    pub(crate) prepare: fn(&mut Episode) -> Result<(), SimError>,
+    pub(crate) plan: PlanFn,
+    pub(crate) judge: fn(&mut Episode) -> Result<Outcome, SimError>,
+    pub(crate) regions: fn() -> Vec<(&'static str, Region)>,
+    pub(crate) rests_in: fn(&str) -> Option<&'static str>,
+}
+
+impl Task for TaskFns {
+    fn info(&self) -> TaskInfo {
+        self.info
+    }
+    fn build(
+        &self,
+        world: &mut World,
+        split: Split,
+        rng: &mut Pcg64Mcg,
+    ) -> Result<TaskState, SimError> {
+        (self.build)(world, split, rng)
+    }
+    fn prepare(&self, episode: &mut Episode) -> Result<(), SimError> {
+        (self.prepare)(episode)
+    }
+    fn plan(
+        &self,
+        episode: &Episode,
+        stage: usize,
+        from: &Isometry3<f64>,
+        style: &Style,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<Vec<Segment>> {
+        (self.plan)(episode, stage, from, style, rng)
+    }
+    fn judge(&self, episode: &mut Episode) -> Result<Outcome, SimError> {
+        (self.judge)(episode)
+    }
+    fn regions(&self) -> Vec<(&'static str, Region)> {
+        (self.regions)()
+    }
+    fn rests_in(&self, role: &str) -> Option<&'static str> {
+        (self.rests_in)(role)
+    }
+}
+
+/// [`TaskFns::prepare`] of a task whose hands start empty.
+pub(crate) fn nothing_to_prepare(_: &mut Episode) -> Result<(), SimError> {
+    Ok(())
+}
+
+/// [`TaskFns::rests_in`] of a task whose objects are judged still in the world frame.
+pub(crate) fn rests_in_world(_: &str) -> Option<&'static str> {
+    None
 }
 
 /// The start regions of a task's objects (see [`Task::regions`]).

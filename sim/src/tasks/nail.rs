@@ -5,9 +5,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::{
-    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, point_region,
-};
+use super::{Episode, Failure, Outcome, Split, TaskFns, TaskInfo, TaskState, down, point_region};
 use crate::SimError;
 use crate::kinematics::Arm;
 use crate::motion::{Segment, Style};
@@ -205,7 +203,7 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
     let hammer = ep.object_id("hammer")?;
     let before = ep.require_pose("nail")?.translation.z;
     ep.manual_move(Vector3::new(0.0, 0.0, 0.06), 8, true)?;
-    ep.manual(&[ep.world.robot().target(Arm::Right); 4], true)?;
+    ep.manual_hold(4, true)?;
     let rise = ep.require_pose("nail")?.translation.z - before;
     let mut failures = Vec::new();
     if !ep.world.grasped_by(hammer, Arm::Right) {
@@ -231,37 +229,12 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
 }
 
 /// (f) Nail.
-pub(super) struct Nail;
-
-impl Task for Nail {
-    fn info(&self) -> TaskInfo {
-        NAIL_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build(world, split, rng)
-    }
-    fn prepare(&self, ep: &mut Episode) -> Result<(), SimError> {
-        put_hammer_in_hand(ep)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
-        vec![("nail", point_region(NAIL, 0.0))]
-    }
-}
+pub(super) const NAIL_TASK: TaskFns = TaskFns {
+    info: NAIL_INFO,
+    build,
+    prepare: put_hammer_in_hand,
+    plan,
+    judge: evaluate,
+    regions: || vec![("nail", point_region(NAIL, 0.0))],
+    rests_in: super::rests_in_world,
+};

@@ -6,7 +6,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, grasp_segments,
+    Episode, Failure, Outcome, Region, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
     planar_distance, point_region, sample_region, table_marker, tilt_deg,
 };
 use crate::SimError;
@@ -26,7 +26,7 @@ const GRASPING_INFO: TaskInfo = TaskInfo {
     uses_left_arm: false,
 };
 
-const GRASPANDPLACE_INFO: TaskInfo = TaskInfo {
+const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
     description: "grasp a toy apple, lift it and place it on a paper plate",
     success_rule: "the gripper is open and the apple rests within the plate's rim",
     typical_failures: &[
@@ -41,7 +41,7 @@ const GRASPANDPLACE_INFO: TaskInfo = TaskInfo {
     uses_left_arm: false,
 };
 
-const GRASPPLACEX2_INFO: TaskInfo = TaskInfo {
+const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
     description: "carry an orange, then an apple, to two fixed points",
     success_rule: "at rest, both fruits lie within 4 cm of their points and the gripper is open; between the two placements the hand never stood still for more than 1.5 s",
     typical_failures: &[
@@ -56,7 +56,7 @@ const GRASPPLACEX2_INFO: TaskInfo = TaskInfo {
     uses_left_arm: false,
 };
 
-const GRASPDROPPUSH_INFO: TaskInfo = TaskInfo {
+const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
     description: "grasp an apple, drop it into a bowl, push the bowl alongside a cup",
     success_rule: "at rest, the apple is in the upright bowl, the bowl stands within 4 cm of its place beside the cup as the cup stands at the end, and the cup is upright and moved at most 2 cm",
     typical_failures: &[
@@ -249,7 +249,7 @@ fn evaluate_grasping(ep: &mut Episode) -> Result<Outcome, SimError> {
     // The paper's check: move the gripper by hand; the tool must come along.
     ep.manual_move(Vector3::new(0.0, 0.0, 0.10), 8, closed)?;
     ep.manual_move(Vector3::new(0.0, 0.10, 0.0), 8, closed)?;
-    ep.manual(&[ep.world.robot().target(Arm::Right); 5], closed)?;
+    ep.manual_hold(5, closed)?;
     let pose = ep.require_pose("hammer")?;
     let held = ep.world.grasped_by(hammer, Arm::Right)
         && pose.translation.z > ep.world.table_height() + 0.08;
@@ -796,143 +796,61 @@ fn evaluate_grasp_drop_push(ep: &mut Episode) -> Result<Outcome, SimError> {
 }
 
 /// (b) Grasping.
-pub(super) struct Grasping;
-
-impl Task for Grasping {
-    fn info(&self) -> TaskInfo {
-        GRASPING_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build_grasping(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan_grasping(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate_grasping(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
-        vec![("hammer", HAMMER_AREA)]
-    }
-}
+pub(super) const GRASPING_TASK: TaskFns = TaskFns {
+    info: GRASPING_INFO,
+    build: build_grasping,
+    prepare: super::nothing_to_prepare,
+    plan: plan_grasping,
+    judge: evaluate_grasping,
+    regions: || vec![("hammer", HAMMER_AREA)],
+    rests_in: super::rests_in_world,
+};
 
 /// (g) Grasp-and-place.
-pub(super) struct GraspAndPlace;
-
-impl Task for GraspAndPlace {
-    fn info(&self) -> TaskInfo {
-        GRASPANDPLACE_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build_grasp_and_place(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan_grasp_and_place(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate_grasp_and_place(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
+pub(super) const GRASP_AND_PLACE_TASK: TaskFns = TaskFns {
+    info: GRASP_AND_PLACE_INFO,
+    build: build_grasp_and_place,
+    prepare: super::nothing_to_prepare,
+    plan: plan_grasp_and_place,
+    judge: evaluate_grasp_and_place,
+    regions: || {
         vec![
             ("apple", APPLE_AREA),
             ("plate", point_region([PLATE[0], PLATE[1]], 0.0)),
         ]
-    }
-}
+    },
+    rests_in: super::rests_in_world,
+};
 
 /// (i) Grasp-place-x2.
-pub(super) struct GraspPlaceX2;
-
-impl Task for GraspPlaceX2 {
-    fn info(&self) -> TaskInfo {
-        GRASPPLACEX2_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build_grasp_place_x2(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan_grasp_place_x2(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate_grasp_place_x2(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
+pub(super) const GRASP_PLACE_X2_TASK: TaskFns = TaskFns {
+    info: GRASP_PLACE_X2_INFO,
+    build: build_grasp_place_x2,
+    prepare: super::nothing_to_prepare,
+    plan: plan_grasp_place_x2,
+    judge: evaluate_grasp_place_x2,
+    regions: || {
         vec![
             ("orange", point_region(X2_ORANGE, 0.015)),
             ("apple", point_region(X2_APPLE, 0.015)),
         ]
-    }
-}
+    },
+    rests_in: super::rests_in_world,
+};
 
 /// (h) Grasp-drop-push.
-pub(super) struct GraspDropPush;
-
-impl Task for GraspDropPush {
-    fn info(&self) -> TaskInfo {
-        GRASPDROPPUSH_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build_grasp_drop_push(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan_grasp_drop_push(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate_grasp_drop_push(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
+pub(super) const GRASP_DROP_PUSH_TASK: TaskFns = TaskFns {
+    info: GRASP_DROP_PUSH_INFO,
+    build: build_grasp_drop_push,
+    prepare: super::nothing_to_prepare,
+    plan: plan_grasp_drop_push,
+    judge: evaluate_grasp_drop_push,
+    regions: || {
         vec![
             ("apple", GDP_APPLE_AREA),
             ("bowl", GDP_BOWL_AREA),
             ("cup", point_region(GDP_CUP, 0.0)),
         ]
-    }
-}
+    },
+    rests_in: super::rests_in_world,
+};

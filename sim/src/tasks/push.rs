@@ -5,7 +5,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, down, table_marker,
+    Episode, Failure, Outcome, Region, Split, TaskFns, TaskInfo, TaskState, down, table_marker,
     tilt_deg,
 };
 use crate::SimError;
@@ -190,34 +190,12 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
 }
 
 /// (c) Pushing.
-pub(super) struct Pushing;
-
-impl Task for Pushing {
-    fn info(&self) -> TaskInfo {
-        PUSHING_INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
-        vec![("block", REGION)]
-    }
-}
+pub(super) const PUSHING_TASK: TaskFns = TaskFns {
+    info: PUSHING_INFO,
+    build,
+    prepare: super::nothing_to_prepare,
+    plan,
+    judge: evaluate,
+    regions: || vec![("block", REGION)],
+    rests_in: super::rests_in_world,
+};

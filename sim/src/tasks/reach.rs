@@ -5,7 +5,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::{
-    Episode, Failure, Outcome, Region, Split, Task, TaskInfo, TaskState, table_marker, tilt_deg,
+    Episode, Failure, Outcome, Region, Split, TaskFns, TaskInfo, TaskState, table_marker, tilt_deg,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -152,10 +152,9 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
         });
     }
     // The paper's check: close the gripper by hand; the bottle must be grasped.
-    let at = ep.world.robot().target(Arm::Right);
-    ep.manual(&[at; 6], true)?;
+    ep.manual_hold(6, true)?;
     ep.manual_move(Vector3::new(0.0, 0.0, 0.05), 5, true)?;
-    ep.manual(&[ep.world.robot().target(Arm::Right); 3], true)?;
+    ep.manual_hold(3, true)?;
     let after = ep.require_pose("bottle")?;
     let rise = after.translation.z - before.translation.z;
     let held = ep.world.grasped_by(bottle, Arm::Right) && rise > 0.03;
@@ -178,34 +177,12 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
 }
 
 /// (a) Reaching.
-pub(super) struct Reaching;
-
-impl Task for Reaching {
-    fn info(&self) -> TaskInfo {
-        INFO
-    }
-    fn build(
-        &self,
-        world: &mut World,
-        split: Split,
-        rng: &mut Pcg64Mcg,
-    ) -> Result<TaskState, SimError> {
-        build(world, split, rng)
-    }
-    fn plan(
-        &self,
-        ep: &Episode,
-        stage: usize,
-        from: &Isometry3<f64>,
-        style: &Style,
-        rng: &mut Pcg64Mcg,
-    ) -> Option<Vec<Segment>> {
-        plan(ep, stage, from, style, rng)
-    }
-    fn judge(&self, ep: &mut Episode) -> Result<Outcome, SimError> {
-        evaluate(ep)
-    }
-    fn regions(&self) -> Vec<(&'static str, Region)> {
-        vec![("bottle", REGION)]
-    }
-}
+pub(super) const REACHING_TASK: TaskFns = TaskFns {
+    info: INFO,
+    build,
+    prepare: super::nothing_to_prepare,
+    plan,
+    judge: evaluate,
+    regions: || vec![("bottle", REGION)],
+    rests_in: super::rests_in_world,
+};

@@ -217,7 +217,7 @@ pub struct SnapFitSpec {
     pub release_m: f64,
 }
 
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 struct SnapFit {
     parent: ObjectId,
     child: ObjectId,
@@ -913,7 +913,7 @@ impl World {
     /// Clicks snap fits in whose child reached its seat, lets go of those pulled out.
     fn update_snap_fits(&mut self) {
         for k in 0..self.snap_fits.len() {
-            let s = self.snap_fits[k].clone();
+            let s = self.snap_fits[k];
             let (Some(parent), Some(child)) =
                 (self.object_pose(s.parent), self.object_pose(s.child))
             else {
