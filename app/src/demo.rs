@@ -18,9 +18,10 @@ use vril_learn::labels::{ObjectHandling, infer_object_positions};
 use vril_render::{Gpu, GpuConfig, PolicyCamera, SensorNoise};
 use vril_sim::observation::Camera as _;
 use vril_sim::observation::{POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
-use vril_sim::operator::{PrivilegedOperator, ScriptedOperator};
+use vril_sim::operator::{Command, PrivilegedOperator, ScriptedOperator};
+use vril_sim::policy::Policy;
 use vril_sim::tasks::{Episode, Split, TaskName};
-use vril_sim::{Arm, compute_control};
+use vril_sim::{Arm, compute_control, integrate_control};
 
 /// What `vril demo` does.
 #[derive(Clone, serde::Serialize)]
@@ -131,7 +132,7 @@ pub fn episode_name(task: TaskName, split: Split, seed: u64) -> String {
 }
 
 /// The noise model of an episode: seeded by its `(task, split, seed)`.
-fn noise_for(task: TaskName, split: Split, seed: u64) -> SensorNoise {
+pub fn noise_for(task: TaskName, split: Split, seed: u64) -> SensorNoise {
     SensorNoise {
         seed: seed
             .wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -163,6 +164,51 @@ pub fn record_one(
     seed: u64,
     dir: &Path,
 ) -> anyhow::Result<(PathBuf, EpisodeOutcome)> {
+    let op = ScriptedOperator::new(config.task, config.split, seed);
+    let run = run_episode(gpu, config, seed, Some(dir), Driver::Scripted(op))?;
+    let path = run.path.context("the episode was not written")?;
+    Ok((path, run.outcome))
+}
+
+/// Who drives an episode.
+pub enum Driver<'a> {
+    /// The scripted demonstrator (privileged: it reads the simulator).
+    Scripted(ScriptedOperator),
+    /// A policy, from observations alone; `operator` names it in the file (`policy`),
+    /// `about` describes it in the header's config.
+    Policy {
+        /// The policy.
+        policy: &'a mut dyn Policy,
+        /// What it is, for the episode header.
+        about: serde_json::Value,
+    },
+}
+
+/// One episode's run.
+pub struct EpisodeRun {
+    /// The episode file, when one was written.
+    pub path: Option<PathBuf>,
+    /// The verdict (`length_ticks`: ticks run).
+    pub outcome: EpisodeOutcome,
+    /// Ticks until the driver last moved the gripper or changed its state (the
+    /// episode's length for a policy, which runs to the time limit).
+    pub active_ticks: u32,
+}
+
+/// The target moved at least this fast (m/s) or turned this fast (rad/s): the driver is
+/// still acting.
+const ACTIVE_SPEED: f64 = 0.01;
+const ACTIVE_TURN: f64 = 0.05;
+
+/// Runs one episode of `seed` driven by `driver`, rendering what the head camera sees,
+/// and writes it into `dir/NAME.mcap` when `dir` is given.
+pub fn run_episode(
+    gpu: &Gpu,
+    config: &DemoConfig,
+    seed: u64,
+    dir: Option<&Path>,
+    mut driver: Driver<'_>,
+) -> anyhow::Result<EpisodeRun> {
     let (task, split) = (config.task, config.split);
     let noise = config.noise.then(|| noise_for(task, split, seed));
     let mut camera = PolicyCamera::new(gpu, noise).context("the head camera")?;
@@ -175,7 +221,6 @@ pub fn record_one(
         None
     };
     let mut ep = Episode::new(task, split, seed)?;
-    let mut op = ScriptedOperator::new(task, split, seed);
     let initial_state = ep
         .state
         .initial
@@ -191,7 +236,10 @@ pub fn record_one(
         task: task.as_str().to_owned(),
         split: split.as_str().to_owned(),
         seed,
-        operator: "scripted".to_owned(),
+        operator: match driver {
+            Driver::Scripted(_) => "scripted".to_owned(),
+            Driver::Policy { .. } => "policy".to_owned(),
+        },
         initial_state,
         camera_width: POLICY_FRAME_WIDTH,
         camera_height: POLICY_FRAME_HEIGHT,
@@ -204,12 +252,19 @@ pub fn record_one(
         vril_version: env!("CARGO_PKG_VERSION").to_owned(),
         config: serde_json::json!({
             "world": ep.world.config(),
-            "style": format!("{:?}", op.style()),
+            "driver": match &driver {
+                Driver::Scripted(op) => serde_json::json!({ "style": format!("{:?}", op.style()) }),
+                Driver::Policy { about, .. } => about.clone(),
+            },
             "recording": { "noise": config.noise },
         }),
     };
     let name = episode_name(task, split, seed);
-    let mut writer = EpisodeWriter::create(dir, &name, &header)?;
+    let mut writer = match dir {
+        Some(dir) => Some(EpisodeWriter::create(dir, &name, &header)?),
+        None => None,
+    };
+    let (mut ticks, mut active_ticks) = (0u32, 0u32);
     let k = ep
         .world
         .head_camera()
@@ -220,8 +275,24 @@ pub fn record_one(
     while !ep.timed_out() {
         let observation = ep.observe(&mut camera)?;
         let before = ep.world.robot().target(Arm::Right);
-        let Some(command) = op.next(&ep) else {
-            break;
+        let was_closed = ep.world.robot().gripper_closed(Arm::Right);
+        let command = match &mut driver {
+            Driver::Scripted(op) => match op.next(&ep) {
+                Some(c) => c,
+                None => break,
+            },
+            Driver::Policy { policy, .. } => {
+                let u = policy.act(&observation)?;
+                if !u.to_array().iter().all(|x| x.is_finite()) {
+                    anyhow::bail!(
+                        "the policy's control at tick {} is not finite: {:?}",
+                        ep.ticks,
+                        u.to_array()
+                    );
+                }
+                let (target, closed) = integrate_control(&before, &u);
+                Command { target, closed }
+            }
         };
         let tick = ep.ticks;
         let mut hd_frames = Vec::new();
@@ -239,9 +310,11 @@ pub fn record_one(
             .head_camera()
             .intrinsics
             .scaled(HD_WIDTH, HD_HEIGHT);
-        for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
-            let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
-            writer.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
+        if let Some(writer) = writer.as_mut() {
+            for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
+                let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
+                writer.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
+            }
         }
         let robot = ep.world.robot();
         let after = robot.target(Arm::Right);
@@ -272,7 +345,16 @@ pub fn record_one(
             governor: robot.governor_stats(Arm::Right),
             source: "scripted",
         };
-        writer.write_tick(&record)?;
+        ticks += 1;
+        let moved = record.control.v.norm() > ACTIVE_SPEED
+            || record.control.omega.norm() > ACTIVE_TURN
+            || command.closed != was_closed;
+        if moved {
+            active_ticks = ticks;
+        }
+        if let Some(writer) = writer.as_mut() {
+            writer.write_tick(&record)?;
+        }
         if let Some(rec) = &config.rerun {
             let sample = Sample {
                 observation: observation.clone(),
@@ -304,11 +386,18 @@ pub fn record_one(
         success: outcome.success,
         detail: outcome.detail,
         failures: outcome.failures.iter().map(|f| f.name.to_owned()).collect(),
-        length_ticks: writer.ticks(),
+        length_ticks: ticks,
     };
     let positions = object_handling(task).map(|h| infer_object_positions(h, &tool, &closed));
-    let path = writer.finish(&outcome, &final_points, positions.as_deref())?;
-    Ok((path, outcome))
+    let path = match writer {
+        Some(w) => Some(w.finish(&outcome, &final_points, positions.as_deref())?),
+        None => None,
+    };
+    Ok(EpisodeRun {
+        path,
+        outcome,
+        active_ticks,
+    })
 }
 
 /// Runs `vril demo`.

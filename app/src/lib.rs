@@ -1,12 +1,16 @@
-//! The vril application as a library: the command line's subcommands (`vril bench ...`
-//! today; demonstrations, training, evaluation and the interactive teleoperation app as
+//! The vril application as a library: the command line's subcommands (demonstrations,
+//! training, evaluation, the quickstart, benchmarks; the interactive teleoperation app as
 //! later issues land), the machine description printed with every benchmark. `main.rs`
 //! only parses arguments and calls into here.
 
 pub mod bench;
+pub mod bench_learn;
 pub mod bench_record;
 pub mod bench_render;
 pub mod demo;
+pub mod eval;
 pub mod machine;
+pub mod quickstart;
 pub mod rerun_sink;
 pub mod tasks_cli;
+pub mod train_cli;

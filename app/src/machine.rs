@@ -1,9 +1,9 @@
 //! What machine a benchmark ran on, printed with every figure.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Description of the host.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Machine {
     /// CPU model name.
     pub cpu: String,

@@ -66,6 +66,116 @@ enum Command {
         #[arg(long, default_value = "spawn")]
         rerun: vril::rerun_sink::RerunTarget,
     },
+    /// Train a visuomotor policy on datasets of one task (behavioural cloning); run it
+    /// again with the same arguments after a kill and it resumes from its checkpoint.
+    Train {
+        /// Dataset directories.
+        #[arg(long, num_args = 1.., required = true)]
+        data: Vec<std::path::PathBuf>,
+        /// The model directory written.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// The network: paper or small.
+        #[arg(long, default_value = "small")]
+        config: String,
+        /// Optimiser steps in all.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Samples per batch.
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        /// L2 weight decay (the paper: 0 or 0.0001).
+        #[arg(long, default_value_t = 0.0)]
+        weight_decay: f32,
+        /// Seeds the weights, the validation split and the batches.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The first RGB layer's start: gabor (the default, a stand-in for ImageNet
+        /// filters) or uniform.
+        #[arg(long)]
+        first_layer: Option<String>,
+        /// Validate and checkpoint every this many steps.
+        #[arg(long, default_value_t = 250)]
+        every: u64,
+        /// Compute device: flex (CPU).
+        #[arg(long, default_value = "flex")]
+        device: String,
+        /// Stream every loss term to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
+        #[arg(long)]
+        rerun: Option<vril::rerun_sink::RerunTarget>,
+        /// Print JSON instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Closed-loop evaluation of a model (or the scripted operator) on seeded initial
+    /// states: success with a 95% Wilson interval, failure modes, mean length.
+    #[command(args_conflicts_with_subcommands = true)]
+    Eval {
+        #[command(subcommand)]
+        merge: Option<EvalCommand>,
+        /// A model directory, or `scripted` for the ceiling row.
+        #[arg(long)]
+        model: Option<String>,
+        /// The task (kebab-case name, see `vril tasks`).
+        #[arg(long)]
+        task: Option<String>,
+        /// Episodes of the whole evaluation.
+        #[arg(long, default_value_t = 50)]
+        episodes: u64,
+        /// `test` or `train`.
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// The first initial-state seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Run every N-th episode starting at K (K/N), for batch schedulers; join the
+        /// reports with `vril eval merge`.
+        #[arg(long, default_value = "0/1")]
+        shard: vril::eval::Shard,
+        /// Write the JSON report here.
+        #[arg(long)]
+        report: Option<std::path::PathBuf>,
+        /// Record each rollout as an episode (operator kind `policy`) into this dataset.
+        #[arg(long)]
+        record: Option<std::path::PathBuf>,
+        /// Stream the rollouts to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
+        #[arg(long)]
+        rerun: Option<vril::rerun_sink::RerunTarget>,
+        /// Render noise-free depth (the structured-light model is on by default).
+        #[arg(long)]
+        no_noise: bool,
+        /// Episodes run at once (default: the number of cores); the verdicts are the same.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Compute device: flex (CPU).
+        #[arg(long, default_value = "flex")]
+        device: String,
+        /// Print JSON instead of the readable table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The whole loop on an embedded default: scripted reaching demonstrations, the
+    /// small network trained on them, 50 test episodes, the Table I row. Resumes.
+    Quickstart {
+        /// Everything is written under this directory.
+        #[arg(long, default_value = "vril-quickstart")]
+        out: std::path::PathBuf,
+        /// Scripted demonstrations.
+        #[arg(long, default_value_t = 100)]
+        demos: u64,
+        /// Training steps.
+        #[arg(long, default_value_t = 1200)]
+        steps: u64,
+        /// Test episodes.
+        #[arg(long, default_value_t = 50)]
+        episodes: u64,
+        /// Episodes run at once (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Print JSON instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// One scripted demonstration: its verdict and a hash of the whole final state
     /// (run it twice, or on two machines, to check determinism).
     Scripted {
@@ -85,6 +195,22 @@ enum Command {
     /// The ten tasks: description, splits, success rule, typical failures.
     Tasks {
         /// Print JSON instead of the readable listing.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum EvalCommand {
+    /// Join shard reports into the table one run gives.
+    Merge {
+        /// The reports (JSON files written by `vril eval --report`).
+        #[arg(required = true)]
+        reports: Vec<std::path::PathBuf>,
+        /// Write the merged JSON report here.
+        #[arg(long)]
+        report: Option<std::path::PathBuf>,
+        /// Print JSON instead of the readable table.
         #[arg(long)]
         json: bool,
     },
@@ -127,6 +253,20 @@ enum BenchArea {
         #[arg(long, default_value = "reaching")]
         task: String,
     },
+    /// The policy network: Adam step at batch 64 and batch-1 inference for the paper and
+    /// small configurations, against the PyTorch peer when `torch` imports
+    /// (VRIL_TORCH_PYTHON picks the interpreter).
+    Learn {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Timed training steps per configuration (median reported).
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
+        /// Skip the PyTorch peer.
+        #[arg(long)]
+        no_torch: bool,
+    },
     /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
     Render {
         /// Print JSON instead of the readable report.
@@ -160,6 +300,28 @@ fn parse_split(split: &str) -> anyhow::Result<vril_sim::tasks::Split> {
     }
 }
 
+fn default_jobs(jobs: Option<usize>) -> anyhow::Result<usize> {
+    let jobs = jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    if !(1..=256).contains(&jobs) {
+        anyhow::bail!("--jobs must be between 1 and 256, got {jobs}");
+    }
+    Ok(jobs)
+}
+
+fn write_report(
+    path: Option<&std::path::Path>,
+    report: &vril::eval::EvalReport,
+) -> anyhow::Result<()> {
+    if let Some(p) = path {
+        let json = serde_json::to_vec_pretty(report)?;
+        vril_learn::policy::write_atomically(p, &json)
+            .with_context(|| format!("writing the report {}", p.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -191,12 +353,7 @@ fn main() -> anyhow::Result<()> {
             if !(1..=100_000).contains(&episodes) {
                 anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
             }
-            let jobs = jobs.unwrap_or_else(|| {
-                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-            });
-            if !(1..=256).contains(&jobs) {
-                anyhow::bail!("--jobs must be between 1 and 256, got {jobs}");
-            }
+            let jobs = default_jobs(jobs)?;
             let config = vril::demo::DemoConfig {
                 task: task.parse()?,
                 split: parse_split(&split)?,
@@ -216,6 +373,147 @@ fn main() -> anyhow::Result<()> {
             if let Some(rec) = &config.rerun {
                 rec.flush_blocking()?;
             }
+            print_result(json, &summary.report(), &summary)?;
+        }
+        Command::Train {
+            data,
+            out,
+            config,
+            steps,
+            batch,
+            weight_decay,
+            seed,
+            first_layer,
+            every,
+            device,
+            rerun,
+            json,
+        } => {
+            if !(1..=10_000_000).contains(&steps) {
+                anyhow::bail!("--steps must be between 1 and 10000000, got {steps}");
+            }
+            if !(1..=4096).contains(&batch) {
+                anyhow::bail!("--batch must be between 1 and 4096, got {batch}");
+            }
+            if !(weight_decay.is_finite() && weight_decay >= 0.0) {
+                anyhow::bail!("--weight-decay must be >= 0, got {weight_decay}");
+            }
+            if every == 0 {
+                anyhow::bail!("--every must be at least 1");
+            }
+            let mut train_config = vril_learn::train::TrainConfig::new(
+                vril::train_cli::network_config(&config, first_layer.as_deref())?,
+            );
+            train_config.steps = steps;
+            train_config.batch = batch;
+            train_config.weight_decay = weight_decay;
+            train_config.seed = seed;
+            train_config.validate_every = every;
+            train_config.checkpoint_every = every;
+            let args = vril::train_cli::TrainArgs {
+                data,
+                out,
+                config: train_config,
+                device,
+                rerun: rerun
+                    .as_ref()
+                    .map(|r| vril::rerun_sink::open_training(r, "vril train"))
+                    .transpose()?,
+                time_limit_s: None,
+            };
+            let (summary, _) = vril::train_cli::train(&args, !json)?;
+            if let Some(rec) = &args.rerun {
+                rec.flush_blocking()?;
+            }
+            print_result(json, &summary.report(), &summary)?;
+        }
+        Command::Eval {
+            merge:
+                Some(EvalCommand::Merge {
+                    reports,
+                    report,
+                    json,
+                }),
+            ..
+        } => {
+            let mut parsed = Vec::new();
+            for p in &reports {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading the report {}", p.display()))?;
+                parsed.push(
+                    serde_json::from_str::<vril::eval::EvalReport>(&text)
+                        .with_context(|| format!("{} is not a vril eval report", p.display()))?,
+                );
+            }
+            let merged = vril::eval::merge(&parsed)?;
+            write_report(report.as_deref(), &merged)?;
+            print_result(json, &merged.report(), &merged.summary)?;
+        }
+        Command::Eval {
+            merge: None,
+            model,
+            task,
+            episodes,
+            split,
+            seed,
+            shard,
+            report,
+            record,
+            rerun,
+            no_noise,
+            jobs,
+            device,
+            json,
+        } => {
+            let (Some(model), Some(task)) = (model, task) else {
+                anyhow::bail!("vril eval needs --model (a model directory or scripted) and --task");
+            };
+            if !(1..=1_000_000).contains(&episodes) {
+                anyhow::bail!("--episodes must be between 1 and 1000000, got {episodes}");
+            }
+            let config = vril::eval::EvalConfig {
+                model: vril::eval::EvalModel::parse(&model),
+                task: task.parse()?,
+                split: parse_split(&split)?,
+                first_seed: seed,
+                episodes,
+                shard,
+                noise: !no_noise,
+                record,
+                rerun: rerun
+                    .as_ref()
+                    .map(|r| vril::rerun_sink::open(r, "vril eval"))
+                    .transpose()?,
+                rerun_first: u64::MAX,
+                device,
+                jobs: default_jobs(jobs)?,
+            };
+            let result = vril::eval::eval(&config, !json)?;
+            if let Some(rec) = &config.rerun {
+                rec.flush_blocking()?;
+            }
+            write_report(report.as_deref(), &result)?;
+            print_result(json, &result.report(), &result.summary)?;
+        }
+        Command::Quickstart {
+            out,
+            demos,
+            steps,
+            episodes,
+            jobs,
+            json,
+        } => {
+            if !(1..=100_000).contains(&demos) || !(1..=10_000_000).contains(&steps) {
+                anyhow::bail!("--demos and --steps must be at least 1");
+            }
+            if !(1..=100_000).contains(&episodes) {
+                anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
+            }
+            let mut config = vril::quickstart::QuickstartConfig::new(out, default_jobs(jobs)?);
+            config.demos = demos;
+            config.steps = steps;
+            config.eval_episodes = episodes;
+            let summary = vril::quickstart::quickstart(&config, !json)?;
             print_result(json, &summary.report(), &summary)?;
         }
         Command::View { path, rerun } => {
@@ -294,6 +592,21 @@ fn main() -> anyhow::Result<()> {
             }
             let result = vril::bench_record::record(task.parse()?, episodes)
                 .context("running the record benchmark")?;
+            print_result(json, &result.report(), &result)?;
+        }
+        Command::Bench {
+            area:
+                BenchArea::Learn {
+                    json,
+                    steps,
+                    no_torch,
+                },
+        } => {
+            if !(1..=1000).contains(&steps) {
+                anyhow::bail!("--steps must be between 1 and 1000, got {steps}");
+            }
+            let result = vril::bench_learn::learn(steps, !no_torch)
+                .context("running the learn benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
         Command::Bench {

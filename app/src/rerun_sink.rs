@@ -46,8 +46,31 @@ impl std::str::FromStr for RerunTarget {
     }
 }
 
-/// Opens a recording named `app` at `target`.
+/// Opens a recording named `app` at `target`, laid out for episodes.
 pub fn open(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingStream> {
+    let rec = connect(target, app)?;
+    layout().send(&rec, rerun::blueprint::BlueprintActivation::default())?;
+    Ok(rec)
+}
+
+/// Opens a recording named `app` at `target`, laid out for training: the training and
+/// validation loss terms over steps.
+pub fn open_training(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingStream> {
+    use rerun::blueprint::{Blueprint, TimeSeriesView, Vertical};
+    let rec = connect(target, app)?;
+    Blueprint::new(Vertical::new([
+        TimeSeriesView::new("training loss (Eq. 7 and its terms)")
+            .with_origin("/training/train")
+            .into(),
+        TimeSeriesView::new("validation loss")
+            .with_origin("/training/validation")
+            .into(),
+    ]))
+    .send(&rec, rerun::blueprint::BlueprintActivation::default())?;
+    Ok(rec)
+}
+
+fn connect(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingStream> {
     let builder =
         rerun::RecordingStreamBuilder::new(rerun::ApplicationId::new_or_unknown(app.to_owned()));
     let rec = match target {
@@ -62,7 +85,6 @@ pub fn open(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingS
             .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
     };
     rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
-    layout().send(&rec, rerun::blueprint::BlueprintActivation::default())?;
     Ok(rec)
 }
 

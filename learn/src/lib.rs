@@ -1,11 +1,14 @@
 //! vril-learn owns what is learned and what it is learned from: demonstration episodes on
 //! disk (crash-safe MCAP files with Foxglove-schema protobuf messages), datasets built from
-//! them, and (with the policy issue) the visuomotor policy network, its losses and its
-//! training loop (burn). It knows nothing of windows or physics stepping.
+//! them, and the visuomotor policy network, its losses and its
+//! training loop (burn), and the trained policy that turns an observation into a
+//! control. It knows nothing of windows or physics stepping.
 
 pub mod dataset;
 pub mod episode;
 pub mod labels;
+pub mod policy;
+pub mod train;
 
 /// The observation a policy sees: defined once, in vril-sim, and stored as it is.
 pub use vril_sim::observation::{CameraFrame, Observation};
@@ -21,6 +24,9 @@ pub enum LearnError {
         /// The error.
         source: std::io::Error,
     },
+    /// A configuration, flag or data set that cannot be used as given.
+    #[error("{0}")]
+    Config(String),
     /// A file is not a readable vril episode (corrupt, truncated, foreign, wrong shapes).
     #[error("{path}: {msg}")]
     Format {

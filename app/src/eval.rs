@@ -1,0 +1,488 @@
+//! `vril eval`: closed-loop evaluation the way Table I measures success. Each episode
+//! starts from a seeded initial state of the split; every 100 ms the policy receives the
+//! rendered observation (nothing else), its control is integrated into the next target
+//! through the governor a person's input passes, and the task's judge decides. Reports
+//! carry every episode's verdict, so shards run anywhere merge into the table one run
+//! gives.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+use vril_learn::policy::TrainedPolicy;
+use vril_render::{Gpu, GpuConfig};
+use vril_sim::operator::ScriptedOperator;
+use vril_sim::tasks::{Split, TaskName};
+
+use crate::demo::{DemoConfig, Driver, EpisodeRun, run_episode};
+
+/// What is evaluated.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EvalModel {
+    /// The scripted demonstrator (privileged): the ceiling row.
+    Scripted,
+    /// A trained model directory.
+    Trained(PathBuf),
+}
+
+impl EvalModel {
+    /// `scripted` or a model directory.
+    pub fn parse(s: &str) -> Self {
+        if s == "scripted" {
+            Self::Scripted
+        } else {
+            Self::Trained(PathBuf::from(s))
+        }
+    }
+
+    fn name(&self) -> String {
+        match self {
+            Self::Scripted => "scripted".into(),
+            Self::Trained(p) => p.display().to_string(),
+        }
+    }
+}
+
+/// Every `count`-th episode starting at `index` (`K/N` on the command line).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// `K`.
+    pub index: u64,
+    /// `N`.
+    pub count: u64,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("--shard {s:?}: use K/N with 0 <= K < N, e.g. 0/4");
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (u64, u64) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+/// What `vril eval` does.
+pub struct EvalConfig {
+    /// The model.
+    pub model: EvalModel,
+    /// The task (a trained model must be of it).
+    pub task: TaskName,
+    /// The split of the initial states.
+    pub split: Split,
+    /// The first seed.
+    pub first_seed: u64,
+    /// Episodes of the whole evaluation (all shards).
+    pub episodes: u64,
+    /// This run's share.
+    pub shard: Shard,
+    /// The structured-light depth noise model on (as in recording).
+    pub noise: bool,
+    /// Write each rollout as an episode file (operator kind `policy`) into this dataset.
+    pub record: Option<PathBuf>,
+    /// Stream rollouts to Rerun.
+    pub rerun: Option<rerun::RecordingStream>,
+    /// Only the first this many episodes of the evaluation go to Rerun.
+    pub rerun_first: u64,
+    /// The compute device for a trained model.
+    pub device: String,
+    /// Episodes run at once.
+    pub jobs: usize,
+}
+
+/// One episode's verdict.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    /// The initial state's seed.
+    pub seed: u64,
+    /// The judge's verdict.
+    pub success: bool,
+    /// Typical failures detected.
+    pub failures: Vec<String>,
+    /// What the judge measured.
+    pub detail: String,
+    /// Ticks until the policy last moved the gripper or changed its state.
+    pub length_ticks: u32,
+    /// The episode file, when recorded.
+    pub file: Option<String>,
+}
+
+/// Success over a set of episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// Episodes judged.
+    pub episodes: u64,
+    /// Successes.
+    pub successes: u64,
+    /// `successes / episodes`.
+    pub success_rate: f64,
+    /// The 95 % Wilson score interval of the rate.
+    pub wilson_95: [f64; 2],
+    /// Failure modes counted.
+    pub failure_modes: BTreeMap<String, u64>,
+    /// Failed episodes whose judge named no typical failure.
+    pub unexplained_failures: u64,
+    /// Mean episode length (10 Hz ticks).
+    pub mean_length_ticks: f64,
+}
+
+/// A report: what was evaluated and every verdict.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// `scripted` or the model directory.
+    pub model: String,
+    /// The task.
+    pub task: String,
+    /// The split.
+    pub split: String,
+    /// The first seed of the whole evaluation.
+    pub first_seed: u64,
+    /// Episodes of the whole evaluation.
+    pub planned_episodes: u64,
+    /// The shards this report holds (one, or all merged).
+    pub shards: Vec<Shard>,
+    /// Every episode, by seed.
+    pub results: Vec<EpisodeResult>,
+    /// The table row.
+    pub summary: EvalSummary,
+    /// All planned episodes are here.
+    pub complete: bool,
+    /// The model's steps and config, when trained.
+    pub model_info: serde_json::Value,
+    /// Where it ran.
+    pub machine: crate::machine::Machine,
+}
+
+/// The 95 % Wilson score interval of `k` successes in `n` trials.
+pub fn wilson_95(k: u64, n: u64) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let (n, p) = (n as f64, k as f64 / n as f64);
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z / denom * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+/// The summary of `results`.
+pub fn summarise(results: &[EpisodeResult]) -> EvalSummary {
+    let n = results.len() as u64;
+    let k = results.iter().filter(|r| r.success).count() as u64;
+    let mut failure_modes = BTreeMap::new();
+    let mut unexplained = 0;
+    for r in results.iter().filter(|r| !r.success) {
+        if r.failures.is_empty() {
+            unexplained += 1;
+        }
+        for f in &r.failures {
+            *failure_modes.entry(f.clone()).or_insert(0) += 1;
+        }
+    }
+    EvalSummary {
+        episodes: n,
+        successes: k,
+        success_rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
+        wilson_95: wilson_95(k, n),
+        failure_modes,
+        unexplained_failures: unexplained,
+        mean_length_ticks: if n == 0 {
+            0.0
+        } else {
+            results
+                .iter()
+                .map(|r| f64::from(r.length_ticks))
+                .sum::<f64>()
+                / n as f64
+        },
+    }
+}
+
+impl EvalReport {
+    /// The Table I row and the failure modes.
+    pub fn report(&self) -> String {
+        let s = &self.summary;
+        let mut out = format!(
+            "{:<16} {:>8} {:>9} {:>18} {:>12}\n",
+            "task", "episodes", "success", "95% Wilson", "mean length"
+        );
+        out += &format!(
+            "{:<16} {:>8} {:>8.1}% {:>8.1}% - {:>5.1}% {:>9.1} tk\n",
+            self.task,
+            s.episodes,
+            100.0 * s.success_rate,
+            100.0 * s.wilson_95[0],
+            100.0 * s.wilson_95[1],
+            s.mean_length_ticks
+        );
+        for (mode, count) in &s.failure_modes {
+            out += &format!("  failure: {mode}: {count}\n");
+        }
+        if s.unexplained_failures > 0 {
+            out += &format!(
+                "  failure without a named mode: {}\n",
+                s.unexplained_failures
+            );
+        }
+        out += &format!(
+            "model {} on {} {} seeds from {}{}\n",
+            self.model,
+            self.planned_episodes,
+            self.split,
+            self.first_seed,
+            if self.complete {
+                String::new()
+            } else {
+                format!(
+                    " (shards {}: {} of {} episodes)",
+                    self.shards
+                        .iter()
+                        .map(|s| format!("{}/{}", s.index, s.count))
+                        .collect::<Vec<_>>()
+                        .join(","),
+                    s.episodes,
+                    self.planned_episodes
+                )
+            }
+        );
+        out
+    }
+}
+
+/// The seeds of `shard` of `episodes` starting at `first_seed`.
+pub fn shard_seeds(first_seed: u64, episodes: u64, shard: Shard) -> Vec<u64> {
+    (0..episodes)
+        .filter(|i| i % shard.count == shard.index)
+        .map(|i| first_seed + i)
+        .collect()
+}
+
+fn run_one(
+    gpu: &Gpu,
+    config: &EvalConfig,
+    demo: &DemoConfig,
+    seed: u64,
+    dir: Option<&Path>,
+) -> anyhow::Result<EpisodeRun> {
+    let streamed;
+    let demo = if seed - config.first_seed < config.rerun_first {
+        demo
+    } else {
+        streamed = DemoConfig {
+            rerun: None,
+            ..demo.clone()
+        };
+        &streamed
+    };
+    match &config.model {
+        EvalModel::Scripted => {
+            let op = ScriptedOperator::new(config.task, config.split, seed);
+            run_episode(gpu, demo, seed, dir, Driver::Scripted(op))
+        }
+        EvalModel::Trained(model) => {
+            let device = vril_learn::policy::device(&config.device)?;
+            let mut policy = TrainedPolicy::open(model, device)
+                .with_context(|| format!("opening the model {}", model.display()))?;
+            let about = serde_json::json!({
+                "model": model.display().to_string(),
+                "network": policy.meta.network,
+                "steps": policy.meta.steps,
+            });
+            run_episode(
+                gpu,
+                demo,
+                seed,
+                dir,
+                Driver::Policy {
+                    policy: &mut policy,
+                    about,
+                },
+            )
+        }
+    }
+}
+
+/// Runs `vril eval`.
+pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
+    let model_info = match &config.model {
+        EvalModel::Scripted => serde_json::Value::Null,
+        EvalModel::Trained(model) => {
+            let p = TrainedPolicy::open(model, vril_learn::policy::device(&config.device)?)
+                .with_context(|| format!("opening the model {}", model.display()))?;
+            if p.meta.task != config.task.as_str() {
+                anyhow::bail!(
+                    "the model {} was trained for {}, not {}",
+                    model.display(),
+                    p.meta.task,
+                    config.task.as_str()
+                );
+            }
+            serde_json::json!({
+                "task": p.meta.task,
+                "network": p.meta.network,
+                "steps": p.meta.steps,
+                "validation_loss": p.meta.validation_loss,
+            })
+        }
+    };
+    let gpu = Gpu::new(&GpuConfig::default())
+        .context("a GPU (or Mesa's lavapipe) for the head camera")?;
+    let demo = DemoConfig {
+        task: config.task,
+        split: config.split,
+        first_seed: config.first_seed,
+        episodes: config.episodes,
+        out: config.record.clone().unwrap_or_default(),
+        jobs: 1,
+        noise: config.noise,
+        keep_failures: false,
+        hd_camera: false,
+        rerun: config.rerun.clone(),
+    };
+    let mut dataset = match &config.record {
+        Some(dir) => Some(
+            vril_learn::dataset::Dataset::open(dir, config.task.as_str())
+                .with_context(|| format!("opening the dataset {}", dir.display()))?
+                .0,
+        ),
+        None => None,
+    };
+    let work = dataset.as_ref().map(vril_learn::dataset::Dataset::work_dir);
+    let seeds = shard_seeds(config.first_seed, config.episodes, config.shard);
+    let bar = if progress {
+        ProgressBar::new(seeds.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>16} [{bar:30}] {pos}/{len} episodes ({eta}) {prefix}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message(format!("eval {}", config.task.as_str()));
+    let mut results = Vec::new();
+    for chunk in seeds.chunks(config.jobs.max(1)) {
+        let runs: Vec<anyhow::Result<EpisodeRun>> = std::thread::scope(|s| {
+            let handles: Vec<_> = chunk
+                .iter()
+                .map(|&seed| {
+                    let (gpu, demo, work) = (&gpu, &demo, work.as_deref());
+                    std::thread::Builder::new()
+                        .name(format!("eval-{seed}"))
+                        .spawn_scoped(s, move || run_one(gpu, config, demo, seed, work))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| match h {
+                    Ok(h) => h
+                        .join()
+                        .unwrap_or_else(|_| Err(anyhow::anyhow!("an evaluation thread panicked"))),
+                    Err(e) => Err(anyhow::anyhow!("starting an evaluation thread: {e}")),
+                })
+                .collect()
+        });
+        for (&seed, run) in chunk.iter().zip(runs) {
+            let run = run.with_context(|| format!("{} seed {seed}", config.task.as_str()))?;
+            let file = match (&mut dataset, &run.path) {
+                (Some(d), Some(p)) => Some(d.add(p)?.display().to_string()),
+                _ => None,
+            };
+            results.push(EpisodeResult {
+                seed,
+                success: run.outcome.success,
+                failures: run.outcome.failures.clone(),
+                detail: run.outcome.detail.clone(),
+                length_ticks: match config.model {
+                    EvalModel::Scripted => run.outcome.length_ticks,
+                    EvalModel::Trained(_) => run.active_ticks,
+                },
+                file,
+            });
+            bar.inc(1);
+            let k = results.iter().filter(|r| r.success).count();
+            bar.set_prefix(format!("{k}/{} succeeded", results.len()));
+        }
+    }
+    bar.finish_and_clear();
+    if let Some(w) = &work {
+        let _ = std::fs::remove_dir(w);
+    }
+    let summary = summarise(&results);
+    Ok(EvalReport {
+        model: config.model.name(),
+        task: config.task.as_str().to_owned(),
+        split: config.split.as_str().to_owned(),
+        first_seed: config.first_seed,
+        planned_episodes: config.episodes,
+        shards: vec![config.shard],
+        complete: results.len() as u64 == config.episodes,
+        results,
+        summary,
+        model_info,
+        machine: crate::machine::Machine::detect(),
+    })
+}
+
+/// Joins shard reports of one evaluation into the report a single run gives.
+pub fn merge(reports: &[EvalReport]) -> anyhow::Result<EvalReport> {
+    let first = reports.first().context("no report to merge")?;
+    let mut results: BTreeMap<u64, EpisodeResult> = BTreeMap::new();
+    let mut shards = Vec::new();
+    for r in reports {
+        let same = r.model == first.model
+            && r.task == first.task
+            && r.split == first.split
+            && r.first_seed == first.first_seed
+            && r.planned_episodes == first.planned_episodes
+            && r.model_info == first.model_info;
+        if !same {
+            anyhow::bail!(
+                "the reports are not of one evaluation: {} {} {} from seed {} ({} episodes) vs {} {} {} from seed {} ({} episodes)",
+                first.model,
+                first.task,
+                first.split,
+                first.first_seed,
+                first.planned_episodes,
+                r.model,
+                r.task,
+                r.split,
+                r.first_seed,
+                r.planned_episodes
+            );
+        }
+        for e in &r.results {
+            if let Some(prev) = results.insert(e.seed, e.clone())
+                && prev != *e
+            {
+                anyhow::bail!("seed {} has two different verdicts in the reports", e.seed);
+            }
+        }
+        shards.extend(r.shards.iter().copied());
+    }
+    shards.sort_by_key(|s| (s.count, s.index));
+    shards.dedup();
+    let results: Vec<EpisodeResult> = results.into_values().collect();
+    let summary = summarise(&results);
+    Ok(EvalReport {
+        model: first.model.clone(),
+        task: first.task.clone(),
+        split: first.split.clone(),
+        first_seed: first.first_seed,
+        planned_episodes: first.planned_episodes,
+        shards,
+        complete: results.len() as u64 == first.planned_episodes,
+        results,
+        summary,
+        model_info: first.model_info.clone(),
+        machine: crate::machine::Machine::detect(),
+    })
+}

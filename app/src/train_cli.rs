@@ -1,0 +1,232 @@
+//! `vril train`: behavioural cloning of a dataset's demonstrations into a model directory,
+//! with a progress bar (loss, ETA), every loss term streamed to Rerun when asked, and
+//! resumption from the last checkpoint when the same command runs again.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use vril_learn::policy::{FirstLayerInit, NetworkConfig, TrainedPolicy};
+use vril_learn::train::{LossReport, TrainConfig, TrainEvent, Trainer, TrainingData};
+
+/// What `vril train` does.
+#[derive(Clone, Debug)]
+pub struct TrainArgs {
+    /// Dataset directories (one task).
+    pub data: Vec<PathBuf>,
+    /// The model directory.
+    pub out: PathBuf,
+    /// The training configuration.
+    pub config: TrainConfig,
+    /// `flex` (the CPU default).
+    pub device: String,
+    /// Stream the losses to Rerun.
+    pub rerun: Option<rerun::RecordingStream>,
+    /// Stop after this many seconds of training (checkpointed; the same command resumes).
+    pub time_limit_s: Option<f64>,
+}
+
+/// What a training run did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TrainSummary {
+    /// The task.
+    pub task: String,
+    /// The model directory.
+    pub model: String,
+    /// The network configuration's name.
+    pub config: String,
+    /// Steps done in all.
+    pub steps: u64,
+    /// The step this run resumed from (0 when it started fresh).
+    pub resumed_from: u64,
+    /// Training and validation episodes.
+    pub episodes: (usize, usize),
+    /// Training and validation samples.
+    pub samples: (usize, usize),
+    /// The untrained network's validation loss (Eq. 7), on a fresh start.
+    pub initial_validation_loss: Option<f64>,
+    /// The final validation loss.
+    pub validation_loss: Option<f64>,
+    /// Wall seconds of this run (reading the data included).
+    pub seconds: f64,
+    /// Optimiser steps a second in this run.
+    pub steps_per_s: f64,
+}
+
+impl TrainSummary {
+    /// A readable report.
+    pub fn report(&self) -> String {
+        let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.4}"));
+        format!(
+            "trained {} ({} config) for {} steps{} on {} episodes ({} samples), validated on {} episodes ({} samples)\nvalidation loss {} -> {} in {:.1} min ({:.2} steps/s); model {}\n",
+            self.task,
+            self.config,
+            self.steps,
+            if self.resumed_from > 0 {
+                format!(" (resumed at step {})", self.resumed_from)
+            } else {
+                String::new()
+            },
+            self.episodes.0,
+            self.samples.0,
+            self.episodes.1,
+            self.samples.1,
+            f(self.initial_validation_loss),
+            f(self.validation_loss),
+            self.seconds / 60.0,
+            self.steps_per_s,
+            self.model
+        )
+    }
+}
+
+/// A network configuration by name, with the first layer's start overridden if asked.
+pub fn network_config(name: &str, first_layer: Option<&str>) -> anyhow::Result<NetworkConfig> {
+    let mut n = NetworkConfig::named(name)?;
+    match first_layer {
+        None => {}
+        Some("gabor") => n.first_layer = FirstLayerInit::Gabor,
+        Some("uniform") => n.first_layer = FirstLayerInit::Uniform,
+        Some(other) => anyhow::bail!("--first-layer {other:?}: use gabor or uniform"),
+    }
+    Ok(n)
+}
+
+fn log_losses(
+    rec: &rerun::RecordingStream,
+    root: &str,
+    step: u64,
+    loss: &LossReport,
+) -> anyhow::Result<()> {
+    rec.set_time_sequence("step", step as i64);
+    let mut terms = vec![
+        ("total", loss.total),
+        ("l2", loss.l2),
+        ("l1", loss.l1),
+        ("direction", loss.direction),
+        ("gripper", loss.gripper),
+    ];
+    for (name, v) in &loss.aux {
+        terms.push((name.as_str(), *v));
+    }
+    for (name, v) in terms {
+        rec.log(format!("{root}/{name}"), &rerun::Scalars::new([v]))?;
+    }
+    Ok(())
+}
+
+/// Runs `vril train`.
+pub fn train(args: &TrainArgs, progress: bool) -> anyhow::Result<(TrainSummary, TrainedPolicy)> {
+    let started = Instant::now();
+    let device = vril_learn::policy::device(&args.device)?;
+    let spinner = if progress {
+        ProgressBar::new_spinner()
+    } else {
+        ProgressBar::hidden()
+    };
+    spinner.set_message("reading the demonstrations");
+    let data = TrainingData::load(
+        &args.data,
+        &args.config.network,
+        args.config.validation_fraction,
+        args.config.seed,
+    )
+    .context("reading the training data")?;
+    spinner.finish_and_clear();
+    let episodes = (
+        data.sources.iter().filter(|s| !s.validation).count(),
+        data.sources.iter().filter(|s| s.validation).count(),
+    );
+    let samples = (data.train_len(), data.validation_len());
+    let task = data.task.as_str().to_owned();
+    let (mut trainer, resumed_from) = Trainer::new(args.config.clone(), data, &args.out, device)
+        .with_context(|| format!("starting training into {}", args.out.display()))?;
+    let initial_validation_loss = if resumed_from == 0 {
+        trainer.validate().map(|l| l.total)
+    } else {
+        None
+    };
+    if let (Some(rec), Some(v)) = (&args.rerun, initial_validation_loss) {
+        rec.set_time_sequence("step", 0);
+        rec.log("training/validation/total", &rerun::Scalars::new([v]))?;
+    }
+    let bar = if progress {
+        ProgressBar::new(args.config.steps)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:>16} [{bar:30}] {pos}/{len} steps, {per_sec}, ETA {eta} {prefix}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message(format!("train {task}"));
+    bar.set_position(resumed_from);
+    bar.reset_eta();
+    let run_start = Instant::now();
+    let mut smoothed: Option<f64> = None;
+    let mut last_val = initial_validation_loss;
+    let mut log_error: Option<anyhow::Error> = None;
+    let rerun = args.rerun.clone();
+    let mut observer = |e: &TrainEvent| {
+        let logged = match e {
+            TrainEvent::Step { step, loss } => {
+                smoothed = Some(smoothed.map_or(loss.total, |s| 0.95 * s + 0.05 * loss.total));
+                bar.set_position(*step);
+                bar.set_prefix(format!(
+                    "loss {:.4} val {}",
+                    smoothed.unwrap_or(loss.total),
+                    last_val.map_or("-".into(), |v| format!("{v:.4}"))
+                ));
+                rerun
+                    .as_ref()
+                    .map(|r| log_losses(r, "training/train", *step, loss))
+            }
+            TrainEvent::Validation { step, loss } => {
+                last_val = Some(loss.total);
+                rerun
+                    .as_ref()
+                    .map(|r| log_losses(r, "training/validation", *step, loss))
+            }
+            TrainEvent::Checkpoint { .. } => None,
+        };
+        if let Some(Err(e)) = logged
+            && log_error.is_none()
+        {
+            log_error = Some(e);
+        }
+    };
+    let limit = args.time_limit_s;
+    let stop = move || limit.is_some_and(|l| run_start.elapsed().as_secs_f64() >= l);
+    let steps_before = trainer.step_count();
+    trainer.run(&mut observer, &stop)?;
+    bar.finish_and_clear();
+    if let Some(e) = log_error {
+        return Err(e.context("streaming the losses to Rerun"));
+    }
+    let policy = trainer.finish(&args.data)?;
+    let run_s = run_start.elapsed().as_secs_f64();
+    let done = trainer.step_count() - steps_before;
+    Ok((
+        TrainSummary {
+            task,
+            model: args.out.display().to_string(),
+            config: args.config.network.name.clone(),
+            steps: trainer.step_count(),
+            resumed_from,
+            episodes,
+            samples,
+            initial_validation_loss,
+            validation_loss: policy.meta.validation_loss,
+            seconds: started.elapsed().as_secs_f64(),
+            steps_per_s: if run_s > 0.0 {
+                done as f64 / run_s
+            } else {
+                0.0
+            },
+        },
+        policy,
+    ))
+}

@@ -1,0 +1,225 @@
+//! The network's named configurations and the task-dependent parts of its shape.
+
+use serde::{Deserialize, Serialize};
+
+use crate::LearnError;
+
+/// How the first RGB convolution starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FirstLayerInit {
+    /// Uniform in [-0.01, 0.01], as every other layer.
+    Uniform,
+    /// The paper took the first RGB layer from an ImageNet GoogLeNet, whose 7x7 stride-2
+    /// filters are oriented edges and colour-opponent blobs; those weights cannot be
+    /// downloaded here, so this is a fixed bank of exactly such filters: Gabor edges on
+    /// luminance at several orientations, frequencies and phases, plus red-green and
+    /// blue-yellow centre-surround blobs (see [`super::network::gabor_bank`]).
+    Gabor,
+}
+
+/// One architecture for every task; two named sizes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NetworkConfig {
+    /// `paper` or `small`.
+    pub name: String,
+    /// Each input frame is averaged over `downsample x downsample` pixel blocks before
+    /// the network sees it (1: the full 160x120).
+    pub downsample: usize,
+    /// Filters of the first RGB convolution (7x7, stride 2).
+    pub rgb_filters: usize,
+    /// Filters of the first depth convolution (7x7, stride 2).
+    pub depth_filters: usize,
+    /// Filters of the two 5x5 convolutions (the last gives the feature points).
+    pub conv_filters: usize,
+    /// Hidden width of each auxiliary head's first layer.
+    pub aux_hidden: usize,
+    /// Hidden layers of the control head (`[100]` or `[50, 50]`).
+    pub control_hidden: Vec<usize>,
+    /// Feed the auxiliary predictions `s_t` into the control head (Eq. 3).
+    pub feed_aux: bool,
+    /// How the first RGB layer starts.
+    pub first_layer: FirstLayerInit,
+}
+
+impl NetworkConfig {
+    /// Exactly the paper's network (section IV, Fig. 3): full 160x120 input, 64 RGB and
+    /// 16 depth filters, two 5x5 convolutions of 32, 32 feature points, heads of 100.
+    pub fn paper() -> Self {
+        Self {
+            name: "paper".into(),
+            downsample: 1,
+            rgb_filters: 64,
+            depth_filters: 16,
+            conv_filters: 32,
+            aux_hidden: 100,
+            control_hidden: vec![100],
+            feed_aux: true,
+            first_layer: FirstLayerInit::Gabor,
+        }
+    }
+
+    /// The same architecture, smaller, for CPU tests and the quickstart. Every difference
+    /// from `paper`: the frames are averaged 2x2 to 80x60 before the network (the
+    /// convolutions see the same kind of image at half the resolution); 16 RGB and 8
+    /// depth filters instead of 64 and 16; 16 instead of 32 filters in the 5x5 layers,
+    /// so 16 feature points (32 numbers) instead of 32 (64); auxiliary heads of 50
+    /// instead of 100. The control head (one hidden layer of 100), the auxiliary
+    /// feedback, the losses and the first layer's start are the paper's.
+    pub fn small() -> Self {
+        Self {
+            name: "small".into(),
+            downsample: 2,
+            rgb_filters: 16,
+            depth_filters: 8,
+            conv_filters: 16,
+            aux_hidden: 50,
+            control_hidden: vec![100],
+            feed_aux: true,
+            first_layer: FirstLayerInit::Gabor,
+        }
+    }
+
+    /// A configuration by name.
+    pub fn named(name: &str) -> Result<Self, LearnError> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "small" => Ok(Self::small()),
+            other => Err(LearnError::Config(format!(
+                "unknown network config {other:?} (choose paper or small)"
+            ))),
+        }
+    }
+
+    /// The input frame's size `(width, height)` after downsampling.
+    pub fn input_size(&self) -> (usize, usize) {
+        (
+            vril_sim::observation::POLICY_FRAME_WIDTH as usize / self.downsample,
+            vril_sim::observation::POLICY_FRAME_HEIGHT as usize / self.downsample,
+        )
+    }
+
+    /// Checks that the layers fit the frame.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |m: &str| {
+            Err(LearnError::Config(format!(
+                "network config {}: {m}",
+                self.name
+            )))
+        };
+        if self.downsample == 0
+            || !(vril_sim::observation::POLICY_FRAME_WIDTH as usize).is_multiple_of(self.downsample)
+            || !(vril_sim::observation::POLICY_FRAME_HEIGHT as usize)
+                .is_multiple_of(self.downsample)
+        {
+            return bad("downsample must divide 160 and 120");
+        }
+        let (w, h) = self.input_size();
+        if w < 16 || h < 16 {
+            return bad("the downsampled frame is too small for the convolutions");
+        }
+        if [
+            self.rgb_filters,
+            self.depth_filters,
+            self.conv_filters,
+            self.aux_hidden,
+        ]
+        .contains(&0)
+            || self.control_hidden.is_empty()
+            || self.control_hidden.contains(&0)
+        {
+            return bad("every layer needs at least one unit");
+        }
+        Ok(())
+    }
+
+    /// Numbers of the spatial soft-argmax output `f_t`.
+    pub fn feature_len(&self) -> usize {
+        2 * self.conv_filters
+    }
+
+    /// The feature map's size `(width, height)` that the soft-argmax reads.
+    pub fn feature_map_size(&self) -> (usize, usize) {
+        let (w, h) = self.input_size();
+        let after = |n: usize| (n - 7) / 2 + 1 - 4 - 4;
+        (after(w), after(h))
+    }
+}
+
+/// An auxiliary prediction of Eq. 2, with its label.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AuxHead {
+    /// `p_t`: the right gripper's three points now (9).
+    GripperPoints,
+    /// `p_T`: the right gripper's three points at the end of the demonstration (9).
+    FinalGripperPoints,
+    /// The left gripper's points (9; plane and cube).
+    LeftGripperPoints,
+    /// The object's position inferred from the gripper's history (3; pushing,
+    /// grasp-and-place, grasp-drop-push).
+    ObjectPosition,
+}
+
+impl AuxHead {
+    /// Numbers predicted.
+    pub fn len(self) -> usize {
+        match self {
+            AuxHead::ObjectPosition => 3,
+            _ => 9,
+        }
+    }
+
+    /// A name for reports and Rerun.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AuxHead::GripperPoints => "p_t",
+            AuxHead::FinalGripperPoints => "p_T",
+            AuxHead::LeftGripperPoints => "left_points",
+            AuxHead::ObjectPosition => "object",
+        }
+    }
+
+    /// The heads of a task (appendix B): `p_t` and `p_T` always, the left gripper's
+    /// points for plane and cube, the object's position for pushing, grasp-and-place and
+    /// grasp-drop-push.
+    pub fn for_task(task: vril_sim::tasks::TaskName) -> Vec<AuxHead> {
+        use vril_sim::tasks::TaskName as T;
+        let mut heads = vec![AuxHead::GripperPoints, AuxHead::FinalGripperPoints];
+        if matches!(task, T::Plane | T::Cube) {
+            heads.push(AuxHead::LeftGripperPoints);
+        }
+        if matches!(task, T::Pushing | T::GraspAndPlace | T::GraspDropPush) {
+            heads.push(AuxHead::ObjectPosition);
+        }
+        heads
+    }
+}
+
+/// The loss weights of Eq. 7.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LossWeights {
+    /// `lambda_l2`.
+    pub l2: f32,
+    /// `lambda_l1`.
+    pub l1: f32,
+    /// `lambda_c` (direction).
+    pub direction: f32,
+    /// `lambda_aux` (each auxiliary head's l2, on millimetres).
+    pub aux: f32,
+    /// `lambda_g` (gripper cross-entropy).
+    pub gripper: f32,
+}
+
+impl Default for LossWeights {
+    /// The paper's: (0.01, 1.0, 0.005, 0.0001) and 0.01 for the gripper.
+    fn default() -> Self {
+        Self {
+            l2: 0.01,
+            l1: 1.0,
+            direction: 0.005,
+            aux: 0.0001,
+            gripper: 0.01,
+        }
+    }
+}

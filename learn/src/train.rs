@@ -1,0 +1,777 @@
+//! Behavioural cloning (section IV): the training set read from datasets, batches drawn
+//! at random across its episodes, Adam on Eq. 7, validation on held-out episodes, and
+//! checkpoints that survive a kill: run the same training again and it resumes where the
+//! last checkpoint left it, reaching the weights an uninterrupted run reaches.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+use vril_sim::observation::GRIPPER_HISTORY_LEN;
+use vril_sim::tasks::TaskName;
+
+use crate::LearnError;
+use crate::dataset::Dataset;
+use crate::episode::read_episode;
+use crate::policy::{
+    AUX_LOSS_M, AUX_OUTPUT_M, AuxHead, InputFrame, Inputs, LossWeights, MODEL_FORMAT_VERSION,
+    Network, NetworkConfig, Normalizer, PolicyMeta, TrainedPolicy, load_weights, loss,
+    save_weights, write_atomically,
+};
+
+/// How a policy is trained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// The network.
+    pub network: NetworkConfig,
+    /// The loss weights of Eq. 7.
+    pub loss: LossWeights,
+    /// Optimiser steps in all.
+    pub steps: u64,
+    /// Samples per batch.
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// L2 weight decay (the paper's 0 or 1e-4).
+    pub weight_decay: f32,
+    /// Adam's epsilon: PyTorch's 1e-8, which the paper used (burn's default is 1e-5).
+    pub adam_epsilon: f32,
+    /// Seeds the weights, the validation split and every batch.
+    pub seed: u64,
+    /// Share of the episodes held out for validation (at least one when there are two).
+    pub validation_fraction: f64,
+    /// Validate every this many steps (and at the end).
+    pub validate_every: u64,
+    /// Checkpoint every this many steps (and at the end).
+    pub checkpoint_every: u64,
+}
+
+impl TrainConfig {
+    /// The paper's training settings for `network`.
+    pub fn new(network: NetworkConfig) -> Self {
+        Self {
+            network,
+            loss: LossWeights::default(),
+            steps: 2000,
+            batch: 64,
+            learning_rate: 1e-3,
+            weight_decay: 0.0,
+            adam_epsilon: 1e-8,
+            seed: 0,
+            validation_fraction: 0.1,
+            validate_every: 250,
+            checkpoint_every: 250,
+        }
+    }
+
+    fn validate(&self) -> Result<(), LearnError> {
+        self.network.validate()?;
+        let bad = |m: &str| Err(LearnError::Config(format!("training config: {m}")));
+        if self.batch == 0 {
+            return bad("batch must be at least 1");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad("the learning rate must be positive");
+        }
+        if !(0.0..1.0).contains(&self.validation_fraction) {
+            return bad("the validation fraction must be in [0, 1)");
+        }
+        if self.validate_every == 0 || self.checkpoint_every == 0 {
+            return bad("validate and checkpoint intervals must be at least 1 step");
+        }
+        Ok(())
+    }
+}
+
+/// One training example: the network's view of `o_t`, `u_t` and the labels.
+#[derive(Clone, Debug)]
+struct Example {
+    frame: InputFrame,
+    /// `p_{t-4:t}` (m).
+    points: [f32; GRIPPER_HISTORY_LEN],
+    /// `(omega, v, g)`.
+    control: [f32; 7],
+    /// Per head, its label (m), when the sample has one.
+    labels: Vec<Option<Vec<f32>>>,
+}
+
+/// Where an episode's examples are.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeSource {
+    /// The file.
+    pub file: String,
+    /// Its samples.
+    pub samples: usize,
+    /// Held out for validation.
+    pub validation: bool,
+}
+
+/// The examples of one task, split by episode.
+pub struct TrainingData {
+    /// The task.
+    pub task: TaskName,
+    /// The heads its network has.
+    pub heads: Vec<AuxHead>,
+    /// The episodes read.
+    pub sources: Vec<EpisodeSource>,
+    /// Fixed from the training episodes.
+    pub normalizer: Normalizer,
+    examples: Vec<Example>,
+    train: Vec<usize>,
+    validation: Vec<usize>,
+    downsample: usize,
+}
+
+fn mean_std(values: impl Iterator<Item = f32>) -> (f32, f32) {
+    let (mut n, mut s, mut s2) = (0f64, 0f64, 0f64);
+    for v in values {
+        n += 1.0;
+        s += f64::from(v);
+        s2 += f64::from(v) * f64::from(v);
+    }
+    if n == 0.0 {
+        return (0.0, 1.0);
+    }
+    let m = s / n;
+    let var = (s2 / n - m * m).max(0.0);
+    (m as f32, (var.sqrt() as f32).max(1e-3))
+}
+
+impl TrainingData {
+    /// Reads every successful episode of the datasets in `dirs` (one task), for
+    /// `network`; `validation_fraction` of the episodes, drawn with `seed`, are held out.
+    pub fn load(
+        dirs: &[PathBuf],
+        network: &NetworkConfig,
+        validation_fraction: f64,
+        seed: u64,
+    ) -> Result<Self, LearnError> {
+        if dirs.is_empty() {
+            return Err(LearnError::Config("no dataset given".into()));
+        }
+        let mut task: Option<TaskName> = None;
+        let mut files = Vec::new();
+        for dir in dirs {
+            let manifest_path = dir.join(crate::dataset::MANIFEST);
+            let text = std::fs::read_to_string(&manifest_path)
+                .map_err(|e| LearnError::io(&manifest_path, e))?;
+            let manifest: crate::dataset::Manifest = serde_json::from_str(&text).map_err(|e| {
+                LearnError::format(&manifest_path, format!("not a dataset manifest: {e}"))
+            })?;
+            let t: TaskName = manifest.task.parse().map_err(|e: vril_sim::SimError| {
+                LearnError::format(&manifest_path, e.to_string())
+            })?;
+            if let Some(prev) = task
+                && prev != t
+            {
+                return Err(LearnError::Config(format!(
+                    "{} is a {} dataset, the others are {}: one policy learns one task",
+                    dir.display(),
+                    t.as_str(),
+                    prev.as_str()
+                )));
+            }
+            task = Some(t);
+            let (dataset, _) = Dataset::open(dir, &manifest.task)?;
+            for e in &dataset.manifest().episodes {
+                if e.success {
+                    files.push(dir.join(&e.file));
+                }
+            }
+        }
+        let task = task.ok_or_else(|| LearnError::Config("no dataset given".into()))?;
+        if files.is_empty() {
+            return Err(LearnError::Config(format!(
+                "the datasets hold no successful {} episode to learn from",
+                task.as_str()
+            )));
+        }
+        files.sort();
+        let heads = AuxHead::for_task(task);
+        let mut examples = Vec::new();
+        let mut ranges = Vec::new();
+        let mut sources = Vec::new();
+        for path in &files {
+            let ep = read_episode(path)?;
+            let start = examples.len();
+            for s in &ep.samples {
+                let mut points = [0f32; GRIPPER_HISTORY_LEN];
+                for (p, &h) in points.iter_mut().zip(s.observation.gripper_history()) {
+                    *p = h as f32;
+                }
+                let c = s.control.to_array();
+                let labels = heads
+                    .iter()
+                    .map(|h| match h {
+                        AuxHead::GripperPoints => {
+                            Some(s.gripper_points.iter().map(|&v| v as f32).collect())
+                        }
+                        AuxHead::FinalGripperPoints => {
+                            Some(ep.final_gripper_points.iter().map(|&v| v as f32).collect())
+                        }
+                        AuxHead::LeftGripperPoints => (s.left_gripper_points.len() == 9)
+                            .then(|| s.left_gripper_points.iter().map(|&v| v as f32).collect()),
+                        AuxHead::ObjectPosition => s
+                            .object_position
+                            .map(|p| vec![p.x as f32, p.y as f32, p.z as f32]),
+                    })
+                    .collect();
+                examples.push(Example {
+                    frame: InputFrame::from_observation(&s.observation, network.downsample),
+                    points,
+                    control: c.map(|x| x as f32),
+                    labels,
+                });
+            }
+            ranges.push(start..examples.len());
+            sources.push(EpisodeSource {
+                file: path.display().to_string(),
+                samples: examples.len() - start,
+                validation: false,
+            });
+        }
+        // Validation episodes: a seeded draw.
+        let n = files.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0x5A11_D0E5);
+        for i in (1..n).rev() {
+            order.swap(i, rng.random_range(0..=i));
+        }
+        let held = if n >= 2 && validation_fraction > 0.0 {
+            ((n as f64 * validation_fraction).round() as usize).clamp(1, n - 1)
+        } else {
+            0
+        };
+        let (mut train, mut validation) = (Vec::new(), Vec::new());
+        for (k, &e) in order.iter().enumerate() {
+            let is_val = k < held;
+            sources[e].validation = is_val;
+            let target = if is_val { &mut validation } else { &mut train };
+            target.extend(ranges[e].clone());
+        }
+        train.sort_unstable();
+        validation.sort_unstable();
+        let normalizer = Self::fit(&examples, &train, &heads);
+        Ok(Self {
+            task,
+            heads,
+            sources,
+            normalizer,
+            examples,
+            train,
+            validation,
+            downsample: network.downsample,
+        })
+    }
+
+    fn fit(examples: &[Example], train: &[usize], heads: &[AuxHead]) -> Normalizer {
+        let mut point_mean = [0f32; 3];
+        let mut point_std = [1f32; 3];
+        for axis in 0..3 {
+            let (m, s) = mean_std(
+                train
+                    .iter()
+                    .flat_map(|&i| examples[i].points.iter().skip(axis).step_by(3).copied()),
+            );
+            point_mean[axis] = m;
+            point_std[axis] = s;
+        }
+        let (depth_mean, depth_std) = mean_std(
+            train
+                .iter()
+                .flat_map(|&i| examples[i].frame.depth.iter().copied().filter(|&d| d > 0.0)),
+        );
+        let aux_mean = heads
+            .iter()
+            .enumerate()
+            .map(|(h, head)| {
+                (0..head.len())
+                    .map(|k| {
+                        mean_std(
+                            train
+                                .iter()
+                                .filter_map(|&i| examples[i].labels[h].as_ref().map(|l| l[k])),
+                        )
+                        .0
+                    })
+                    .collect()
+            })
+            .collect();
+        Normalizer {
+            point_mean,
+            point_std,
+            depth_mean,
+            depth_std,
+            aux_mean,
+        }
+    }
+
+    /// Training examples.
+    pub fn train_len(&self) -> usize {
+        self.train.len()
+    }
+
+    /// Validation examples.
+    pub fn validation_len(&self) -> usize {
+        self.validation.len()
+    }
+
+    /// The network's inputs, the demonstrated controls and `(label_mm, mask)` per head for
+    /// the examples `indices`.
+    pub fn batch(&self, indices: &[usize], device: &Device) -> Batch {
+        let n = indices.len();
+        let first = &self.examples[indices[0]].frame;
+        let (w, h) = (first.width, first.height);
+        let (mut rgb, mut depth) = (
+            Vec::with_capacity(n * 3 * w * h),
+            Vec::with_capacity(n * w * h),
+        );
+        let mut points = Vec::with_capacity(n * GRIPPER_HISTORY_LEN);
+        let mut control = Vec::with_capacity(n * 7);
+        let mut labels: Vec<(Vec<f32>, Vec<f32>)> =
+            vec![(Vec::new(), Vec::new()); self.heads.len()];
+        for &i in indices {
+            let e = &self.examples[i];
+            e.frame
+                .push_normalised(&self.normalizer, &mut rgb, &mut depth);
+            points.extend(self.normalizer.points(&e.points.map(f64::from)));
+            let mut c = e.control;
+            c[6] = if c[6] >= 0.5 { 1.0 } else { 0.0 };
+            control.extend(c);
+            for (h, head) in self.heads.iter().enumerate() {
+                let mean = &self.normalizer.aux_mean[h];
+                match &e.labels[h] {
+                    Some(l) => {
+                        labels[h]
+                            .0
+                            .extend(l.iter().zip(mean).map(|(v, m)| (v - m) / AUX_LOSS_M));
+                        labels[h].1.push(1.0);
+                    }
+                    None => {
+                        labels[h].0.extend(std::iter::repeat_n(0.0, head.len()));
+                        labels[h].1.push(0.0);
+                    }
+                }
+            }
+        }
+        let t2 = |v: Vec<f32>, k: usize| Tensor::<2>::from_data(TensorData::new(v, [n, k]), device);
+        Batch {
+            inputs: Inputs {
+                rgb: Tensor::from_data(TensorData::new(rgb, [n, 3, h, w]), device),
+                depth: Tensor::from_data(TensorData::new(depth, [n, 1, h, w]), device),
+                points: t2(points, GRIPPER_HISTORY_LEN),
+            },
+            control: t2(control, 7),
+            labels: labels
+                .into_iter()
+                .zip(&self.heads)
+                .map(|((l, m), head)| (t2(l, head.len()), t2(m, 1)))
+                .collect(),
+        }
+    }
+
+    /// A seeded fingerprint of what is trained on: the files and their sample counts.
+    fn fingerprint(&self) -> String {
+        let mut h = crc32fast::Hasher::new();
+        for s in &self.sources {
+            h.update(s.file.as_bytes());
+            h.update(&(s.samples as u64).to_le_bytes());
+            h.update(&[u8::from(s.validation)]);
+        }
+        format!("{:08x}-{}", h.finalize(), self.downsample)
+    }
+}
+
+/// A batch on the device.
+pub struct Batch {
+    /// The network's inputs.
+    pub inputs: Inputs,
+    /// `[n, 7]` demonstrated controls (gripper as 0/1).
+    pub control: Tensor<2>,
+    /// Per head `(label_mm [n, len], mask [n, 1])`.
+    pub labels: Vec<(Tensor<2>, Tensor<2>)>,
+}
+
+/// Eq. 7's terms as numbers.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LossReport {
+    /// The weighted total.
+    pub total: f64,
+    /// `L_l2`.
+    pub l2: f64,
+    /// `L_l1`.
+    pub l1: f64,
+    /// `L_c`.
+    pub direction: f64,
+    /// `L_g`.
+    pub gripper: f64,
+    /// `L_aux` per head `(name, mm^2)`.
+    pub aux: Vec<(String, f64)>,
+}
+
+fn scalar(t: Tensor<1>) -> f64 {
+    f64::from(t.into_scalar::<f32>())
+}
+
+/// Eq. 7 on a batch through `network`, with the terms.
+pub fn batch_loss(
+    network: &Network,
+    heads: &[AuxHead],
+    weights: &LossWeights,
+    batch: Batch,
+) -> (Tensor<1>, LossReport) {
+    let out = network.forward(batch.inputs);
+    let scale = AUX_OUTPUT_M / AUX_LOSS_M;
+    let aux = out
+        .aux
+        .into_iter()
+        .zip(batch.labels)
+        .map(|(p, (l, m))| (p.mul_scalar(scale), l, m))
+        .collect();
+    let terms = loss::total(weights, out.control, batch.control, aux);
+    let report = LossReport {
+        total: scalar(terms.total.clone()),
+        l2: scalar(terms.l2),
+        l1: scalar(terms.l1),
+        direction: scalar(terms.direction),
+        gripper: scalar(terms.gripper),
+        aux: heads
+            .iter()
+            .zip(terms.aux)
+            .map(|(h, t)| (h.as_str().to_owned(), scalar(t)))
+            .collect(),
+    };
+    (terms.total, report)
+}
+
+/// What the training loop tells its observer.
+#[derive(Clone, Debug)]
+pub enum TrainEvent {
+    /// An optimiser step was taken.
+    Step {
+        /// Steps done.
+        step: u64,
+        /// The batch's loss terms.
+        loss: LossReport,
+    },
+    /// The validation set was evaluated.
+    Validation {
+        /// Steps done.
+        step: u64,
+        /// The mean loss terms over the validation set.
+        loss: LossReport,
+    },
+    /// A checkpoint was written.
+    Checkpoint {
+        /// Steps done.
+        step: u64,
+    },
+}
+
+/// The checkpoint's commit record: written last, atomically.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct CheckpointState {
+    step: u64,
+    dir: String,
+    fingerprint: String,
+    validation_loss: Option<f64>,
+}
+
+const CHECKPOINT_STATE: &str = "checkpoint.json";
+const OPTIMIZER_FILE: &str = "optimizer.bin";
+
+/// A training run writing into a model directory.
+pub struct Trainer {
+    config: TrainConfig,
+    data: TrainingData,
+    out: PathBuf,
+    device: Device,
+    network: Network,
+    optimizer: ModuleOptimizer,
+    step: u64,
+    validation_loss: Option<f64>,
+    fingerprint: String,
+}
+
+fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
+    let decay = (config.weight_decay > 0.0).then(|| WeightDecayConfig::new(config.weight_decay));
+    AdamConfig::new()
+        .with_epsilon(config.adam_epsilon)
+        .with_weight_decay(decay)
+        .init()
+}
+
+/// The batch of step `step`: its own generator from `(seed, step)`, so a resumed run
+/// draws exactly the batches an uninterrupted one does.
+fn batch_indices(seed: u64, step: u64, train: &[usize], n: usize) -> Vec<usize> {
+    let mut rng = Pcg64Mcg::seed_from_u64(
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step.wrapping_mul(0xD1B5_4A32_D192_ED03),
+    );
+    (0..n)
+        .map(|_| train[rng.random_range(0..train.len())])
+        .collect()
+}
+
+impl Trainer {
+    /// A run of `config` on `data` into `out`; resumes from `out`'s checkpoint when it is
+    /// one of the same configuration and data. Returns the trainer and the step resumed
+    /// from (0 for a fresh start).
+    pub fn new(
+        config: TrainConfig,
+        data: TrainingData,
+        out: &Path,
+        device: Device,
+    ) -> Result<(Self, u64), LearnError> {
+        config.validate()?;
+        if data.train.is_empty() {
+            return Err(LearnError::Config("no training examples".into()));
+        }
+        std::fs::create_dir_all(out).map_err(|e| LearnError::io(out, e))?;
+        let mut for_print = config.clone();
+        for_print.steps = 0;
+        let config_json = serde_json::to_string(&for_print)
+            .map_err(|e| LearnError::Config(format!("encoding the config: {e}")))?;
+        let fingerprint = format!(
+            "{:08x}-{}",
+            crc32fast::hash(config_json.as_bytes()),
+            data.fingerprint()
+        );
+        let train_device = device.clone().autodiff();
+        let mut network = Network::new(&config.network, &data.heads, config.seed, &train_device);
+        let mut optim = optimizer(&config);
+        let mut step = 0;
+        let mut validation_loss = None;
+        let state_path = out.join(CHECKPOINT_STATE);
+        if state_path.exists() {
+            let text =
+                std::fs::read_to_string(&state_path).map_err(|e| LearnError::io(&state_path, e))?;
+            let state: CheckpointState = serde_json::from_str(&text).map_err(|e| {
+                LearnError::format(&state_path, format!("not a vril checkpoint: {e}"))
+            })?;
+            if state.fingerprint != fingerprint {
+                return Err(LearnError::Config(format!(
+                    "{} holds a checkpoint of another training run (different configuration or data); choose another --out or remove it",
+                    out.display()
+                )));
+            }
+            let dir = out.join(&state.dir);
+            network = load_weights(network, &dir.join(crate::policy::WEIGHTS_FILE))?;
+            let opt_path = dir.join(OPTIMIZER_FILE);
+            let bytes = std::fs::read(&opt_path).map_err(|e| LearnError::io(&opt_path, e))?;
+            optim = optim
+                .from_bytes(Bytes::from_bytes_vec(bytes))
+                .map_err(|e| LearnError::format(&opt_path, format!("optimizer state: {e}")))?;
+            step = state.step;
+            validation_loss = state.validation_loss;
+        }
+        Ok((
+            Self {
+                config,
+                data,
+                out: out.to_path_buf(),
+                device,
+                network,
+                optimizer: optim,
+                step,
+                validation_loss,
+                fingerprint,
+            },
+            step,
+        ))
+    }
+
+    /// Steps done.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// The data.
+    pub fn data(&self) -> &TrainingData {
+        &self.data
+    }
+
+    /// One optimiser step on a random batch.
+    pub fn step(&mut self) -> LossReport {
+        let train_device = self.device.clone().autodiff();
+        let idx = batch_indices(
+            self.config.seed,
+            self.step,
+            &self.data.train,
+            self.config.batch,
+        );
+        let batch = self.data.batch(&idx, &train_device);
+        let (loss, report) = batch_loss(&self.network, &self.data.heads, &self.config.loss, batch);
+        let grads = GradientsParams::from_grads(loss.backward(), &self.network);
+        self.network = self
+            .optimizer
+            .step(self.config.learning_rate, self.network.clone(), grads);
+        self.step += 1;
+        report
+    }
+
+    /// The mean loss over the validation episodes (None without any).
+    pub fn validate(&mut self) -> Option<LossReport> {
+        let report = evaluate_loss(
+            &self.network.valid(),
+            &self.data,
+            &self.data.validation,
+            &self.config.loss,
+            &self.device,
+        )?;
+        self.validation_loss = Some(report.total);
+        Some(report)
+    }
+
+    /// Writes a checkpoint: weights and optimiser state into a fresh directory, then the
+    /// commit record pointing at it, then the previous directory is removed.
+    pub fn checkpoint(&self) -> Result<(), LearnError> {
+        let name = format!("checkpoint-{:08}", self.step);
+        let dir = self.out.join(&name);
+        std::fs::create_dir_all(&dir).map_err(|e| LearnError::io(&dir, e))?;
+        save_weights(
+            &self.network.valid(),
+            &dir.join(crate::policy::WEIGHTS_FILE),
+        )?;
+        let opt_path = dir.join(OPTIMIZER_FILE);
+        let bytes = self
+            .optimizer
+            .into_bytes()
+            .map_err(|e| LearnError::format(&opt_path, format!("encoding: {e}")))?;
+        write_atomically(&opt_path, &bytes)?;
+        let state = CheckpointState {
+            step: self.step,
+            dir: name.clone(),
+            fingerprint: self.fingerprint.clone(),
+            validation_loss: self.validation_loss,
+        };
+        let state_path = self.out.join(CHECKPOINT_STATE);
+        let json = serde_json::to_vec_pretty(&state)
+            .map_err(|e| LearnError::format(&state_path, e.to_string()))?;
+        write_atomically(&state_path, &json)?;
+        // Older checkpoint directories are no longer referenced.
+        if let Ok(entries) = std::fs::read_dir(&self.out) {
+            for e in entries.flatten() {
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.starts_with("checkpoint-") && n != name {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Trains to `config.steps`, validating and checkpointing on schedule, and telling
+    /// `observer` about every step. `stop` is polled between steps: when it returns
+    /// true the run checkpoints and returns early.
+    pub fn run(
+        &mut self,
+        observer: &mut dyn FnMut(&TrainEvent),
+        stop: &dyn Fn() -> bool,
+    ) -> Result<(), LearnError> {
+        while self.step < self.config.steps {
+            let loss = self.step();
+            observer(&TrainEvent::Step {
+                step: self.step,
+                loss,
+            });
+            let last = self.step == self.config.steps;
+            if (self.step.is_multiple_of(self.config.validate_every) || last)
+                && let Some(loss) = self.validate()
+            {
+                observer(&TrainEvent::Validation {
+                    step: self.step,
+                    loss,
+                });
+            }
+            let stopping = stop();
+            if self.step.is_multiple_of(self.config.checkpoint_every) || last || stopping {
+                self.checkpoint()?;
+                observer(&TrainEvent::Checkpoint { step: self.step });
+            }
+            if stopping {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// The trained policy, written into the model directory (`policy.json`,
+    /// `weights.bpk`).
+    pub fn finish(&self, datasets: &[PathBuf]) -> Result<TrainedPolicy, LearnError> {
+        let meta = PolicyMeta {
+            format_version: MODEL_FORMAT_VERSION,
+            task: self.data.task.as_str().to_owned(),
+            network: self.config.network.clone(),
+            heads: self.data.heads.clone(),
+            normalizer: self.data.normalizer.clone(),
+            training: serde_json::json!({
+                "config": self.config,
+                "datasets": datasets.iter().map(|d| d.display().to_string()).collect::<Vec<_>>(),
+                "episodes": self.data.sources,
+                "train_samples": self.data.train_len(),
+                "validation_samples": self.data.validation_len(),
+                "device": format!("{:?}", self.device),
+            }),
+            steps: self.step,
+            validation_loss: self.validation_loss,
+            vril_version: env!("CARGO_PKG_VERSION").to_owned(),
+        };
+        let policy = TrainedPolicy::new(meta, self.network.valid(), self.device.clone());
+        policy.save(&self.out)?;
+        Ok(policy)
+    }
+}
+
+/// The mean of Eq. 7's terms over `indices` of `data`, in batches of 64 (None when
+/// `indices` is empty).
+pub fn evaluate_loss(
+    network: &Network,
+    data: &TrainingData,
+    indices: &[usize],
+    weights: &LossWeights,
+    device: &Device,
+) -> Option<LossReport> {
+    if indices.is_empty() {
+        return None;
+    }
+    let mut sum = LossReport::default();
+    for chunk in indices.chunks(64) {
+        let w = chunk.len() as f64 / indices.len() as f64;
+        let (_, r) = batch_loss(network, &data.heads, weights, data.batch(chunk, device));
+        sum.total += w * r.total;
+        sum.l2 += w * r.l2;
+        sum.l1 += w * r.l1;
+        sum.direction += w * r.direction;
+        sum.gripper += w * r.gripper;
+        if sum.aux.is_empty() {
+            sum.aux = r.aux.iter().map(|(n, _)| (n.clone(), 0.0)).collect();
+        }
+        for (s, (_, v)) in sum.aux.iter_mut().zip(&r.aux) {
+            s.1 += w * v;
+        }
+    }
+    Some(sum)
+}
+
+/// The validation examples' indices.
+impl TrainingData {
+    /// Indices of the validation examples.
+    pub fn validation_indices(&self) -> &[usize] {
+        &self.validation
+    }
+
+    /// Indices of the training examples.
+    pub fn train_indices(&self) -> &[usize] {
+        &self.train
+    }
+}

@@ -1,0 +1,217 @@
+//! The network's parts against hand-computed values: soft-argmax, the losses of Eqs. 4
+//! to 8, the direction loss's gradient against finite differences, and the model file
+//! round trip.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use vril_learn::policy::loss;
+use vril_learn::policy::network::{gabor_bank, spatial_soft_argmax};
+use vril_learn::policy::{AuxHead, LossWeights, Network, NetworkConfig};
+
+fn t2(v: &[f32], n: usize, k: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v.to_vec(), [n, k]), device)
+}
+
+fn value(t: Tensor<1>) -> f64 {
+    f64::from(t.into_scalar::<f32>())
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().as_slice::<f32>().unwrap().to_vec()
+}
+
+#[test]
+fn soft_argmax_of_a_sharp_peak_is_its_pixel() {
+    let device = Device::flex();
+    let (h, w) = (9, 13);
+    // Channel 0 peaks at (x 10, y 2), channel 1 at (x 0, y 8); a large logit makes the
+    // softmax one-hot.
+    let mut v = vec![0f32; 2 * h * w];
+    v[2 * w + 10] = 60.0;
+    v[h * w + 8 * w] = 60.0;
+    let f = floats(spatial_soft_argmax(Tensor::from_data(
+        TensorData::new(v, [1, 2, h, w]),
+        &device,
+    )));
+    let x = |px: f32| -1.0 + 2.0 * px / (w - 1) as f32;
+    let y = |py: f32| -1.0 + 2.0 * py / (h - 1) as f32;
+    let want = [x(10.0), x(0.0), y(2.0), y(8.0)];
+    for (a, b) in f.iter().zip(want) {
+        assert!((a - b).abs() < 1e-5, "{f:?} vs {want:?}");
+    }
+    // A flat map averages to the centre.
+    let flat = floats(spatial_soft_argmax(Tensor::zeros([1, 1, h, w], &device)));
+    assert!(flat.iter().all(|a| a.abs() < 1e-6), "{flat:?}");
+}
+
+#[test]
+fn losses_match_hand_computed_values() {
+    let device = Device::flex();
+    let a = t2(
+        &[
+            1.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0,
+        ],
+        2,
+        7,
+        &device,
+    );
+    let b = t2(
+        &[
+            0.0, 2.0, 2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0,
+        ],
+        2,
+        7,
+        &device,
+    );
+    let (av, bv) = (a.clone().narrow(1, 0, 6), b.clone().narrow(1, 0, 6));
+    // Sample 1: d = (1, 0, -2, 0, 0, 0): |d|^2 = 5, |d|_1 = 3. Sample 2: d = (0,0,6,...):
+    // 36 and 6. Means: 20.5 and 4.5.
+    assert!((value(loss::l2(av.clone(), bv.clone())) - 20.5).abs() < 1e-5);
+    assert!((value(loss::l1(av.clone(), bv.clone())) - 4.5).abs() < 1e-5);
+    // Sample 1: cos = 4 / (sqrt 5 * sqrt 8); sample 2: opposite, pi (clamped just inside).
+    let c1 = (4.0f64 / (5f64.sqrt() * 8f64.sqrt())).acos();
+    let want = (c1 + std::f64::consts::PI) / 2.0;
+    let got = value(loss::direction(av.clone(), bv.clone()));
+    assert!((got - want).abs() < 2e-3, "{got} vs {want}");
+    // Identical vectors: 0 (clamped just inside); zero vectors: pi / 2, finite.
+    let same = value(loss::direction(av.clone(), av.clone()));
+    assert!(same.abs() < 2e-3, "{same}");
+    let zero = value(loss::direction(Tensor::zeros([2, 6], &device), bv));
+    assert!((zero - std::f64::consts::FRAC_PI_2).abs() < 1e-5, "{zero}");
+    // Cross-entropy: logit 0.5 labelled 1: log(1 + e^-0.5); logit 0 labelled 0: log 2.
+    let g = value(loss::gripper_cross_entropy(
+        a.clone().narrow(1, 6, 1),
+        b.clone().narrow(1, 6, 1),
+    ));
+    let want = ((1.0 + (-0.5f64).exp()).ln() + 2f64.ln()) / 2.0;
+    assert!((g - want).abs() < 1e-5, "{g} vs {want}");
+    // A large logit stays finite.
+    let big = value(loss::gripper_cross_entropy(
+        t2(&[200.0], 1, 1, &device),
+        t2(&[0.0], 1, 1, &device),
+    ));
+    assert!((big - 200.0).abs() < 1e-3, "{big}");
+    // Masked l2: only the labelled sample counts.
+    let m = value(loss::masked_l2(
+        t2(&[1.0, 1.0, 9.0, 9.0], 2, 2, &device),
+        t2(&[0.0, 3.0, 0.0, 0.0], 2, 2, &device),
+        t2(&[1.0, 0.0], 2, 1, &device),
+    ));
+    assert!((m - 5.0).abs() < 1e-5, "{m}");
+    // Eq. 7: the weighted sum.
+    let w = LossWeights::default();
+    let terms = loss::total(&w, a, b, vec![]);
+    let sum = 0.01 * value(terms.l2.clone())
+        + value(terms.l1.clone())
+        + 0.005 * value(terms.direction.clone())
+        + 0.01 * value(terms.gripper.clone());
+    assert!((value(terms.total) - sum).abs() < 1e-4);
+}
+
+#[test]
+fn direction_loss_gradient_matches_finite_differences() {
+    let device = Device::flex().autodiff();
+    let plain = Device::flex();
+    let demo = [0.3f32, -0.2, 0.5, 0.1, 0.05, -0.4];
+    let x0 = [0.1f32, 0.4, -0.3, 0.2, -0.1, 0.25];
+    let f = |x: &[f32]| -> f64 {
+        value(loss::direction(
+            t2(x, 1, 6, &plain),
+            t2(&demo, 1, 6, &plain),
+        ))
+    };
+    let x = t2(&x0, 1, 6, &device).require_grad();
+    let l = loss::direction(x.clone(), t2(&demo, 1, 6, &device));
+    let grads = l.backward();
+    let g = floats(x.grad(&grads).unwrap());
+    for i in 0..6 {
+        let h = 1e-3f32;
+        let (mut p, mut m) = (x0, x0);
+        p[i] += h;
+        m[i] -= h;
+        let fd = (f(&p) - f(&m)) / (2.0 * f64::from(h));
+        assert!(
+            (f64::from(g[i]) - fd).abs() < 2e-3 * (1.0 + fd.abs()),
+            "component {i}: autodiff {} vs finite difference {fd}",
+            g[i]
+        );
+    }
+    // At the zero vector and at exact alignment the gradient is finite.
+    for x in [[0f32; 6], demo] {
+        let x = t2(&x, 1, 6, &device).require_grad();
+        let l = loss::direction(x.clone(), t2(&demo, 1, 6, &device));
+        let g = floats(x.grad(&l.backward()).unwrap());
+        assert!(g.iter().all(|v| v.is_finite()), "{g:?}");
+    }
+}
+
+#[test]
+fn gabor_bank_filters_are_zero_mean_and_of_fixed_norm() {
+    let bank = gabor_bank(64);
+    assert_eq!(bank.len(), 64 * 3 * 49);
+    for f in bank.chunks(3 * 49) {
+        let mean = f.iter().sum::<f32>() / f.len() as f32;
+        let norm = f.iter().map(|a| a * a).sum::<f32>().sqrt();
+        assert!(mean.abs() < 1e-6 && (norm - 0.1).abs() < 1e-5);
+    }
+    // All 64 differ.
+    for (i, a) in bank.chunks(147).enumerate() {
+        for b in bank.chunks(147).skip(i + 1) {
+            assert!(a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-4));
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_network_and_weights_round_trip_to_identical_outputs() {
+    let device = Device::flex();
+    let config = NetworkConfig::small();
+    let heads = AuxHead::for_task(vril_sim::tasks::TaskName::Pushing);
+    let (w, h) = config.input_size();
+    let inputs = || vril_learn::policy::Inputs {
+        rgb: Tensor::from_data(
+            TensorData::new(
+                (0..3 * w * h)
+                    .map(|i| ((i % 17) as f32) / 17.0 - 0.5)
+                    .collect(),
+                [1, 3, h, w],
+            ),
+            &device,
+        ),
+        depth: Tensor::from_data(
+            TensorData::new(
+                (0..w * h).map(|i| ((i % 7) as f32) / 7.0).collect(),
+                [1, 1, h, w],
+            ),
+            &device,
+        ),
+        points: Tensor::from_data(TensorData::new(vec![0.1f32; 45], [1, 45]), &device),
+    };
+    let a = Network::new(&config, &heads, 7, &device);
+    let b = Network::new(&config, &heads, 7, &device);
+    let c = Network::new(&config, &heads, 8, &device);
+    let out = |n: &Network| floats(n.forward(inputs()).control);
+    assert_eq!(out(&a), out(&b));
+    assert_ne!(out(&a), out(&c));
+    let dir = std::env::temp_dir().join(format!("vril-weights-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("w.bpk");
+    vril_learn::policy::save_weights(&a, &path).unwrap();
+    let bytes_a = std::fs::read(&path).unwrap();
+    vril_learn::policy::save_weights(&b, &path).unwrap();
+    assert_eq!(
+        bytes_a,
+        std::fs::read(&path).unwrap(),
+        "same seed, same file bytes"
+    );
+    let loaded =
+        vril_learn::policy::load_weights(Network::new(&config, &heads, 99, &device), &path)
+            .unwrap();
+    assert_eq!(out(&a), out(&loaded));
+    // A corrupt file is an error naming it.
+    std::fs::write(&path, b"not weights").unwrap();
+    let err = vril_learn::policy::load_weights(Network::new(&config, &heads, 1, &device), &path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("w.bpk"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
