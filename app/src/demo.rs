@@ -165,7 +165,7 @@ pub fn record_one(
     dir: &Path,
 ) -> anyhow::Result<(PathBuf, EpisodeOutcome)> {
     let op = ScriptedOperator::new(config.task, config.split, seed);
-    let run = run_episode(gpu, config, seed, Some(dir), Driver::Scripted(op))?;
+    let run = run_episode(gpu, config, seed, Some(dir), Driver::Scripted(Box::new(op)))?;
     let path = run.path.context("the episode was not written")?;
     Ok((path, run.outcome))
 }
@@ -173,7 +173,7 @@ pub fn record_one(
 /// Who drives an episode.
 pub enum Driver<'a> {
     /// The scripted demonstrator (privileged: it reads the simulator).
-    Scripted(ScriptedOperator),
+    Scripted(Box<ScriptedOperator>),
     /// A policy, from observations alone; `operator` names it in the file (`policy`),
     /// `about` describes it in the header's config.
     Policy {

@@ -286,7 +286,7 @@ fn run_one(
     match &config.model {
         EvalModel::Scripted => {
             let op = ScriptedOperator::new(config.task, config.split, seed);
-            run_episode(gpu, demo, seed, dir, Driver::Scripted(op))
+            run_episode(gpu, demo, seed, dir, Driver::Scripted(Box::new(op)))
         }
         EvalModel::Trained(model) => {
             let device = vril_learn::policy::device(&config.device)?;

@@ -1,6 +1,7 @@
 //! The network's parts against hand-computed values: soft-argmax, the losses of Eqs. 4
 //! to 8, the direction loss's gradient against finite differences, and the model file
 //! round trip.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 use burn::tensor::{Device, Tensor, TensorData};
 use vril_learn::policy::loss;

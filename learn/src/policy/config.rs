@@ -163,6 +163,7 @@ pub enum AuxHead {
 
 impl AuxHead {
     /// Numbers predicted.
+    #[allow(clippy::len_without_is_empty)] // a head is never empty
     pub fn len(self) -> usize {
         match self {
             AuxHead::ObjectPosition => 3,

@@ -189,9 +189,9 @@ pub fn spatial_soft_argmax(x: Tensor<4>) -> Tensor<2> {
 
 /// A deterministic bank of 7x7 colour filters of the kind ImageNet networks learn in
 /// their first layer (the stand-in for GoogLeNet's conv1): three quarters are Gabor edges
-/// on luminance (8 orientations, 2 spatial frequencies, even and odd phase, cycled), the
-/// rest colour-opponent centre-surround blobs (red-green and blue-yellow, both signs, two
-/// sizes). Each filter has zero mean and an L2 norm of 0.1. Layout `[n, 3, 7, 7]`.
+/// on luminance (8 orientations, 4 wavelengths of 3 to 7 pixels, even and odd phase, in
+/// that order), the rest colour-opponent centre-surround blobs (red-green and
+/// blue-yellow, both signs, four sizes). Each filter has zero mean and an L2 norm of 0.1. Layout `[n, 3, 7, 7]`.
 pub fn gabor_bank(n: usize) -> Vec<f32> {
     const K: usize = 7;
     let c = (K as f32 - 1.0) / 2.0;
@@ -201,8 +201,8 @@ pub fn gabor_bank(n: usize) -> Vec<f32> {
         let mut f = vec![0f32; 3 * K * K];
         if i < edges {
             let theta = (i % 8) as f32 * std::f32::consts::PI / 8.0;
-            let wavelength = if (i / 8) % 2 == 0 { 4.0 } else { 6.5 };
-            let phase = if (i / 16) % 2 == 0 {
+            let wavelength = [3.0, 4.0, 5.5, 7.0][(i / 8) % 4];
+            let phase = if (i / 32).is_multiple_of(2) {
                 0.0
             } else {
                 std::f32::consts::FRAC_PI_2
@@ -224,13 +224,13 @@ pub fn gabor_bank(n: usize) -> Vec<f32> {
         } else {
             let j = i - edges;
             // Red-green or blue-yellow, centre on or off, narrow or wide.
-            let colour: [f32; 3] = if j % 2 == 0 {
+            let colour: [f32; 3] = if j.is_multiple_of(2) {
                 [1.0, -1.0, 0.0]
             } else {
                 [-0.5, -0.5, 1.0]
             };
-            let sign = if (j / 2) % 2 == 0 { 1.0 } else { -1.0 };
-            let sigma = if (j / 4) % 2 == 0 { 1.2 } else { 2.2 };
+            let sign = if (j / 2).is_multiple_of(2) { 1.0 } else { -1.0 };
+            let sigma = [1.0, 1.6, 2.2, 3.0][(j / 4) % 4];
             for y in 0..K {
                 for x in 0..K {
                     let (dx, dy) = (x as f32 - c, y as f32 - c);

@@ -34,6 +34,8 @@ const HALF_HEIGHT: f64 = 0.09;
 /// The operator approaches the bottle along the line from this point (behind and right
 /// of the region), which keeps far bottles reachable and near ones clear of the torso.
 const APPROACH_FROM: [f64; 2] = [0.1, -0.45];
+/// Ticks the operator holds still at the end.
+const FINAL_HOLD_TICKS: u32 = 10;
 
 fn build(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let (x, y) = super::sample_region(rng, split, REGION);
@@ -128,9 +130,12 @@ fn plan(
         }
         1 => {
             let end = horizontal(at, yaw);
+            // The operator holds the gripper still around the bottle before ending the
+            // recording (1 s, as a person confirms the pose): a policy run to the time
+            // limit learns from these ticks that the reach is over.
             Some(vec![
                 style.move_to(from, &end, false, 0.35, false),
-                Style::hold(&end, false, 2),
+                Style::hold(&end, false, FINAL_HOLD_TICKS),
             ])
         }
         _ => None,

@@ -1,0 +1,276 @@
+//! Learning as a user runs it: `vril demo`, `vril train`, `vril eval`. Training lowers the
+//! validation loss far below the untrained network's and the trained policy succeeds
+//! closed-loop where an untrained one cannot; a training killed with `kill -9` resumes
+//! to the very weights an uninterrupted run reaches; the same seed gives the same bytes;
+//! shard reports merge into the single run's table; recorded controls integrate back
+//! into the recorded targets.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn vril() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_vril"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vril-learn-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let o = vril().args(args).output().unwrap();
+    assert!(
+        o.status.success(),
+        "vril {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
+fn demos(out: &Path, episodes: u64) {
+    json_of(&[
+        "demo",
+        "--task",
+        "reaching",
+        "--episodes",
+        &episodes.to_string(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+}
+
+fn train(data: &Path, out: &Path, steps: u64, every: u64) -> serde_json::Value {
+    json_of(&[
+        "train",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        &steps.to_string(),
+        "--every",
+        &every.to_string(),
+        "--json",
+    ])
+}
+
+fn eval(model: &str, episodes: u64, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["eval", "--model", model, "--task", "reaching", "--episodes"];
+    let n = episodes.to_string();
+    args.push(&n);
+    args.extend_from_slice(extra);
+    args.push("--json");
+    json_of(&args)
+}
+
+#[test]
+fn training_lowers_the_loss_and_the_policy_beats_an_untrained_one_closed_loop() {
+    let dir = temp_dir("bc");
+    let data = dir.join("demos");
+    demos(&data, 40);
+    let model = dir.join("model");
+    let summary = train(&data, &model, 400, 200);
+    let before = summary["initial_validation_loss"].as_f64().unwrap();
+    let after = summary["validation_loss"].as_f64().unwrap();
+    assert!(
+        after < 0.25 * before,
+        "validation loss {before} -> {after}: not well below the untrained network's"
+    );
+    // The untrained network: one step of training, same seed.
+    let untrained = dir.join("untrained");
+    train(&data, &untrained, 1, 1);
+    let episodes = 6;
+    let trained = eval(model.to_str().unwrap(), episodes, &[]);
+    let floor = eval(untrained.to_str().unwrap(), episodes, &[]);
+    let (k, k0) = (
+        trained["successes"].as_u64().unwrap(),
+        floor["successes"].as_u64().unwrap(),
+    );
+    assert_eq!(k0, 0, "an untrained network reached the bottle: {floor}");
+    assert!(
+        k >= 3,
+        "the trained policy succeeded on {k} of {episodes} test states: {trained}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
+    let dir = temp_dir("resume");
+    let data = dir.join("demos");
+    demos(&data, 3);
+    let steps = 24;
+    // Uninterrupted, twice: the same seed gives the same bytes.
+    let a = dir.join("a");
+    let b = dir.join("b");
+    train(&data, &a, steps, 4);
+    train(&data, &b, steps, 4);
+    let weights = |m: &Path| std::fs::read(m.join("weights.bpk")).unwrap();
+    assert_eq!(weights(&a), weights(&b), "same seed, different weights");
+    // Killed once a checkpoint is committed, then the same command again.
+    let c = dir.join("c");
+    let mut child = vril()
+        .args([
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            c.to_str().unwrap(),
+        ])
+        .args(["--steps", &steps.to_string(), "--every", "4", "--json"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    while !c.join("checkpoint.json").exists() {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    let resumed = train(&data, &c, steps, 4);
+    assert_eq!(resumed["steps"].as_u64().unwrap(), steps);
+    assert_eq!(weights(&a), weights(&c), "the resumed run's weights differ");
+    // A checkpoint of another run is refused, naming the directory.
+    let o = vril()
+        .args([
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            c.to_str().unwrap(),
+        ])
+        .args(["--steps", "30", "--every", "4", "--seed", "9"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("another training run") && err.contains("/c"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn shard_reports_merge_into_the_single_runs_table() {
+    let dir = temp_dir("shards");
+    std::fs::create_dir_all(&dir).unwrap();
+    let whole = eval("scripted", 5, &[]);
+    let mut reports = Vec::new();
+    for k in 0..2 {
+        let path = dir.join(format!("r{k}.json"));
+        eval(
+            "scripted",
+            5,
+            &[
+                "--shard",
+                &format!("{k}/2"),
+                "--report",
+                path.to_str().unwrap(),
+            ],
+        );
+        reports.push(path);
+    }
+    let mut args = vec!["eval", "merge"];
+    args.extend(reports.iter().map(|p| p.to_str().unwrap()));
+    args.push("--json");
+    let merged = json_of(&args);
+    assert_eq!(merged, whole, "merged shards differ from one run");
+    // The scripted ceiling on reaching: every test state.
+    assert_eq!(whole["successes"].as_u64(), Some(5), "{whole}");
+    let w = whole["wilson_95"].as_array().unwrap();
+    assert!((w[0].as_f64().unwrap() - 0.5655).abs() < 1e-3, "{whole}");
+    // Reports of different evaluations do not merge.
+    let other = dir.join("other.json");
+    eval("scripted", 4, &["--report", other.to_str().unwrap()]);
+    let o = vril()
+        .args(["eval", "merge"])
+        .arg(&reports[0])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not of one evaluation"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn recorded_controls_integrate_back_into_the_recorded_targets() {
+    let dir = temp_dir("integrate");
+    demos(&dir, 1);
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
+    let ep = vril_learn::episode::read_episode(&file).unwrap();
+    assert!(ep.samples.len() > 10);
+    let mut worst = (0f64, 0f64);
+    for w in ep.samples.windows(2) {
+        let (target, _) = vril_sim::integrate_control(&w[0].base_from_target, &w[1].control);
+        let want = &w[1].base_from_target;
+        worst.0 = worst
+            .0
+            .max((target.translation.vector - want.translation.vector).norm());
+        worst.1 = worst.1.max(target.rotation.angle_to(&want.rotation));
+    }
+    assert!(
+        worst.0 < 1e-6 && worst.1 < 1e-6,
+        "integrated targets off by {:.2e} m, {:.2e} rad",
+        worst.0,
+        worst.1
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_models_and_data_are_errors_that_name_them() {
+    let dir = temp_dir("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let missing = dir.join("nothing-here");
+    let o = vril()
+        .args(["train", "--data"])
+        .arg(&missing)
+        .args(["--out"])
+        .arg(dir.join("m"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("nothing-here") && !err.contains("panicked"),
+        "{err}"
+    );
+    // A model directory with a corrupt description.
+    let model = dir.join("model");
+    std::fs::create_dir_all(&model).unwrap();
+    std::fs::write(model.join("policy.json"), b"{ not json").unwrap();
+    let o = vril()
+        .args(["eval", "--model"])
+        .arg(&model)
+        .args(["--task", "reaching", "--episodes", "1"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("policy.json") && !err.contains("panicked"),
+        "{err}"
+    );
+    let o = vril()
+        .args([
+            "eval", "--model", "scripted", "--task", "reaching", "--shard", "2/2",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
