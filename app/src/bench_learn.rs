@@ -2,17 +2,10 @@
 //! inference for both configurations on the compiled CPU backend, and the PyTorch peer
 //! (`scripts/bench/torch_policy_ref.py`) in the same invocation when `torch` imports.
 
-use std::time::Instant;
-
 use anyhow::Context;
-use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Device, Tensor, TensorData};
-use rand::{Rng, SeedableRng};
-use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
-use vril_learn::policy::{AuxHead, Inputs, LossWeights, Network, NetworkConfig, loss};
-use vril_sim::tasks::TaskName;
+use vril_learn::bench::{backend_name, time_network};
+use vril_learn::policy::NetworkConfig;
 
 /// One configuration's figures.
 #[derive(Clone, Debug, Serialize)]
@@ -98,96 +91,6 @@ impl LearnBench {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-fn random(rng: &mut Pcg64Mcg, n: usize) -> Vec<f32> {
-    (0..n).map(|_| rng.random_range(0.0..1.0)).collect()
-}
-
-fn inputs(rng: &mut Pcg64Mcg, config: &NetworkConfig, n: usize, device: &Device) -> Inputs {
-    let (w, h) = config.input_size();
-    Inputs {
-        rgb: Tensor::from_data(
-            TensorData::new(random(rng, n * 3 * w * h), [n, 3, h, w]),
-            device,
-        ),
-        depth: Tensor::from_data(
-            TensorData::new(random(rng, n * w * h), [n, 1, h, w]),
-            device,
-        ),
-        points: Tensor::from_data(TensorData::new(random(rng, n * 45), [n, 45]), device),
-    }
-}
-
-/// Times one configuration: `steps` Adam steps at batch 64 (after one warm-up) and 30
-/// batch-1 inferences (after 3).
-pub fn time_config(config: &NetworkConfig, steps: usize) -> (usize, f64, f64) {
-    // The peer's heads: p_t, p_T and an object position (9 + 9 + 3).
-    let heads = AuxHead::for_task(TaskName::Pushing);
-    let device = Device::flex();
-    let train_device = device.clone().autodiff();
-    let mut rng = Pcg64Mcg::seed_from_u64(1);
-    let mut network = Network::new(config, &heads, 0, &train_device);
-    let parameters = network.num_params();
-    let mut optim = AdamConfig::new().with_epsilon(1e-8).init();
-    let weights = LossWeights::default();
-    let b = 64;
-    let batch_inputs = inputs(&mut rng, config, b, &train_device);
-    let control = Tensor::<2>::from_data(
-        TensorData::new(random(&mut rng, b * 7), [b, 7]),
-        &train_device,
-    );
-    let labels: Vec<(Tensor<2>, Tensor<2>)> = heads
-        .iter()
-        .map(|h| {
-            let n = h.len();
-            (
-                Tensor::from_data(
-                    TensorData::new(random(&mut rng, b * n), [b, n]),
-                    &train_device,
-                ),
-                Tensor::ones([b, 1], &train_device),
-            )
-        })
-        .collect();
-    let mut times = Vec::new();
-    for i in 0..=steps {
-        let t = Instant::now();
-        let out = network.forward(batch_inputs.clone());
-        let aux = out
-            .aux
-            .into_iter()
-            .zip(&labels)
-            .map(|(p, (l, m))| (p, l.clone(), m.clone()))
-            .collect();
-        let terms = loss::total(&weights, out.control, control.clone(), aux);
-        let grads = GradientsParams::from_grads(terms.total.backward(), &network);
-        network = optim.step(1e-3, network, grads);
-        // Wait for the step's result before stopping the clock.
-        let _ = network.clone().valid();
-        let elapsed = t.elapsed().as_secs_f64();
-        if i > 0 {
-            times.push(elapsed);
-        }
-    }
-    let train_step = median(times);
-    let model = network.valid();
-    let one = inputs(&mut rng, config, 1, &device);
-    let mut inf = Vec::new();
-    for i in 0..33 {
-        let t = Instant::now();
-        let out = model.forward(one.clone());
-        let _ = out.control.into_data();
-        if i >= 3 {
-            inf.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-    }
-    (parameters, train_step, median(inf))
-}
-
 fn torch_peer(config: &str) -> Result<serde_json::Value, String> {
     let python = std::env::var("VRIL_TORCH_PYTHON").unwrap_or_else(|_| "python3".into());
     let script = concat!(
@@ -222,7 +125,8 @@ pub fn learn(steps: usize, with_torch: bool) -> anyhow::Result<LearnBench> {
     let mut configs = Vec::new();
     let mut torch_missing = None;
     for config in [NetworkConfig::paper(), NetworkConfig::small()] {
-        let (parameters, train_step_s, infer_ms) = time_config(&config, steps);
+        let t = time_network(&config, steps);
+        let (parameters, train_step_s, infer_ms) = (t.parameters, t.train_step_s, t.infer_ms);
         let torch = if with_torch && torch_missing.is_none() {
             match torch_peer(&config.name) {
                 Ok(v) => Some(v),
@@ -269,7 +173,7 @@ pub fn learn(steps: usize, with_torch: bool) -> anyhow::Result<LearnBench> {
             .and_then(serde_json::Value::as_f64)
     };
     Ok(LearnBench {
-        backend: "burn 0.22.1 flex (simd, rayon, x86-v4)".into(),
+        backend: backend_name().into(),
         steps,
         train_step_paper_s: paper.train_step_s,
         train_step_small_s: small.train_step_s,

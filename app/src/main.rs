@@ -161,10 +161,10 @@ enum Command {
         #[arg(long, default_value = "vril-quickstart")]
         out: std::path::PathBuf,
         /// Scripted demonstrations.
-        #[arg(long, default_value_t = 100)]
+        #[arg(long, default_value_t = 200)]
         demos: u64,
         /// Training steps.
-        #[arg(long, default_value_t = 1200)]
+        #[arg(long, default_value_t = 1600)]
         steps: u64,
         /// Test episodes.
         #[arg(long, default_value_t = 50)]

@@ -35,13 +35,14 @@ pub struct QuickstartConfig {
 }
 
 impl QuickstartConfig {
-    /// The defaults: 100 demonstrations, 1200 steps of `small`, 50 test episodes.
+    /// The defaults: 200 demonstrations (the paper's number for reaching), 1600 steps of
+    /// `small`, 50 test episodes.
     pub fn new(out: PathBuf, jobs: usize) -> Self {
         Self {
             out,
             task: TaskName::Reaching,
-            demos: 100,
-            steps: 1200,
+            demos: 200,
+            steps: 1600,
             eval_episodes: 50,
             rrd_rollouts: 3,
             jobs,

@@ -4,6 +4,7 @@
 //! training loop (burn), and the trained policy that turns an observation into a
 //! control. It knows nothing of windows or physics stepping.
 
+pub mod bench;
 pub mod dataset;
 pub mod episode;
 pub mod labels;
