@@ -400,6 +400,34 @@ pub fn run_episode(
     })
 }
 
+/// Runs `f` on every seed at once, one named thread each; the results in seed order.
+pub fn in_parallel<R: Send>(
+    seeds: &[u64],
+    name: &str,
+    f: impl Fn(&u64) -> anyhow::Result<R> + Sync,
+) -> Vec<anyhow::Result<R>> {
+    std::thread::scope(|s| {
+        let handles: Vec<_> = seeds
+            .iter()
+            .map(|sd| {
+                let f = &f;
+                std::thread::Builder::new()
+                    .name(format!("{name}-{sd}"))
+                    .spawn_scoped(s, move || f(sd))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| match h {
+                Ok(h) => h
+                    .join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a {name} thread panicked"))),
+                Err(e) => Err(anyhow::anyhow!("starting a {name} thread: {e}")),
+            })
+            .collect()
+    })
+}
+
 /// Runs `vril demo`.
 pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> {
     let task = config.task.as_str();
@@ -440,25 +468,8 @@ pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> 
                 );
             }
         }
-        let results: Vec<anyhow::Result<(PathBuf, EpisodeOutcome)>> = std::thread::scope(|s| {
-            let handles: Vec<_> = batch
-                .iter()
-                .map(|&sd| {
-                    let (gpu, work) = (&gpu, &work_dir);
-                    std::thread::Builder::new()
-                        .name(format!("demo-{sd}"))
-                        .spawn_scoped(s, move || record_one(gpu, config, sd, work))
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| match h {
-                    Ok(h) => h.join().unwrap_or_else(|_| {
-                        Err(anyhow::anyhow!("a demonstration thread panicked"))
-                    }),
-                    Err(e) => Err(anyhow::anyhow!("starting a demonstration thread: {e}")),
-                })
-                .collect()
+        let results = in_parallel(&batch, "demo", |&sd| {
+            record_one(&gpu, config, sd, &work_dir)
         });
         for (sd, result) in batch.iter().zip(results) {
             let (path, outcome) = result.with_context(|| format!("{task} seed {sd}"))?;

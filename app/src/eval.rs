@@ -16,7 +16,7 @@ use vril_render::{Gpu, GpuConfig};
 use vril_sim::operator::ScriptedOperator;
 use vril_sim::tasks::{Split, TaskName};
 
-use crate::demo::{DemoConfig, Driver, EpisodeRun, run_episode};
+use crate::demo::{DemoConfig, Driver, EpisodeRun, in_parallel, run_episode};
 
 /// What is evaluated.
 #[derive(Clone, Debug, PartialEq)]
@@ -370,25 +370,8 @@ pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
     bar.set_message(format!("eval {}", config.task.as_str()));
     let mut results = Vec::new();
     for chunk in seeds.chunks(config.jobs.max(1)) {
-        let runs: Vec<anyhow::Result<EpisodeRun>> = std::thread::scope(|s| {
-            let handles: Vec<_> = chunk
-                .iter()
-                .map(|&seed| {
-                    let (gpu, demo, work) = (&gpu, &demo, work.as_deref());
-                    std::thread::Builder::new()
-                        .name(format!("eval-{seed}"))
-                        .spawn_scoped(s, move || run_one(gpu, config, demo, seed, work))
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| match h {
-                    Ok(h) => h
-                        .join()
-                        .unwrap_or_else(|_| Err(anyhow::anyhow!("an evaluation thread panicked"))),
-                    Err(e) => Err(anyhow::anyhow!("starting an evaluation thread: {e}")),
-                })
-                .collect()
+        let runs = in_parallel(chunk, "eval", |&seed| {
+            run_one(&gpu, config, &demo, seed, work.as_deref())
         });
         for (&seed, run) in chunk.iter().zip(runs) {
             let run = run.with_context(|| format!("{} seed {seed}", config.task.as_str()))?;

@@ -4,17 +4,15 @@
 //! nothing finished: the next run reports the partial and completes the dataset.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn vril() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_vril"))
-}
+use common::{python, rerun_cli, vril};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vril-demo-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    common::temp_dir("demo", name)
 }
 
 /// `vril demo` of `task` into `out` with `extra` flags; its JSON summary.
@@ -61,21 +59,6 @@ fn assert_same_floats(json: &serde_json::Value, ours: &[f64]) {
     for (x, y) in theirs.iter().zip(ours) {
         assert!((x - y).abs() <= 1e-15 * y.abs().max(1.0), "{x} != {y}");
     }
-}
-
-/// The Python the test suite installs `mcap` into (scripts/test sets VRIL_PYTHON).
-fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("VRIL_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let home = std::env::var_os("HOME").expect("HOME");
-    let p = Path::new(&home).join(".cache/vril-venv/bin/python");
-    assert!(
-        p.exists(),
-        "no Python with the mcap package: run scripts/test (it makes {})",
-        p.display()
-    );
-    p
 }
 
 /// The finished episodes in `dir` (none while it does not exist yet).
@@ -273,18 +256,6 @@ fn kill_9_mid_episode_loses_nothing_finished_and_a_rerun_completes_the_dataset()
             x.display()
         );
     }
-}
-
-/// The `rerun` executable of the Python package the test suite installs.
-fn rerun_cli() -> PathBuf {
-    let python = python();
-    let bin = python.parent().expect("a venv bin directory").join("rerun");
-    assert!(
-        bin.exists(),
-        "no rerun executable beside {}: run scripts/test (it installs rerun-sdk)",
-        python.display()
-    );
-    bin
 }
 
 #[test]

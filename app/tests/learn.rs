@@ -6,17 +6,15 @@
 //! into the recorded targets.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn vril() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_vril"))
-}
+use common::{rerun_cli, vril};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vril-learn-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    common::temp_dir("learn", name)
 }
 
 fn json_of(args: &[&str]) -> serde_json::Value {
@@ -164,6 +162,9 @@ fn shard_reports_merge_into_the_single_runs_table() {
     let dir = temp_dir("shards");
     std::fs::create_dir_all(&dir).unwrap();
     let whole = eval("scripted", 5, &[]);
+    // Any number of jobs gives the same verdicts.
+    assert_eq!(eval("scripted", 5, &["--jobs", "1"]), whole);
+    assert_eq!(eval("scripted", 5, &["--jobs", "3"]), whole);
     let mut reports = Vec::new();
     for k in 0..2 {
         let path = dir.join(format!("r{k}.json"));
@@ -275,23 +276,6 @@ fn bad_models_and_data_are_errors_that_name_them() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--shard"));
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-fn rerun_cli() -> PathBuf {
-    let python = std::env::var_os("VRIL_PYTHON").map_or_else(
-        || {
-            let home = std::env::var_os("HOME").expect("HOME");
-            Path::new(&home).join(".cache/vril-venv/bin/python")
-        },
-        PathBuf::from,
-    );
-    let bin = python.parent().expect("a venv bin directory").join("rerun");
-    assert!(
-        bin.exists(),
-        "no rerun executable beside {}: run scripts/test (it installs rerun-sdk)",
-        python.display()
-    );
-    bin
 }
 
 #[test]

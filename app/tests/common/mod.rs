@@ -1,0 +1,46 @@
+//! Helpers the CLI tests share: the `vril` binary, scratch directories, and the Python
+//! tools `scripts/test` installs (the `mcap` reader, Rerun's `rerun` executable).
+#![allow(dead_code, clippy::expect_used)] // each test binary uses some of these
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The `vril` binary under test.
+pub fn vril() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_vril"))
+}
+
+/// An empty scratch directory path `vril-GROUP-NAME-PID` under the system's temp dir.
+pub fn temp_dir(group: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vril-{group}-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The Python with the `mcap` package and rerun-sdk (`VRIL_PYTHON`, else the venv
+/// `scripts/test` makes).
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("VRIL_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let home = std::env::var_os("HOME").expect("HOME");
+    let p = Path::new(&home).join(".cache/vril-venv/bin/python");
+    assert!(
+        p.exists(),
+        "no Python with the mcap package: run scripts/test (it makes {})",
+        p.display()
+    );
+    p
+}
+
+/// Rerun's command-line tool beside that Python.
+pub fn rerun_cli() -> PathBuf {
+    let python = python();
+    let bin = python.parent().expect("a venv bin directory").join("rerun");
+    assert!(
+        bin.exists(),
+        "no rerun executable beside {}: run scripts/test (it installs rerun-sdk)",
+        python.display()
+    );
+    bin
+}
