@@ -87,6 +87,9 @@ fn training_lowers_the_loss_and_the_policy_beats_an_untrained_one_closed_loop() 
         trained["successes"].as_u64().unwrap(),
         floor["successes"].as_u64().unwrap(),
     );
+    println!(
+        "validation loss {before:.3} -> {after:.3}; test successes: trained {k}/{episodes}, untrained {k0}/{episodes}"
+    );
     assert_eq!(k0, 0, "an untrained network reached the bottle: {floor}");
     // Untrained networks never reach the bottle (they barely move); two successes on
     // unseen states need a policy that localises it from pixels.
