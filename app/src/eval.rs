@@ -269,6 +269,7 @@ pub fn shard_seeds(first_seed: u64, episodes: u64, shard: Shard) -> Vec<u64> {
 fn run_one(
     gpu: &Gpu,
     config: &EvalConfig,
+    trained: Option<&TrainedPolicy>,
     demo: &DemoConfig,
     seed: u64,
     dir: Option<&Path>,
@@ -283,15 +284,10 @@ fn run_one(
         };
         &streamed
     };
-    match &config.model {
-        EvalModel::Scripted => {
-            let op = ScriptedOperator::new(config.task, config.split, seed);
-            run_episode(gpu, demo, seed, dir, Driver::Scripted(Box::new(op)))
-        }
-        EvalModel::Trained(model) => {
-            let device = vril_learn::policy::device(&config.device)?;
-            let mut policy = TrainedPolicy::open(model, device)
-                .with_context(|| format!("opening the model {}", model.display()))?;
+    match (&config.model, trained) {
+        (EvalModel::Trained(model), Some(trained)) => {
+            // Each episode's own copy: a policy may remember earlier observations.
+            let mut policy = trained.clone();
             let about = serde_json::json!({
                 "model": model.display().to_string(),
                 "network": policy.meta.network,
@@ -308,16 +304,24 @@ fn run_one(
                 },
             )
         }
+        _ => {
+            let op = ScriptedOperator::new(config.task, config.split, seed);
+            run_episode(gpu, demo, seed, dir, Driver::Scripted(Box::new(op)))
+        }
     }
 }
 
 /// Runs `vril eval`.
 pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
-    let model_info = match &config.model {
-        EvalModel::Scripted => serde_json::Value::Null,
-        EvalModel::Trained(model) => {
-            let p = TrainedPolicy::open(model, vril_learn::policy::device(&config.device)?)
-                .with_context(|| format!("opening the model {}", model.display()))?;
+    let trained = match &config.model {
+        EvalModel::Scripted => None,
+        EvalModel::Trained(model) => Some(
+            TrainedPolicy::open(model, vril_learn::policy::device(&config.device)?)
+                .with_context(|| format!("opening the model {}", model.display()))?,
+        ),
+    };
+    let model_info = match (&config.model, &trained) {
+        (EvalModel::Trained(model), Some(p)) => {
             if p.meta.task != config.task.as_str() {
                 anyhow::bail!(
                     "the model {} was trained for {}, not {}",
@@ -333,6 +337,7 @@ pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
                 "validation_loss": p.meta.validation_loss,
             })
         }
+        _ => serde_json::Value::Null,
     };
     let gpu = Gpu::new(&GpuConfig::default())
         .context("a GPU (or Mesa's lavapipe) for the head camera")?;
@@ -371,7 +376,7 @@ pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
     let mut results = Vec::new();
     for chunk in seeds.chunks(config.jobs.max(1)) {
         let runs = in_parallel(chunk, "eval", |&seed| {
-            run_one(&gpu, config, &demo, seed, work.as_deref())
+            run_one(&gpu, config, trained.as_ref(), &demo, seed, work.as_deref())
         });
         for (&seed, run) in chunk.iter().zip(runs) {
             let run = run.with_context(|| format!("{} seed {seed}", config.task.as_str()))?;

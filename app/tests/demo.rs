@@ -9,7 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{python, rerun_cli, vril};
+use common::{python, verified_rrd_contents, vril};
 
 fn temp_dir(name: &str) -> PathBuf {
     common::temp_dir("demo", name)
@@ -274,24 +274,8 @@ fn a_dataset_saved_to_rrd_passes_rerun_rrd_verify() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("2 episode(s)"));
     let size = std::fs::metadata(&rrd).unwrap().len();
     assert!(size > 100_000, "an .rrd of {size} bytes for two episodes");
-    let v = Command::new(rerun_cli())
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        v.status.success(),
-        "rerun rrd verify: {}{}",
-        String::from_utf8_lossy(&v.stdout),
-        String::from_utf8_lossy(&v.stderr)
-    );
-    // And what it holds: the camera images, the depth and the robot's frames.
-    let p = Command::new(rerun_cli())
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&p.stdout);
+    // Valid, and what it holds: the camera images, the depth and the robot's frames.
+    let text = verified_rrd_contents(&rrd);
     for needle in [
         "head_camera_optical/rgb",
         "head_camera_optical/depth",

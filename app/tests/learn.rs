@@ -9,9 +9,8 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use common::{rerun_cli, vril};
+use common::{failure, verified_rrd_contents, vril};
 
 fn temp_dir(name: &str) -> PathBuf {
     common::temp_dir("learn", name)
@@ -140,19 +139,17 @@ fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
     assert_eq!(resumed["steps"].as_u64().unwrap(), steps);
     assert_eq!(weights(&a), weights(&c), "the resumed run's weights differ");
     // A checkpoint of another run is refused, naming the directory.
-    let o = vril()
-        .args([
-            "train",
-            "--data",
-            data.to_str().unwrap(),
-            "--out",
-            c.to_str().unwrap(),
-        ])
-        .args(["--steps", "30", "--every", "4", "--seed", "9"])
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failure(
+        vril()
+            .args([
+                "train",
+                "--data",
+                data.to_str().unwrap(),
+                "--out",
+                c.to_str().unwrap(),
+            ])
+            .args(["--steps", "30", "--every", "4", "--seed", "9"]),
+    );
     assert!(
         err.contains("another training run") && err.contains("/c"),
         "{err}"
@@ -195,14 +192,8 @@ fn shard_reports_merge_into_the_single_runs_table() {
     // Reports of different evaluations do not merge.
     let other = dir.join("other.json");
     eval("scripted", 4, &["--report", other.to_str().unwrap()]);
-    let o = vril()
-        .args(["eval", "merge"])
-        .arg(&reports[0])
-        .arg(&other)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not of one evaluation"));
+    let err = failure(vril().args(["eval", "merge"]).arg(&reports[0]).arg(&other));
+    assert!(err.contains("not of one evaluation"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -241,15 +232,13 @@ fn bad_models_and_data_are_errors_that_name_them() {
     let dir = temp_dir("bad");
     std::fs::create_dir_all(&dir).unwrap();
     let missing = dir.join("nothing-here");
-    let o = vril()
-        .args(["train", "--data"])
-        .arg(&missing)
-        .args(["--out"])
-        .arg(dir.join("m"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failure(
+        vril()
+            .args(["train", "--data"])
+            .arg(&missing)
+            .args(["--out"])
+            .arg(dir.join("m")),
+    );
     assert!(
         err.contains("nothing-here") && !err.contains("panicked"),
         "{err}"
@@ -258,26 +247,20 @@ fn bad_models_and_data_are_errors_that_name_them() {
     let model = dir.join("model");
     std::fs::create_dir_all(&model).unwrap();
     std::fs::write(model.join("policy.json"), b"{ not json").unwrap();
-    let o = vril()
-        .args(["eval", "--model"])
-        .arg(&model)
-        .args(["--task", "reaching", "--episodes", "1"])
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failure(vril().args(["eval", "--model"]).arg(&model).args([
+        "--task",
+        "reaching",
+        "--episodes",
+        "1",
+    ]));
     assert!(
         err.contains("policy.json") && !err.contains("panicked"),
         "{err}"
     );
-    let o = vril()
-        .args([
-            "eval", "--model", "scripted", "--task", "reaching", "--shard", "2/2",
-        ])
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard"));
+    let err = failure(vril().args([
+        "eval", "--model", "scripted", "--task", "reaching", "--shard", "2/2",
+    ]));
+    assert!(err.contains("--shard"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -310,18 +293,7 @@ fn quickstart_prints_the_table_row_and_leaves_a_model_a_report_and_a_valid_rrd()
         serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["results"].as_array().unwrap().len(), 2);
     let rrd = dir.join("quickstart.rrd");
-    let v = Command::new(rerun_cli())
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
-    let p = Command::new(rerun_cli())
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let printed = String::from_utf8_lossy(&p.stdout);
+    let printed = verified_rrd_contents(&rrd);
     for needle in [
         "training/train/total",
         "training/validation/total",

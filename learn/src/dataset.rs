@@ -102,16 +102,22 @@ fn entry_of(file: &str, e: &EpisodeFile) -> EpisodeEntry {
     }
 }
 
+impl Manifest {
+    /// Reads `dir/dataset.json`; a missing or unreadable file is an error naming it.
+    pub fn read(dir: &Path) -> Result<Self, LearnError> {
+        let path = dir.join(MANIFEST);
+        let text = std::fs::read_to_string(&path).map_err(|e| LearnError::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| LearnError::format(&path, format!("manifest: {e}")))
+    }
+}
+
 impl Dataset {
     /// Opens (or creates) the dataset of `task` in `dir`, making manifest and files agree.
     pub fn open(dir: &Path, task: &str) -> Result<(Self, OpenReport), LearnError> {
         std::fs::create_dir_all(dir).map_err(|e| LearnError::io(dir, e))?;
         let manifest_path = dir.join(MANIFEST);
         let mut manifest = if manifest_path.exists() {
-            let text = std::fs::read_to_string(&manifest_path)
-                .map_err(|e| LearnError::io(&manifest_path, e))?;
-            serde_json::from_str::<Manifest>(&text)
-                .map_err(|e| LearnError::format(&manifest_path, format!("manifest: {e}")))?
+            Manifest::read(dir)?
         } else {
             Manifest {
                 task: task.to_owned(),

@@ -157,14 +157,9 @@ impl TrainingData {
         let mut task: Option<TaskName> = None;
         let mut files = Vec::new();
         for dir in dirs {
-            let manifest_path = dir.join(crate::dataset::MANIFEST);
-            let text = std::fs::read_to_string(&manifest_path)
-                .map_err(|e| LearnError::io(&manifest_path, e))?;
-            let manifest: crate::dataset::Manifest = serde_json::from_str(&text).map_err(|e| {
-                LearnError::format(&manifest_path, format!("not a dataset manifest: {e}"))
-            })?;
+            let manifest = crate::dataset::Manifest::read(dir)?;
             let t: TaskName = manifest.task.parse().map_err(|e: vril_sim::SimError| {
-                LearnError::format(&manifest_path, e.to_string())
+                LearnError::format(&dir.join(crate::dataset::MANIFEST), e.to_string())
             })?;
             if let Some(prev) = task
                 && prev != t
@@ -311,6 +306,16 @@ impl TrainingData {
         }
     }
 
+    /// Indices of the validation examples.
+    pub fn validation_indices(&self) -> &[usize] {
+        &self.validation
+    }
+
+    /// Indices of the training examples.
+    pub fn train_indices(&self) -> &[usize] {
+        &self.train
+    }
+
     /// Training examples.
     pub fn train_len(&self) -> usize {
         self.train.len()
@@ -375,7 +380,8 @@ impl TrainingData {
         }
     }
 
-    /// A seeded fingerprint of what is trained on: the files and their sample counts.
+    /// A fingerprint of what is trained on: the files, their sample counts and split, and
+    /// the input downsampling.
     fn fingerprint(&self) -> String {
         let mut h = crc32fast::Hasher::new();
         for s in &self.sources {
@@ -761,17 +767,4 @@ pub fn evaluate_loss(
         }
     }
     Some(sum)
-}
-
-/// The validation examples' indices.
-impl TrainingData {
-    /// Indices of the validation examples.
-    pub fn validation_indices(&self) -> &[usize] {
-        &self.validation
-    }
-
-    /// Indices of the training examples.
-    pub fn train_indices(&self) -> &[usize] {
-        &self.train
-    }
 }

@@ -44,3 +44,31 @@ pub fn rerun_cli() -> PathBuf {
     );
     bin
 }
+
+/// What `rerun rrd print` shows of `rrd`, after `rerun rrd verify` accepted it.
+pub fn verified_rrd_contents(rrd: &Path) -> String {
+    let v = Command::new(rerun_cli())
+        .args(["rrd", "verify"])
+        .arg(rrd)
+        .output()
+        .expect("running rerun rrd verify");
+    assert!(
+        v.status.success(),
+        "rerun rrd verify: {}{}",
+        String::from_utf8_lossy(&v.stdout),
+        String::from_utf8_lossy(&v.stderr)
+    );
+    let p = Command::new(rerun_cli())
+        .args(["rrd", "print"])
+        .arg(rrd)
+        .output()
+        .expect("running rerun rrd print");
+    String::from_utf8_lossy(&p.stdout).into_owned()
+}
+
+/// Runs `cmd`, which must fail; its standard error.
+pub fn failure(cmd: &mut Command) -> String {
+    let o = cmd.output().expect("running vril");
+    assert!(!o.status.success(), "{cmd:?} succeeded");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}

@@ -192,6 +192,7 @@ pub fn load_weights(network: Network, path: &Path) -> Result<Network, LearnError
 
 /// A trained policy: the network in inference mode and what it needs to read an
 /// observation and give a control.
+#[derive(Clone)]
 pub struct TrainedPolicy {
     /// The model's description.
     pub meta: PolicyMeta,
