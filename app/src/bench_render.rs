@@ -32,6 +32,9 @@ pub struct RenderBench {
     pub camera_640_ms: f64,
     /// Operator view 1280x720 from the 640x480 cloud, with overlays and HUD.
     pub operator_720p_ms: f64,
+    /// The same view with the cloud drawn from every second sample (stride 2, what the
+    /// desktop loop drops to on a software rasteriser).
+    pub operator_720p_stride2_ms: f64,
     /// Both eyes at 1080x1200, one submission.
     pub stereo_ms: f64,
     /// Worst hole fraction of the surface within 0.3 m and 20 degrees of the head.
@@ -42,6 +45,10 @@ pub struct RenderBench {
     pub hole_fraction_far: f64,
     /// Mean hole fraction of naive points there.
     pub hole_fraction_points_far: f64,
+    /// Worst hole fraction of the stride-2 surface within 0.3 m and 20 degrees.
+    pub hole_fraction_stride2: f64,
+    /// Mean PSNR (dB) of the stride-2 surface, near viewpoints.
+    pub psnr_db_stride2: f64,
     /// Mean PSNR (dB) of the surface's colour against the truth, near viewpoints.
     pub psnr_db: f64,
     /// Mean PSNR (dB) of naive points, near viewpoints.
@@ -160,6 +167,17 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         )?;
         gpu.wait()
     })?;
+    view.stride = 2;
+    let operator_720p_stride2_ms = time_ms(frames, || {
+        view.render(
+            &big,
+            &overlays,
+            CloudStyle::Surface,
+            &[desktop.eye(desktop_camera)],
+        )?;
+        gpu.wait()
+    })?;
+    view.stride = 1;
     let left = OffscreenTarget::new(&gpu, 1080, 1200)?;
     let right = OffscreenTarget::new(&gpu, 1080, 1200)?;
     let eye = |side: f64| ViewCamera {
@@ -182,14 +200,14 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
     })?;
 
     let mut probe = HoleProbe::new(&gpu, 640, 480, &Frustum::from_intrinsics(&head.intrinsics))?;
-    let mut measure = |offsets: &[(Vector3<f64>, f64, f64)]| -> Result<[f64; 4], RenderError> {
+    let mut measure = |view: &mut OperatorView, offsets: &[(Vector3<f64>, f64, f64)]| -> Result<[f64; 4], RenderError> {
         let (mut worst, mut mean_pts, mut psnr, mut psnr_pts) = (0.0f64, 0.0, 0.0, 0.0);
         let n = offsets.len().max(1) as f64;
         for (t, yaw, pitch) in offsets {
             let pose = offset_view(&head.world_from_camera, *t, *yaw, *pitch);
             let s = probe.measure(
                 &mut renderer,
-                &mut view,
+                view,
                 &big,
                 &head_frame,
                 &pose,
@@ -197,7 +215,7 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
             )?;
             let p = probe.measure(
                 &mut renderer,
-                &mut view,
+                view,
                 &big,
                 &head_frame,
                 &pose,
@@ -210,8 +228,11 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         }
         Ok([worst, mean_pts, psnr, psnr_pts])
     };
-    let near = measure(&near_offsets())?;
-    let far = measure(&far_offsets())?;
+    let near = measure(&mut view, &near_offsets())?;
+    let far = measure(&mut view, &far_offsets())?;
+    view.stride = 2;
+    let near_stride2 = measure(&mut view, &near_offsets())?;
+    view.stride = 1;
     let adapter = gpu.adapter_line();
     let mut machine = Machine::detect();
     machine.gpu = Some(adapter.clone());
@@ -221,7 +242,10 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         camera_160_ms,
         camera_640_ms,
         operator_720p_ms,
+        operator_720p_stride2_ms,
         stereo_ms,
+        hole_fraction_stride2: near_stride2[0],
+        psnr_db_stride2: near_stride2[2],
         hole_fraction: near[0],
         hole_fraction_points: near[1],
         hole_fraction_far: far[0],
@@ -252,6 +276,12 @@ impl RenderBench {
         s += &format!(
             "operator view 1280x720             {:>8.2} ms\n",
             self.operator_720p_ms
+        );
+        s += &format!(
+            "operator view 1280x720, stride 2   {:>8.2} ms  (holes {:.3} % worst near, PSNR {:.1} dB)\n",
+            self.operator_720p_stride2_ms,
+            self.hole_fraction_stride2 * 100.0,
+            self.psnr_db_stride2
         );
         s += &format!(
             "stereo pair 2 x 1080x1200          {:>8.2} ms  (a headset needs 11.1 ms)\n",

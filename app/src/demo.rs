@@ -10,18 +10,16 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use vril_learn::dataset::{Dataset, OpenReport};
-use vril_learn::episode::{
-    CAMERA_FRAME, EpisodeHeader, EpisodeOutcome, EpisodeWriter, FORMAT_VERSION, HdCameraHeader,
-    NoiseHeader, Sample, TickRecord,
-};
-use vril_learn::labels::{ObjectHandling, infer_object_positions};
+use vril_learn::episode::EpisodeOutcome;
+use vril_learn::labels::ObjectHandling;
 use vril_render::{Gpu, GpuConfig, PolicyCamera, SensorNoise};
 use vril_sim::observation::Camera as _;
-use vril_sim::observation::{POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
 use vril_sim::operator::{Command, PrivilegedOperator, ScriptedOperator};
 use vril_sim::policy::Policy;
 use vril_sim::tasks::{Episode, Split, TaskName};
-use vril_sim::{Arm, compute_control, integrate_control};
+use vril_sim::{Arm, integrate_control};
+
+use crate::recorder::{self, HD_HEIGHT, HD_WIDTH, Operator, Recording};
 
 /// What `vril demo` does.
 #[derive(Clone, serde::Serialize)]
@@ -119,10 +117,6 @@ pub fn object_handling(task: TaskName) -> Option<ObjectHandling> {
     }
 }
 
-/// The full-resolution camera: the Carmine's 640x480.
-const HD_WIDTH: u32 = 640;
-/// Its height.
-const HD_HEIGHT: u32 = 480;
 /// Its frames within a 100 ms tick, as 1 ms physics steps: 30 Hz.
 const HD_STEPS: [u32; 3] = [0, 33, 67];
 
@@ -138,21 +132,6 @@ pub fn noise_for(task: TaskName, split: Split, seed: u64) -> SensorNoise {
             .wrapping_mul(0x9E37_79B9_7F4A_7C15)
             .wrapping_add(task.index() as u64 * 2 + u64::from(split == Split::Test)),
         ..SensorNoise::default()
-    }
-}
-
-fn noise_header(n: &SensorNoise) -> NoiseHeader {
-    NoiseHeader {
-        model: "structured-light".to_owned(),
-        seed: n.seed,
-        parameters: serde_json::json!({
-            "baseline_m": n.baseline_m,
-            "disparity_step_px": n.disparity_step_px,
-            "disparity_sigma_px": n.disparity_sigma_px,
-            "grazing_limit_rad": n.grazing_limit_rad,
-            "edge_jump_m": n.edge_jump_m,
-            "edge_dropout": n.edge_dropout,
-        }),
     }
 }
 
@@ -221,57 +200,17 @@ pub fn run_episode(
         None
     };
     let mut ep = Episode::new(task, split, seed)?;
-    let initial_state = ep
-        .state
-        .initial
-        .iter()
-        .map(|(role, p)| {
-            let t = p.translation.vector;
-            let q = p.rotation.quaternion();
-            ((*role).to_owned(), [t.x, t.y, t.z, q.i, q.j, q.k, q.w])
-        })
-        .collect();
-    let header = EpisodeHeader {
-        format_version: FORMAT_VERSION,
-        task: task.as_str().to_owned(),
-        split: split.as_str().to_owned(),
-        seed,
-        operator: match driver {
-            Driver::Scripted(_) => "scripted".to_owned(),
-            Driver::Policy { .. } => "policy".to_owned(),
-        },
-        initial_state,
-        camera_width: POLICY_FRAME_WIDTH,
-        camera_height: POLICY_FRAME_HEIGHT,
-        noise: noise.as_ref().map(noise_header),
-        hd_camera: config.hd_camera.then_some(HdCameraHeader {
-            width: HD_WIDTH,
-            height: HD_HEIGHT,
-            rate_hz: 30,
-        }),
-        vril_version: env!("CARGO_PKG_VERSION").to_owned(),
-        config: serde_json::json!({
-            "world": ep.world.config(),
-            "driver": match &driver {
-                Driver::Scripted(op) => serde_json::json!({ "style": format!("{:?}", op.style()) }),
-                Driver::Policy { about, .. } => about.clone(),
-            },
-            "recording": { "noise": config.noise },
-        }),
+    let (operator, about) = match &driver {
+        Driver::Scripted(op) => (
+            Operator::Scripted,
+            serde_json::json!({ "style": format!("{:?}", op.style()) }),
+        ),
+        Driver::Policy { about, .. } => (Operator::Policy, about.clone()),
     };
+    let header = recorder::header(&ep, operator, noise.as_ref(), config.hd_camera, about);
     let name = episode_name(task, split, seed);
-    let mut writer = match dir {
-        Some(dir) => Some(EpisodeWriter::create(dir, &name, &header)?),
-        None => None,
-    };
-    let (mut ticks, mut active_ticks) = (0u32, 0u32);
-    let k = ep
-        .world
-        .head_camera()
-        .intrinsics
-        .scaled(POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT);
-    let uses_left = task.info().uses_left_arm;
-    let (mut tool, mut closed) = (Vec::new(), Vec::new());
+    let mut recording = Recording::start(dir, &name, &header, config.rerun.clone())?;
+    let mut active_ticks = 0u32;
     while !ep.timed_out() {
         let observation = ep.observe(&mut camera)?;
         let before = ep.world.robot().target(Arm::Right);
@@ -310,89 +249,19 @@ pub fn run_episode(
             .head_camera()
             .intrinsics
             .scaled(HD_WIDTH, HD_HEIGHT);
-        if let Some(writer) = writer.as_mut() {
-            for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
-                let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
-                writer.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
-            }
+        for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
+            let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
+            recording.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
         }
-        let robot = ep.world.robot();
-        let after = robot.target(Arm::Right);
-        let camera_pose = ep.world.head_camera().world_from_camera;
-        let left = if uses_left {
-            robot
-                .gripper_points(Arm::Left)
-                .iter()
-                .flat_map(|p| p.iter().copied().collect::<Vec<_>>())
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let p = observation.gripper_points();
-        tool.push(nalgebra::Vector3::new(p[0], p[1], p[2]));
-        closed.push(observation.gripper_closed());
-        let record = TickRecord {
-            observation: &observation,
-            control: compute_control(&before, &after, command.closed),
-            base_from_target: after,
-            frames: vec![
-                ("base", "right_tool", robot.tool_pose(Arm::Right)),
-                ("base", "left_tool", robot.tool_pose(Arm::Left)),
-                ("base", CAMERA_FRAME, camera_pose),
-            ],
-            intrinsics: [k.fx, k.fy, k.cx, k.cy],
-            left_gripper_points: left,
-            governor: robot.governor_stats(Arm::Right),
-            source: "scripted",
-        };
-        ticks += 1;
-        let moved = record.control.v.norm() > ACTIVE_SPEED
-            || record.control.omega.norm() > ACTIVE_TURN
+        let control = recording.tick(&ep, &observation, &before, command.closed, operator)?;
+        let moved = control.v.norm() > ACTIVE_SPEED
+            || control.omega.norm() > ACTIVE_TURN
             || command.closed != was_closed;
         if moved {
-            active_ticks = ticks;
-        }
-        if let Some(writer) = writer.as_mut() {
-            writer.write_tick(&record)?;
-        }
-        if let Some(rec) = &config.rerun {
-            let sample = Sample {
-                observation: observation.clone(),
-                control: record.control,
-                gripper_points: observation.gripper_points().to_vec(),
-                left_gripper_points: record.left_gripper_points.clone(),
-                object_position: None,
-                base_from_target: after,
-                frames: record
-                    .frames
-                    .iter()
-                    .map(|(p, c, f)| ((*p).to_owned(), (*c).to_owned(), *f))
-                    .collect(),
-                intrinsics: record.intrinsics,
-            };
-            crate::rerun_sink::log_sample(rec, &name, &sample)?;
+            active_ticks = recording.ticks();
         }
     }
-    // p_T: the gripper's points at the last commanded tick, before the judge moves it.
-    let final_points: Vec<f64> = ep
-        .world
-        .robot()
-        .gripper_points(Arm::Right)
-        .iter()
-        .flat_map(|p| p.iter().copied().collect::<Vec<_>>())
-        .collect();
-    let outcome = ep.evaluate()?;
-    let outcome = EpisodeOutcome {
-        success: outcome.success,
-        detail: outcome.detail,
-        failures: outcome.failures.iter().map(|f| f.name.to_owned()).collect(),
-        length_ticks: ticks,
-    };
-    let positions = object_handling(task).map(|h| infer_object_positions(h, &tool, &closed));
-    let path = match writer {
-        Some(w) => Some(w.finish(&outcome, &final_points, positions.as_deref())?),
-        None => None,
-    };
+    let (path, outcome) = recording.finish(&mut ep)?;
     Ok(EpisodeRun {
         path,
         outcome,

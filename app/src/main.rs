@@ -58,6 +58,35 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Demonstrate a task yourself: a window (or a headset with --xr) shows the head
+    /// camera's cloud from a free camera; the mouse drives the right gripper; Enter
+    /// records an episode into the dataset, Enter again stops and judges it.
+    Teleop {
+        /// The task (kebab-case name, see `vril tasks`).
+        #[arg(long)]
+        task: String,
+        /// Dataset directory episodes are recorded into (none: practice only).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// The first initial-state seed of the train split.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Record noise-free depth (the structured-light model is on by default).
+        #[arg(long)]
+        no_noise: bool,
+        /// Use an OpenXR headset (without one: says what is missing, opens the window).
+        #[arg(long)]
+        xr: bool,
+        /// Draw this many frames, then stop (a recording in progress is kept).
+        #[arg(long)]
+        frames: Option<u64>,
+        /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
+        #[arg(long)]
+        rerun: Option<vril::rerun_sink::RerunTarget>,
+        /// Print the run's report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show episodes (a file, or every episode of a dataset directory) in Rerun.
     View {
         /// An episode file or a dataset directory.
@@ -374,6 +403,39 @@ fn main() -> anyhow::Result<()> {
                 rec.flush_blocking()?;
             }
             print_result(json, &summary.report(), &summary)?;
+        }
+        Command::Teleop {
+            task,
+            out,
+            seed,
+            no_noise,
+            xr,
+            frames,
+            rerun,
+            json,
+        } => {
+            let rerun = rerun
+                .as_ref()
+                .map(|r| vril::rerun_sink::open(r, "vril teleop"))
+                .transpose()?;
+            let options = vril::teleop::TeleopOptions {
+                session: vril::teleop::session::SessionConfig {
+                    task: task.parse()?,
+                    split: vril_sim::tasks::Split::Train,
+                    first_seed: seed,
+                    out,
+                    noise: !no_noise,
+                    realtime: true,
+                    rerun: rerun.clone(),
+                },
+                xr,
+                frames,
+            };
+            let report = vril::teleop::run(options)?;
+            if let Some(rec) = &rerun {
+                rec.flush_blocking()?;
+            }
+            print_result(json, &report.summary(), &report)?;
         }
         Command::Train {
             data,

@@ -47,6 +47,8 @@ impl GpuConfig {
 /// Shared GPU handles (cheap to clone: wgpu handles are reference counted).
 #[derive(Clone, Debug)]
 pub struct Gpu {
+    /// The instance (windows make their surfaces from it).
+    pub instance: wgpu::Instance,
     /// The adapter.
     pub adapter: wgpu::Adapter,
     /// The device.
@@ -132,6 +134,7 @@ impl Gpu {
             msg: e.to_string(),
         })?;
         Ok(Self {
+            instance,
             adapter,
             device,
             queue,

@@ -212,6 +212,11 @@ struct CloudBinding {
     colour: wgpu::Texture,
     depth: wgpu::Texture,
     group: wgpu::BindGroup,
+    /// The mesh's and the skirts' index buffers and the group `cs_classify` writes them
+    /// through.
+    mesh_indices: wgpu::Buffer,
+    skirt_indices: wgpu::Buffer,
+    indices_group: wgpu::BindGroup,
 }
 
 /// Draws the operator's view. Holds its pipelines (one set per target format), Z
@@ -222,6 +227,8 @@ pub struct OperatorView {
     scene_shader: wgpu::ShaderModule,
     text_shader: wgpu::ShaderModule,
     cloud_layout: wgpu::BindGroupLayout,
+    indices_layout: wgpu::BindGroupLayout,
+    classify: wgpu::ComputePipeline,
     cloud_pipeline_layout: wgpu::PipelineLayout,
     overlay_pipeline_layout: wgpu::PipelineLayout,
     text_pipeline_layout: wgpu::PipelineLayout,
@@ -240,6 +247,53 @@ pub struct OperatorView {
     /// Clear colour of the view (alpha 0: pixels the cloud leaves empty stay
     /// transparent, which the hole metric reads).
     pub background: wgpu::Color,
+    /// Pixels between the camera samples the surface is drawn from: 1 draws every
+    /// pixel; 2 draws a quarter of the triangles, for software rasterisers that cannot
+    /// keep an interactive frame rate at 1 (see [`CloudStride`]).
+    pub stride: u32,
+}
+
+/// Most pixels between the samples the surface is drawn from.
+pub const MAX_STRIDE: u32 = 4;
+
+/// Chooses the cloud's stride from measured frame times: coarser when frames take
+/// longer than the budget, finer again when they are well inside it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CloudStride {
+    /// The frame time wanted (s).
+    pub budget_s: f64,
+    /// The stride now.
+    pub stride: u32,
+    recent: Vec<f64>,
+}
+
+impl CloudStride {
+    /// Starts at stride 1 with a budget of `budget_s` a frame.
+    pub fn new(budget_s: f64) -> Self {
+        Self {
+            budget_s,
+            stride: 1,
+            recent: Vec::new(),
+        }
+    }
+
+    /// Counts one frame that took `frame_s`; returns the stride for the next frame.
+    /// Decisions are made on the median of 8 frames, so one slow frame changes nothing.
+    pub fn observe(&mut self, frame_s: f64) -> u32 {
+        self.recent.push(frame_s);
+        if self.recent.len() >= 8 {
+            self.recent.sort_by(f64::total_cmp);
+            let median = self.recent[self.recent.len() / 2];
+            self.recent.clear();
+            if median > self.budget_s && self.stride < MAX_STRIDE {
+                self.stride += 1;
+            } else if median * 4.0 < self.budget_s && self.stride > 1 {
+                // A finer grid costs up to (s / (s - 1))^2 more: only when far inside.
+                self.stride -= 1;
+            }
+        }
+        self.stride
+    }
 }
 
 fn depth_state(write: bool, compare: wgpu::CompareFunction) -> Option<wgpu::DepthStencilState> {
@@ -268,7 +322,7 @@ impl OperatorView {
         let view_layout = view_bind_group_layout(gpu);
         let tex_entry = |binding: u32, filterable: bool| wgpu::BindGroupLayoutEntry {
             binding,
-            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT | wgpu::ShaderStages::COMPUTE,
             ty: wgpu::BindingType::Texture {
                 sample_type: wgpu::TextureSampleType::Float { filterable },
                 view_dimension: wgpu::TextureViewDimension::D2,
@@ -281,7 +335,7 @@ impl OperatorView {
             entries: &[
                 wgpu::BindGroupLayoutEntry {
                     binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX,
+                    visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::COMPUTE,
                     ty: wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: false,
@@ -304,7 +358,33 @@ impl OperatorView {
                 immediate_size: 0,
             })
         };
+        let storage = |binding: u32| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: false },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let indices_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("cloud indices"),
+            entries: &[storage(0), storage(1)],
+        });
         let cloud_pipeline_layout = pl("cloud", &[Some(&view_layout), Some(&cloud_layout)]);
+        let classify_layout = pl(
+            "cloud classify",
+            &[None, Some(&cloud_layout), Some(&indices_layout)],
+        );
+        let classify = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("cloud classify"),
+            layout: Some(&classify_layout),
+            module: &cloud_shader,
+            entry_point: Some("cs_classify"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
         let overlay_pipeline_layout = pl("overlay", &[Some(&view_layout)]);
         let text_pipeline_layout = pl("text", &[Some(&view_layout), Some(&text_layout)]);
         let (view_buffer, view_group) = view_uniforms(gpu, &view_layout, MAX_EYES as u64);
@@ -348,6 +428,8 @@ impl OperatorView {
             scene_shader,
             text_shader,
             cloud_layout,
+            indices_layout,
+            classify,
             cloud_pipeline_layout,
             overlay_pipeline_layout,
             text_pipeline_layout,
@@ -373,6 +455,7 @@ impl OperatorView {
                 b: 0.07,
                 a: 0.0,
             },
+            stride: 1,
         }
     }
 
@@ -493,6 +576,34 @@ impl OperatorView {
             None => true,
         };
         if fresh {
+            let (w, h) = source.size();
+            let index_buffer = |label: &str, count: u32| {
+                self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: u64::from(count) * 6 * 4,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDEX,
+                    mapped_at_creation: false,
+                })
+            };
+            let mesh_indices = index_buffer("cloud mesh indices", (w - 1) * (h - 1));
+            let skirt_indices = index_buffer("cloud skirt indices", w * h);
+            let indices_group = self
+                .gpu
+                .device
+                .create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("cloud indices"),
+                    layout: &self.indices_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: mesh_indices.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: skirt_indices.as_entire_binding(),
+                        },
+                    ],
+                });
             let group = self
                 .gpu
                 .device
@@ -518,6 +629,9 @@ impl OperatorView {
                 colour: source.colour.clone(),
                 depth: source.depth_m.clone(),
                 group,
+                mesh_indices,
+                skirt_indices,
+                indices_group,
             });
         }
         let k = source.intrinsics;
@@ -526,7 +640,12 @@ impl OperatorView {
         let uniform = CloudUniform {
             world_from_camera: [c(0), c(1), c(2), c(3)],
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            size: [k.width as f32, k.height as f32, DEPTH_CUT_FRACTION, 0.0],
+            size: [
+                k.width as f32,
+                k.height as f32,
+                DEPTH_CUT_FRACTION,
+                self.stride as f32,
+            ],
         };
         self.gpu
             .queue
@@ -646,9 +765,22 @@ impl OperatorView {
                     .create_view(&Default::default())
                 });
         }
+        if !(1..=MAX_STRIDE).contains(&self.stride) {
+            return Err(RenderError::Invalid(format!(
+                "cloud stride {} outside 1..={MAX_STRIDE}",
+                self.stride
+            )));
+        }
+        let (w, h) = source.size();
+        let groups = (w * h).div_ceil(64);
+        if w < 2 || h < 2 || groups > self.gpu.device.limits().max_compute_workgroups_per_dimension {
+            return Err(RenderError::Invalid(format!(
+                "a {w}x{h} camera frame is outside what the cloud draws (2x2 to 4 megapixels)"
+            )));
+        }
         self.bind_source(source);
         self.layout_overlays(overlays);
-        let (w, h) = source.size();
+        let (gw, gh) = (w.div_ceil(self.stride), h.div_ceil(self.stride));
         let mut encoder = self
             .gpu
             .device
@@ -658,6 +790,16 @@ impl OperatorView {
         let Some(cloud) = &self.cloud_binding else {
             return Err(RenderError::Invalid("no cloud source bound".into()));
         };
+        if style == CloudStyle::Surface {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("cloud classify"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.classify);
+            pass.set_bind_group(1, &cloud.group, &[]);
+            pass.set_bind_group(2, &cloud.indices_group, &[]);
+            pass.dispatch_workgroups((gw * gh).div_ceil(64), 1, 1);
+        }
         for (i, eye) in eyes.iter().enumerate() {
             let (Some(p), Some(z)) = (
                 self.pipelines.get(&eye.format),
@@ -694,9 +836,14 @@ impl OperatorView {
             match style {
                 CloudStyle::Surface => {
                     pass.set_pipeline(&p.mesh);
-                    pass.draw(0..(w - 1) * (h - 1) * 6, 0..1);
+                    pass.set_index_buffer(cloud.mesh_indices.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..(gw - 1) * (gh - 1) * 6, 0, 0..1);
                     pass.set_pipeline(&p.skirt);
-                    pass.draw(0..w * h * 6, 0..1);
+                    pass.set_index_buffer(
+                        cloud.skirt_indices.slice(..),
+                        wgpu::IndexFormat::Uint32,
+                    );
+                    pass.draw_indexed(0..gw * gh * 6, 0, 0..1);
                 }
                 CloudStyle::Points => {
                     pass.set_pipeline(&p.points);
@@ -773,6 +920,11 @@ impl OffscreenTarget {
     /// The texture (to show in a desktop window).
     pub fn texture(&self) -> &wgpu::Texture {
         &self.texture
+    }
+
+    /// A view of the texture (to sample it, e.g. as an egui image).
+    pub fn view(&self) -> &wgpu::TextureView {
+        &self.view
     }
 
     /// Reads the image back: sRGB RGBA8, row-major from the top-left.

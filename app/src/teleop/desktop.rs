@@ -1,0 +1,689 @@
+//! The desktop teleoperation window: winit, a wgpu surface, egui. The operator view
+//! (the gap-filled cloud from the free camera, with the markers, the intent arrow, the
+//! target ghost and the HUD) is drawn offscreen at the size of the 3-D area and shown
+//! as an egui image beside the panel; the mouse over it drives the camera and the
+//! gripper target. The physics runs on its own thread ([`super::session`]); this loop
+//! only reads its latest scene and sends it the hand.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use nalgebra::Vector3;
+use vril_render::{
+    CloudStyle, Gpu, Hud, OffscreenTarget, OperatorView, Overlays, RgbdTarget, SceneRenderer,
+};
+use vril_sim::{Arm, Scene};
+use winit::application::ApplicationHandler;
+use winit::event::WindowEvent;
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::window::{Window, WindowId};
+
+use super::input::{FreeCamera, HandTarget};
+use super::session::{HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
+use super::{FrameStats, TeleopReport};
+
+/// The window's size at start (logical pixels).
+pub const WINDOW_SIZE: (u32, u32) = (1280, 720);
+/// Width of the side panel (points).
+pub const PANEL_WIDTH: f32 = 260.0;
+/// The head camera's operator frames: the Carmine's 30 Hz.
+const CAMERA_PERIOD: Duration = Duration::from_micros(33_333);
+/// The window title (tests find the window by it).
+pub const TITLE: &str = "vril teleop";
+
+/// Runs the desktop window until it is closed or `frames` frames are drawn.
+pub fn run(gpu: &Gpu, config: SessionConfig, frames: Option<u64>) -> anyhow::Result<TeleopReport> {
+    let event_loop = EventLoop::new().map_err(|e| {
+        anyhow::anyhow!(
+            "no display to open the teleoperation window on ({e}); set DISPLAY, or run under Xvfb"
+        )
+    })?;
+    event_loop.set_control_flow(ControlFlow::Poll);
+    let mut app = App {
+        gpu: gpu.clone(),
+        config: Some(config),
+        frames,
+        window: None,
+        error: None,
+        report: None,
+    };
+    event_loop
+        .run_app(&mut app)
+        .context("the window's event loop")?;
+    if let Some(e) = app.error {
+        return Err(e);
+    }
+    app.report
+        .context("the window closed before it opened (no display?)")
+}
+
+struct App {
+    gpu: Gpu,
+    config: Option<SessionConfig>,
+    frames: Option<u64>,
+    window: Option<Desktop>,
+    error: Option<anyhow::Error>,
+    report: Option<TeleopReport>,
+}
+
+impl App {
+    fn fail(&mut self, el: &ActiveEventLoop, e: anyhow::Error) {
+        self.error = Some(e);
+        self.close(el);
+    }
+
+    fn close(&mut self, el: &ActiveEventLoop) {
+        if let Some(d) = self.window.take() {
+            match d.finish() {
+                Ok(r) => self.report = Some(r),
+                Err(e) => {
+                    if self.error.is_none() {
+                        self.error = Some(e);
+                    }
+                }
+            }
+        }
+        el.exit();
+    }
+}
+
+impl ApplicationHandler for App {
+    fn resumed(&mut self, el: &ActiveEventLoop) {
+        let Some(config) = self.config.take() else {
+            return;
+        };
+        match Desktop::open(el, &self.gpu, config) {
+            Ok(d) => self.window = Some(d),
+            Err(e) => self.fail(el, e),
+        }
+    }
+
+    fn window_event(&mut self, el: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let Some(d) = self.window.as_mut() else {
+            return;
+        };
+        let arrived = Instant::now();
+        let response = d.egui_state.on_window_event(&d.window, &event);
+        if response.repaint {
+            d.last_event = Some(arrived);
+        }
+        match event {
+            WindowEvent::CloseRequested => self.close(el),
+            WindowEvent::Resized(size) => d.resize(size.width, size.height),
+            WindowEvent::RedrawRequested => {
+                match d.frame() {
+                    Ok(true) => {}
+                    Ok(false) => self.close(el),
+                    Err(e) => self.fail(el, e),
+                }
+                if let Some(d) = self.window.as_ref()
+                    && self.frames.is_some_and(|n| d.stats.frames >= n)
+                {
+                    self.close(el);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, _el: &ActiveEventLoop) {
+        if let Some(d) = &self.window {
+            d.window.request_redraw();
+        }
+    }
+}
+
+/// The open window and everything it draws with.
+struct Desktop {
+    window: Arc<Window>,
+    gpu: Gpu,
+    surface: vril_render::wgpu::Surface<'static>,
+    surface_config: vril_render::wgpu::SurfaceConfiguration,
+    egui_ctx: egui::Context,
+    egui_state: egui_winit::State,
+    egui_renderer: egui_wgpu::Renderer,
+    scene_renderer: SceneRenderer,
+    head: RgbdTarget,
+    view: OperatorView,
+    view_target: Option<(OffscreenTarget, egui::TextureId)>,
+    session: Session,
+    task: String,
+    camera: FreeCamera,
+    hand: Option<HandTarget>,
+    hand_episode: u64,
+    scene: Option<Arc<Scene>>,
+    scene_number: u64,
+    camera_rendered: Option<Instant>,
+    status: Status,
+    stats: FrameStats,
+    last_event: Option<Instant>,
+    started: Instant,
+}
+
+impl Desktop {
+    fn open(el: &ActiveEventLoop, gpu: &Gpu, config: SessionConfig) -> anyhow::Result<Self> {
+        let task = config.task.as_str().to_owned();
+        let attributes = Window::default_attributes()
+            .with_title(TITLE)
+            .with_inner_size(winit::dpi::LogicalSize::new(WINDOW_SIZE.0, WINDOW_SIZE.1));
+        let window = Arc::new(
+            el.create_window(attributes)
+                .context("opening the teleoperation window")?,
+        );
+        let surface = gpu
+            .instance
+            .create_surface(Arc::clone(&window))
+            .context("a wgpu surface for the window")?;
+        let caps = surface.get_capabilities(&gpu.adapter);
+        // egui wants a non-sRGB target; the operator view is sampled from its own sRGB
+        // texture, so the picture is the same either way.
+        let format = caps
+            .formats
+            .iter()
+            .copied()
+            .find(|f| !f.is_srgb())
+            .or_else(|| caps.formats.first().copied())
+            .with_context(|| {
+                format!(
+                    "the adapter {} cannot present to this window",
+                    gpu.adapter_line()
+                )
+            })?;
+        let size = window.inner_size();
+        let surface_config = vril_render::wgpu::SurfaceConfiguration {
+            usage: vril_render::wgpu::TextureUsages::RENDER_ATTACHMENT,
+            format,
+            width: size.width.max(1),
+            height: size.height.max(1),
+            present_mode: vril_render::wgpu::PresentMode::AutoNoVsync,
+            desired_maximum_frame_latency: 2,
+            alpha_mode: caps
+                .alpha_modes
+                .first()
+                .copied()
+                .unwrap_or(vril_render::wgpu::CompositeAlphaMode::Auto),
+            view_formats: vec![],
+            color_space: vril_render::wgpu::SurfaceColorSpace::default(),
+        };
+        surface.configure(&gpu.device, &surface_config);
+        let egui_ctx = egui::Context::default();
+        let egui_state = egui_winit::State::new(
+            egui_ctx.clone(),
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            Some(gpu.device.limits().max_texture_dimension_2d as usize),
+        );
+        let egui_renderer =
+            egui_wgpu::Renderer::new(&gpu.device, format, egui_wgpu::RendererOptions::default());
+        let session = Session::start(gpu, config)?;
+        let (scene, scene_number) = session.scene();
+        let scene = scene.context("the session published no scene")?;
+        let head_camera = scene.head_camera;
+        let head = RgbdTarget::new(gpu, head_camera.intrinsics).context("the head camera target")?;
+        // Start behind and above the head, looking at the table in front of the robot.
+        let eye = head_camera.world_from_camera.translation.vector + Vector3::new(-0.25, 0.0, 0.15);
+        let camera = FreeCamera::looking(eye, Vector3::new(0.62, -0.05, 0.7));
+        Ok(Self {
+            window,
+            gpu: gpu.clone(),
+            surface,
+            surface_config,
+            egui_ctx,
+            egui_state,
+            egui_renderer,
+            scene_renderer: SceneRenderer::new(gpu),
+            head,
+            view: OperatorView::new(gpu),
+            view_target: None,
+            status: session.status(),
+            session,
+            task,
+            camera,
+            hand: None,
+            hand_episode: 0,
+            scene: Some(scene),
+            scene_number: scene_number.wrapping_sub(1),
+            camera_rendered: None,
+            stats: FrameStats::default(),
+            last_event: None,
+            started: Instant::now(),
+        })
+    }
+
+    fn resize(&mut self, width: u32, height: u32) {
+        if width > 0 && height > 0 {
+            self.surface_config.width = width;
+            self.surface_config.height = height;
+            self.surface.configure(&self.gpu.device, &self.surface_config);
+        }
+    }
+
+    /// Draws one frame. `Ok(false)`: the person asked to quit.
+    fn frame(&mut self) -> anyhow::Result<bool> {
+        let frame_start = Instant::now();
+        self.status = self.session.status();
+        if let Some(e) = &self.status.error
+            && !self.session.running()
+        {
+            anyhow::bail!("the physics thread stopped: {e}");
+        }
+        let (scene, number) = self.session.scene();
+        if let Some(s) = scene {
+            self.scene = Some(s);
+        }
+        let Some(scene) = self.scene.clone() else {
+            return Ok(true);
+        };
+        let right = scene.grippers.iter().find(|g| g.arm == Arm::Right).cloned();
+        // A new episode (reset): the hand re-anchors at the gripper.
+        if self.hand.is_none() || self.hand_episode != self.status.episode {
+            if let Some(g) = &right {
+                self.hand = Some(HandTarget::at(g.world_from_tool, g.closed));
+                self.hand_episode = self.status.episode;
+            }
+        }
+        // The head camera at the Carmine's rate, from the newest scene.
+        let camera_due = self
+            .camera_rendered
+            .is_none_or(|t| t.elapsed() >= CAMERA_PERIOD);
+        if number != self.scene_number && camera_due {
+            self.scene_renderer.upload(&scene);
+            self.scene_renderer
+                .render(&mut self.head, &scene.head_camera.world_from_camera);
+            self.scene_number = number;
+            self.camera_rendered = Some(Instant::now());
+        }
+
+        let raw = self.egui_state.take_egui_input(&self.window);
+        let pixels_per_point = raw
+            .viewports
+            .get(&egui::ViewportId::ROOT)
+            .and_then(|v| v.native_pixels_per_point)
+            .unwrap_or(1.0);
+        let texture = self.view_target.as_ref().map(|(_, id)| *id);
+        let mut actions = UiActions::default();
+        let status = self.status.clone();
+        let task = self.task.clone();
+        let hand_closed = self.hand.as_ref().is_some_and(|h| h.closed);
+        let output = self.egui_ctx.run_ui(raw, |ui| {
+            actions = draw_ui(ui, &task, &status, hand_closed, texture);
+        });
+        self.egui_state
+            .handle_platform_output(&self.window, output.platform_output);
+        let quit = actions.quit;
+        let view_px = (
+            (actions.view_size.x * pixels_per_point).round().max(1.0) as u32,
+            (actions.view_size.y * pixels_per_point).round().max(1.0) as u32,
+        );
+        self.apply(&actions, view_px, pixels_per_point);
+
+        // The operator view, offscreen at the 3-D area's size.
+        if self
+            .view_target
+            .as_ref()
+            .is_none_or(|(t, _)| (t.width, t.height) != view_px)
+        {
+            let target = OffscreenTarget::new(&self.gpu, view_px.0, view_px.1)?;
+            let id = match self.view_target.take() {
+                Some((_, id)) => {
+                    self.egui_renderer.update_egui_texture_from_wgpu_texture(
+                        &self.gpu.device,
+                        target.view(),
+                        vril_render::wgpu::FilterMode::Linear,
+                        id,
+                    );
+                    id
+                }
+                None => self.egui_renderer.register_native_texture(
+                    &self.gpu.device,
+                    target.view(),
+                    vril_render::wgpu::FilterMode::Linear,
+                ),
+            };
+            self.view_target = Some((target, id));
+        }
+        let mut overlays = Overlays::from_scene(
+            &scene,
+            Some(hud(&self.task, &self.status, self.started.elapsed().as_secs_f64())),
+        );
+        // The ghost and the arrow show where the hand sends the gripper now.
+        if let Some(h) = &self.hand {
+            for g in overlays.grippers.iter_mut().filter(|g| g.arm == Arm::Right) {
+                g.world_from_target = h.world_from_target;
+                g.closed = h.closed;
+            }
+        }
+        if let Some((target, _)) = &self.view_target {
+            let eye = target.eye(self.camera.view_camera(target.width, target.height));
+            self.view
+                .render(&self.head, &overlays, CloudStyle::Surface, &[eye])?;
+        }
+
+        // egui over the surface.
+        let frame = match self.surface.get_current_texture() {
+            vril_render::wgpu::CurrentSurfaceTexture::Success(f)
+            | vril_render::wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            other => {
+                self.resize(self.surface_config.width, self.surface_config.height);
+                tracing_skip(&other);
+                return Ok(!quit);
+            }
+        };
+        let target_view = frame.texture.create_view(&Default::default());
+        let screen = egui_wgpu::ScreenDescriptor {
+            size_in_pixels: [self.surface_config.width, self.surface_config.height],
+            pixels_per_point,
+        };
+        let jobs = self.egui_ctx.tessellate(output.shapes, pixels_per_point);
+        for (id, deltas) in &output.textures_delta.set {
+            for delta in deltas {
+                self.egui_renderer
+                    .update_texture(&self.gpu.device, &self.gpu.queue, *id, delta);
+            }
+        }
+        let mut encoder =
+            self.gpu
+                .device
+                .create_command_encoder(&vril_render::wgpu::CommandEncoderDescriptor {
+                    label: Some("teleop window"),
+                });
+        let extra = self.egui_renderer.update_buffers(
+            &self.gpu.device,
+            &self.gpu.queue,
+            &mut encoder,
+            &jobs,
+            &screen,
+        );
+        {
+            let pass = encoder.begin_render_pass(&vril_render::wgpu::RenderPassDescriptor {
+                label: Some("egui"),
+                color_attachments: &[Some(vril_render::wgpu::RenderPassColorAttachment {
+                    view: &target_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: vril_render::wgpu::Operations {
+                        load: vril_render::wgpu::LoadOp::Clear(vril_render::wgpu::Color::BLACK),
+                        store: vril_render::wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            let mut pass = pass.forget_lifetime();
+            self.egui_renderer.render(&mut pass, &jobs, &screen);
+        }
+        self.gpu
+            .queue
+            .submit(extra.into_iter().chain([encoder.finish()]));
+        self.window.pre_present_notify();
+        self.gpu.queue.present(frame);
+        for id in &output.textures_delta.free {
+            self.egui_renderer.free_texture(id);
+        }
+        self.stats
+            .record(frame_start.elapsed(), self.status.real_time_factor);
+        Ok(!quit)
+    }
+
+    /// Turns the UI's input into camera moves, hand moves and session requests.
+    fn apply(&mut self, a: &UiActions, view_px: (u32, u32), pixels_per_point: f32) {
+        let px = |v: egui::Vec2| {
+            (
+                f64::from(v.x * pixels_per_point),
+                f64::from(v.y * pixels_per_point),
+            )
+        };
+        let (dx, dy) = px(a.orbit);
+        self.camera.orbit(dx, dy);
+        let (dx, dy) = px(a.pan);
+        self.camera.pan(dx, dy, view_px.1);
+        self.camera.zoom(a.zoom);
+        let (f, r, u) = a.fly;
+        self.camera.fly(f, r, u);
+        let view = self.camera.view_camera(view_px.0, view_px.1);
+        let tool = self
+            .scene
+            .as_ref()
+            .and_then(|s| s.grippers.iter().find(|g| g.arm == Arm::Right))
+            .map(|g| g.world_from_tool);
+        let episode = self.status.episode;
+        if let Some(hand) = self.hand.as_mut() {
+            let before = hand.clone();
+            if let Some(tool) = tool {
+                hand.set_clutch(a.clutch, &tool);
+            }
+            let (dx, dy) = px(a.drag);
+            if a.rotate {
+                hand.rotate(&view, dx, dy);
+            } else {
+                hand.drag(&view, view_px.1, dx, dy);
+            }
+            hand.push(&view, a.depth);
+            if a.trigger {
+                hand.closed = !hand.closed;
+            }
+            if *hand != before {
+                let (t, c) = (hand.world_from_target, hand.closed);
+                self.session.set_hand(episode, &t, c);
+                if let Some(arrived) = self.last_event.take() {
+                    self.stats.input_seen(arrived.elapsed());
+                }
+            }
+        }
+        for r in &a.requests {
+            self.session.request(r.clone());
+        }
+    }
+
+    fn finish(self) -> anyhow::Result<TeleopReport> {
+        let Self {
+            session,
+            stats,
+            hand,
+            scene,
+            task,
+            ..
+        } = self;
+        let status = session.stop()?;
+        Ok(TeleopReport::new(
+            task,
+            stats,
+            status,
+            hand.map(|h| h.world_from_target),
+            scene.as_deref(),
+        ))
+    }
+}
+
+fn tracing_skip(_status: &vril_render::wgpu::CurrentSurfaceTexture) {
+    // A lost or outdated surface is reconfigured above and the frame skipped; the next
+    // frame draws normally.
+}
+
+/// What the UI asked for this frame.
+#[derive(Default)]
+struct UiActions {
+    view_size: egui::Vec2,
+    orbit: egui::Vec2,
+    pan: egui::Vec2,
+    zoom: f64,
+    fly: (f64, f64, f64),
+    drag: egui::Vec2,
+    rotate: bool,
+    depth: f64,
+    trigger: bool,
+    clutch: bool,
+    requests: Vec<Request>,
+    quit: bool,
+}
+
+/// Fly speed (m per frame a key is held).
+const FLY_STEP_M: f64 = 0.01;
+
+fn draw_ui(
+    ui: &mut egui::Ui,
+    task: &str,
+    status: &Status,
+    closed: bool,
+    texture: Option<egui::TextureId>,
+) -> UiActions {
+    let mut a = UiActions::default();
+    egui::Panel::right("teleop panel")
+        .resizable(false)
+        .exact_size(PANEL_WIDTH)
+        .show(ui, |ui| {
+            ui.heading("vril teleop");
+            ui.label(format!("task: {task}"));
+            ui.label(format!("initial state: train seed {}", status.seed));
+            ui.label(format!(
+                "tick {} / {}",
+                status.tick, status.time_limit_ticks
+            ));
+            ui.label(if status.judging {
+                "judging...".to_owned()
+            } else if status.recording {
+                "RECORDING".to_owned()
+            } else {
+                "not recording".to_owned()
+            });
+            match status.success_now {
+                Some(true) => ui.colored_label(egui::Color32::GREEN, "success test passes"),
+                Some(false) => ui.label("success test: not yet"),
+                None => ui.label(" "),
+            };
+            ui.label(format!("gripper: {}", if closed { "closed" } else { "open" }));
+            ui.label(format!("governor interventions: {}", status.interventions));
+            ui.label(format!("physics: {:.2}x real time", status.real_time_factor));
+            ui.label(format!("episodes kept: {}", status.kept));
+            if let Some(last) = &status.last {
+                ui.label(format!(
+                    "last: {} ({} ticks): {}",
+                    if last.success { "success" } else { "failure" },
+                    last.ticks,
+                    last.detail
+                ));
+            }
+            if let Some(e) = &status.error {
+                ui.colored_label(egui::Color32::LIGHT_RED, e);
+            }
+            ui.separator();
+            ui.horizontal(|ui| {
+                if status.recording {
+                    if ui.button("Stop (Enter)").clicked() {
+                        a.requests.push(Request::StopRecording);
+                    }
+                } else if ui.button("Record (Enter)").clicked() {
+                    a.requests.push(Request::StartRecording);
+                }
+                if ui.button("Reset (R)").clicked() {
+                    a.requests.push(Request::Reset);
+                }
+            });
+            ui.separator();
+            ui.label("left drag: move the target (Ctrl: turn it)");
+            ui.label("wheel over the view: zoom (Shift: target depth)");
+            ui.label("right drag: orbit   middle drag: pan");
+            ui.label("W A S D Q E: fly   arrows: head");
+            ui.label("Space: trigger   C (hold): clutch");
+            ui.label("Esc: quit");
+        });
+    egui::CentralPanel::no_frame().show(ui, |ui| {
+        let size = ui.available_size();
+        a.view_size = size;
+        let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+        if let Some(id) = texture {
+            ui.painter().image(
+                id,
+                rect,
+                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                egui::Color32::WHITE,
+            );
+        }
+        let (modifiers, notches) = ui.input(|i| {
+            let notches: f32 = i
+                .events
+                .iter()
+                .map(|e| match e {
+                    egui::Event::MouseWheel { unit, delta, .. } => match unit {
+                        egui::MouseWheelUnit::Line => delta.y,
+                        egui::MouseWheelUnit::Point => delta.y / 50.0,
+                        egui::MouseWheelUnit::Page => delta.y * 10.0,
+                    },
+                    _ => 0.0,
+                })
+                .sum();
+            (i.modifiers, f64::from(notches))
+        });
+        let delta = response.drag_delta();
+        if response.dragged_by(egui::PointerButton::Primary) {
+            a.drag = delta;
+            a.rotate = modifiers.ctrl;
+        } else if response.dragged_by(egui::PointerButton::Secondary) {
+            a.orbit = delta;
+        } else if response.dragged_by(egui::PointerButton::Middle) {
+            a.pan = delta;
+        }
+        if response.hovered() && notches != 0.0 {
+            if modifiers.shift {
+                a.depth = -notches;
+            } else {
+                a.zoom = notches;
+            }
+        }
+    });
+    ui.input(|i| {
+        use egui::Key;
+        let held = |k: Key| if i.key_down(k) { FLY_STEP_M } else { 0.0 };
+        a.fly = (
+            held(Key::W) - held(Key::S),
+            held(Key::D) - held(Key::A),
+            held(Key::E) - held(Key::Q),
+        );
+        a.trigger = i.key_pressed(Key::Space);
+        a.clutch = i.key_down(Key::C);
+        if i.key_pressed(Key::Enter) {
+            a.requests.push(if status.recording {
+                Request::StopRecording
+            } else {
+                Request::StartRecording
+            });
+        }
+        if i.key_pressed(Key::R) {
+            a.requests.push(Request::Reset);
+        }
+        let turn = |k: Key| if i.key_pressed(k) { HEAD_STEP_RAD } else { 0.0 };
+        let (pan, tilt) = (
+            turn(Key::ArrowLeft) - turn(Key::ArrowRight),
+            turn(Key::ArrowDown) - turn(Key::ArrowUp),
+        );
+        if pan != 0.0 || tilt != 0.0 {
+            a.requests.push(Request::TurnHead { pan, tilt });
+        }
+        a.quit = i.key_pressed(Key::Escape);
+    });
+    a
+}
+
+/// The text in the view's corner.
+pub fn hud(task: &str, status: &Status, elapsed_s: f64) -> Hud {
+    let mut hud = Hud::status(task, status.recording, status.kept as usize, elapsed_s);
+    let white = [0.95, 0.95, 0.95, 1.0];
+    hud.lines.push((
+        format!("TICK: {}/{}", status.tick, status.time_limit_ticks),
+        white,
+    ));
+    hud.lines.push((
+        format!("GOVERNOR: {}", status.interventions),
+        white,
+    ));
+    if status.success_now == Some(true) {
+        hud.lines
+            .push(("SUCCESS TEST PASSES".to_owned(), [0.2, 1.0, 0.3, 1.0]));
+    }
+    hud
+}

@@ -1,0 +1,175 @@
+//! `vril teleop`: a person demonstrates a task. The physics runs on its own thread
+//! ([`session`]), the person's input becomes the gripper target ([`input`]), and the
+//! desktop window ([`desktop`]) or a headset ([`crate::xr`]) shows the operator view.
+//! Every demonstration is recorded as `vril demo` records them, operator `person`.
+
+pub mod desktop;
+pub mod input;
+pub mod session;
+
+use std::time::Duration;
+
+use nalgebra::Isometry3;
+use vril_sim::{Arm, Scene};
+
+use session::Status;
+
+/// Frame timing of a window or headset loop.
+#[derive(Clone, Debug, Default)]
+pub struct FrameStats {
+    /// Frames drawn.
+    pub frames: u64,
+    frame_s: Vec<f64>,
+    rtf: Vec<f64>,
+    input_s: Vec<f64>,
+}
+
+impl FrameStats {
+    /// Counts a frame that took `took`, with the physics at `rtf` real time.
+    pub fn record(&mut self, took: Duration, rtf: f64) {
+        self.frames += 1;
+        self.frame_s.push(took.as_secs_f64());
+        if rtf > 0.0 {
+            self.rtf.push(rtf);
+        }
+    }
+
+    /// Counts an input event that reached the session `took` after it arrived.
+    pub fn input_seen(&mut self, took: Duration) {
+        self.input_s.push(took.as_secs_f64());
+    }
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[s.len() / 2]
+}
+
+/// What a teleoperation run did, printed at the end (JSON with `--json`).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TeleopReport {
+    /// The task.
+    pub task: String,
+    /// Frames drawn.
+    pub frames: u64,
+    /// Median frame time (ms), the first 10 frames left out (start-up).
+    pub frame_ms: f64,
+    /// Median physics real-time factor while the window ran.
+    pub physics_rtf: f64,
+    /// Median time from an input event's arrival to the session receiving the hand (ms).
+    pub event_to_session_ms: f64,
+    /// The largest wait of an input for the controller (physics steps, 1 ms each).
+    pub worst_input_to_target_steps: u64,
+    /// Episodes kept in the dataset.
+    pub episodes_kept: u32,
+    /// The session's final status.
+    pub status: Status,
+    /// The hand's last target (world), `[x, y, z]`.
+    pub hand_target: Option<[f64; 3]>,
+    /// The gripper's measured tool point at the end, `[x, y, z]`.
+    pub tool: Option<[f64; 3]>,
+    /// The controller's last target at the end, `[x, y, z]`.
+    pub robot_target: Option<[f64; 3]>,
+    /// The gripper's measured opening at the end (m).
+    pub gripper_gap_m: Option<f64>,
+    /// Why the headset was not used, when `--xr` fell back to the desktop.
+    pub xr_fallback: Option<String>,
+}
+
+fn xyz(p: &Isometry3<f64>) -> [f64; 3] {
+    let t = p.translation.vector;
+    [t.x, t.y, t.z]
+}
+
+impl TeleopReport {
+    /// The report of a finished run.
+    pub fn new(
+        task: String,
+        stats: FrameStats,
+        status: Status,
+        hand: Option<Isometry3<f64>>,
+        scene: Option<&Scene>,
+    ) -> Self {
+        let right = scene.and_then(|s| s.grippers.iter().find(|g| g.arm == Arm::Right));
+        let settled: Vec<f64> = stats.frame_s.iter().skip(10).copied().collect();
+        Self {
+            task,
+            frames: stats.frames,
+            frame_ms: median(if settled.is_empty() {
+                &stats.frame_s
+            } else {
+                &settled
+            }) * 1e3,
+            physics_rtf: median(&stats.rtf),
+            event_to_session_ms: median(&stats.input_s) * 1e3,
+            worst_input_to_target_steps: status.worst_latency_steps,
+            episodes_kept: status.kept,
+            status,
+            hand_target: hand.as_ref().map(xyz),
+            tool: right.map(|g| xyz(&g.world_from_tool)),
+            robot_target: right.map(|g| xyz(&g.world_from_target)),
+            gripper_gap_m: right.map(|g| g.gap_m),
+            xr_fallback: None,
+        }
+    }
+
+    /// A readable summary.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "{}: {} frames, {:.1} ms a frame (median), physics {:.2}x real time, {} episodes kept\n",
+            self.task, self.frames, self.frame_ms, self.physics_rtf, self.episodes_kept
+        );
+        if let Some(last) = &self.status.last {
+            s += &format!(
+                "last episode: {} in {} ticks ({}){}\n",
+                if last.success { "success" } else { "failure" },
+                last.ticks,
+                last.detail,
+                last.path
+                    .as_ref()
+                    .map(|p| format!(", {}", p.display()))
+                    .unwrap_or_default()
+            );
+        }
+        if let Some(why) = &self.xr_fallback {
+            s += &format!("headset not used: {why}\n");
+        }
+        s
+    }
+}
+
+/// What `vril teleop` was asked.
+pub struct TeleopOptions {
+    /// The session.
+    pub session: session::SessionConfig,
+    /// Use a headset (falls back to the desktop window, saying why, when there is none).
+    pub xr: bool,
+    /// Draw this many frames, then stop (tests, benchmarks).
+    pub frames: Option<u64>,
+}
+
+/// Runs `vril teleop`: the headset when asked and present, else the desktop window.
+pub fn run(options: TeleopOptions) -> anyhow::Result<TeleopReport> {
+    use anyhow::Context as _;
+    let gpu = vril_render::Gpu::new(&vril_render::GpuConfig::default())
+        .context("a GPU (or Mesa's lavapipe) for the operator view")?;
+    let mut fallback = None;
+    if options.xr {
+        let probe = crate::xr::probe();
+        let why = probe.missing().unwrap_or_else(|| {
+            format!(
+                "found {probe:?}, but drawing into a headset is not built in this version \
+                 of vril yet (the loader, runtime and headset probe is)"
+            )
+        });
+        eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
+        fallback = Some(why);
+    }
+    let mut report = desktop::run(&gpu, options.session, options.frames)?;
+    report.xr_fallback = fallback;
+    Ok(report)
+}

@@ -1,0 +1,659 @@
+//! The teleoperation session: the robot's physics on its own thread, at 1 kHz in
+//! simulated time locked to wall time, taking the person's latest hand target at every
+//! 10 Hz control tick (through the same governor as every other driver), publishing a
+//! scene snapshot every 10 ms for whatever draws it, and recording episodes as `vril
+//! demo` does (operator `person`). The window (or headset) never waits for the physics
+//! and the physics never waits for the window: they meet only in [`Shared`], whose locks
+//! are held for a copy.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use nalgebra::Isometry3;
+use vril_learn::dataset::Dataset;
+use vril_render::{Gpu, PolicyCamera};
+use vril_sim::tasks::{Episode, Split, TaskName};
+use vril_sim::{Arm, Scene};
+
+use crate::demo::{episode_name, noise_for};
+use crate::recorder::{self, Operator, Recording};
+
+/// Physics steps between two published scenes (10 ms: 100 Hz, above any display's
+/// need for a robot that moves at most 1 m/s).
+pub const PUBLISH_EVERY_STEPS: u32 = 10;
+/// Physics steps per control tick.
+pub const STEPS_PER_TICK: u64 = 100;
+/// How far the physics may fall behind the wall clock before it stops trying to catch
+/// up (then the real-time factor reported drops below 1).
+const MAX_LAG: Duration = Duration::from_millis(100);
+/// Head pan and tilt per key press (rad).
+pub const HEAD_STEP_RAD: f64 = 0.05;
+
+/// What the session does.
+#[derive(Clone)]
+pub struct SessionConfig {
+    /// The task.
+    pub task: TaskName,
+    /// Initial states come from this split.
+    pub split: Split,
+    /// The first seed; each reset takes the next one not yet in the dataset.
+    pub first_seed: u64,
+    /// The dataset episodes are recorded into (none: practice only).
+    pub out: Option<PathBuf>,
+    /// The structured-light noise model on the recorded depth.
+    pub noise: bool,
+    /// Lock simulated time to wall time (off: as fast as possible, for tests).
+    pub realtime: bool,
+    /// Stream every recorded tick to Rerun.
+    pub rerun: Option<rerun::RecordingStream>,
+}
+
+/// A request from the person to the session.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Request {
+    /// A new seeded initial state (a recording in progress is finished and judged).
+    Reset,
+    /// Reset and start recording an episode.
+    StartRecording,
+    /// Stop recording: judge the episode and keep it (successes join the dataset,
+    /// failures go to `failures/`).
+    StopRecording,
+    /// Turn the head by these angles (rad).
+    TurnHead {
+        /// Pan (about the torso's vertical).
+        pan: f64,
+        /// Tilt (down positive).
+        tilt: f64,
+    },
+}
+
+/// The person's hand as the session last received it.
+#[derive(Clone, Debug)]
+pub struct HandInput {
+    /// The episode (see [`Status::episode`]) it was meant for: input for an earlier
+    /// one is ignored, so a reset never drags the new start towards an old target.
+    pub episode: u64,
+    /// Gripper target (base frame).
+    pub base_from_target: Isometry3<f64>,
+    /// Trigger: closed.
+    pub closed: bool,
+    /// Increases with every input.
+    pub seq: u64,
+    /// When it arrived.
+    pub arrived: Instant,
+    /// The physics step count when it arrived.
+    pub arrived_step: u64,
+}
+
+/// When an input reached the controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Applied {
+    /// The input's sequence number.
+    pub seq: u64,
+    /// Physics steps from its arrival to the target the controller uses.
+    pub latency_steps: u64,
+    /// Wall time from its arrival to the target the controller uses (s).
+    pub latency_s: f64,
+}
+
+/// A finished episode.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Finished {
+    /// Its file (in the dataset, or in `failures/`), when the session records to disk.
+    pub path: Option<PathBuf>,
+    /// The judge's verdict.
+    pub success: bool,
+    /// Why, in words.
+    pub detail: String,
+    /// Ticks recorded.
+    pub ticks: u32,
+}
+
+/// What the session shows.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Status {
+    /// Counts resets: the episode the robot is in now.
+    pub episode: u64,
+    /// The current initial state's seed.
+    pub seed: u64,
+    /// Control ticks since the reset.
+    pub tick: u32,
+    /// The task's time limit (ticks).
+    pub time_limit_ticks: u32,
+    /// An episode is being recorded.
+    pub recording: bool,
+    /// The judge is running on a finished episode.
+    pub judging: bool,
+    /// The task's success test on a copy of the world right now (while recording).
+    pub success_now: Option<bool>,
+    /// Episodes kept this session (successes in the dataset).
+    pub kept: u32,
+    /// The last finished episode.
+    pub last: Option<Finished>,
+    /// Governor interventions on the right arm since the reset.
+    pub interventions: u64,
+    /// Physics steps run.
+    pub steps: u64,
+    /// Simulated seconds per wall second over the last second.
+    pub real_time_factor: f64,
+    /// The last input that reached the controller.
+    pub applied: Option<Applied>,
+    /// The largest input-to-target latency seen (physics steps).
+    pub worst_latency_steps: u64,
+    /// The session stopped on an error.
+    pub error: Option<String>,
+}
+
+/// What the session and its viewers share.
+#[derive(Default)]
+pub struct Shared {
+    hand: Mutex<Option<HandInput>>,
+    scene: Mutex<Option<Arc<Scene>>>,
+    status: Mutex<Status>,
+    steps: AtomicU64,
+    scenes: AtomicU64,
+    quit: AtomicBool,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic on the other side poisons the lock; the data is still whole (every
+    // write is a single assignment), so keep using it.
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The running session, seen from the window.
+pub struct Session {
+    shared: Arc<Shared>,
+    requests: Sender<Request>,
+    thread: Option<JoinHandle<anyhow::Result<()>>>,
+    seq: u64,
+}
+
+impl Session {
+    /// Starts the physics thread on the first initial state. Returns once the first
+    /// scene is published.
+    pub fn start(gpu: &Gpu, config: SessionConfig) -> anyhow::Result<Self> {
+        let shared = Arc::new(Shared::default());
+        let (tx, rx) = channel();
+        let (ready_tx, ready_rx) = channel();
+        let gpu = gpu.clone();
+        let inner = Arc::clone(&shared);
+        let thread = std::thread::Builder::new()
+            .name("physics".into())
+            .spawn(move || {
+                let result = Physics::new(&gpu, config, inner.clone()).and_then(|mut p| {
+                    let _ = ready_tx.send(Ok(()));
+                    p.run(&rx)
+                });
+                if let Err(e) = &result {
+                    lock(&inner.status).error = Some(format!("{e:#}"));
+                    let _ = ready_tx.send(Err(anyhow::anyhow!("{e:#}")));
+                }
+                result
+            })
+            .context("starting the physics thread")?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e.context("starting the teleoperation session")),
+            Err(_) => anyhow::bail!("the physics thread ended before its first scene"),
+        }
+        Ok(Self {
+            shared,
+            requests: tx,
+            thread: Some(thread),
+            seq: 0,
+        })
+    }
+
+    /// Sends the hand's target; the controller takes it at the next control tick.
+    pub fn set_hand(&mut self, episode: u64, world_from_target: &Isometry3<f64>, closed: bool) {
+        self.seq += 1;
+        // World = base frame.
+        *lock(&self.shared.hand) = Some(HandInput {
+            episode,
+            base_from_target: *world_from_target,
+            closed,
+            seq: self.seq,
+            arrived: Instant::now(),
+            arrived_step: self.shared.steps.load(Ordering::Acquire),
+        });
+    }
+
+    /// Sends a request.
+    pub fn request(&self, r: Request) {
+        // The receiver lives as long as the physics thread; after it ended, requests
+        // have nobody to act on them and the status says why.
+        let _ = self.requests.send(r);
+    }
+
+    /// The latest scene and its number (it increases with every scene published).
+    pub fn scene(&self) -> (Option<Arc<Scene>>, u64) {
+        let s = lock(&self.shared.scene).clone();
+        (s, self.shared.scenes.load(Ordering::Acquire))
+    }
+
+    /// The status now.
+    pub fn status(&self) -> Status {
+        lock(&self.shared.status).clone()
+    }
+
+    /// Whether the physics thread is still running.
+    pub fn running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    /// Stops the physics thread; a recording in progress is judged and kept first.
+    pub fn stop(mut self) -> anyhow::Result<Status> {
+        self.finish()?;
+        Ok(self.status())
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
+        self.shared.quit.store(true, Ordering::Release);
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("the physics thread panicked"))),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        // Never lose a recording: the thread finishes it before it ends.
+        let _ = self.finish();
+    }
+}
+
+/// The physics thread's state.
+struct Physics {
+    config: SessionConfig,
+    shared: Arc<Shared>,
+    camera_gpu: Gpu,
+    episode: Episode,
+    dataset: Option<Dataset>,
+    seed: u64,
+    episode_count: u64,
+    recording: Option<(Recording, PolicyCamera)>,
+    kept: u32,
+    last: Option<Finished>,
+    clock: Clock,
+    applied: Option<Applied>,
+    worst_latency_steps: u64,
+    judge: LiveJudge,
+}
+
+impl Physics {
+    fn new(gpu: &Gpu, config: SessionConfig, shared: Arc<Shared>) -> anyhow::Result<Self> {
+        let dataset = match &config.out {
+            Some(dir) => Some(
+                Dataset::open(dir, config.task.as_str())
+                    .with_context(|| format!("opening the dataset {}", dir.display()))?
+                    .0,
+            ),
+            None => None,
+        };
+        let seed = next_free_seed(dataset.as_ref(), config.split, config.first_seed);
+        let episode = Episode::new(config.task, config.split, seed)?;
+        let mut p = Self {
+            config,
+            shared,
+            camera_gpu: gpu.clone(),
+            episode,
+            dataset,
+            seed,
+            episode_count: 0,
+            recording: None,
+            kept: 0,
+            last: None,
+            clock: Clock::new(),
+            applied: None,
+            worst_latency_steps: 0,
+            judge: LiveJudge::start(),
+        };
+        p.publish_scene();
+        p.publish_status(false);
+        Ok(p)
+    }
+
+    fn run(&mut self, requests: &Receiver<Request>) -> anyhow::Result<()> {
+        loop {
+            if self.shared.quit.load(Ordering::Acquire) {
+                self.stop_recording()?;
+                return Ok(());
+            }
+            loop {
+                match requests.try_recv() {
+                    Ok(r) => self.handle(r)?,
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => {
+                        self.stop_recording()?;
+                        return Ok(());
+                    }
+                }
+            }
+            self.tick()?;
+        }
+    }
+
+    fn handle(&mut self, r: Request) -> anyhow::Result<()> {
+        match r {
+            Request::Reset => {
+                self.stop_recording()?;
+                self.reset()?;
+            }
+            Request::StartRecording => {
+                if self.recording.is_none() {
+                    self.reset()?;
+                    let noise = self
+                        .config
+                        .noise
+                        .then(|| noise_for(self.config.task, self.config.split, self.seed));
+                    let camera = PolicyCamera::new(&self.camera_gpu, noise)
+                        .context("the head camera")?;
+                    let header = recorder::header(
+                        &self.episode,
+                        Operator::Person,
+                        noise.as_ref(),
+                        false,
+                        serde_json::json!({ "input": "teleop" }),
+                    );
+                    let dir = self.dataset.as_ref().map(Dataset::work_dir);
+                    if let Some(d) = &dir {
+                        std::fs::create_dir_all(d)
+                            .with_context(|| format!("creating {}", d.display()))?;
+                    }
+                    let name = episode_name(self.config.task, self.config.split, self.seed);
+                    let rec = Recording::start(
+                        dir.as_deref(),
+                        &name,
+                        &header,
+                        self.config.rerun.clone(),
+                    )?;
+                    self.recording = Some((rec, camera));
+                }
+            }
+            Request::StopRecording => self.stop_recording()?,
+            Request::TurnHead { pan, tilt } => {
+                let (p, t) = self.episode.world.head_angles();
+                self.episode.world.robot_mut().set_head(p + pan, t + tilt)?;
+            }
+        }
+        self.publish_status(false);
+        Ok(())
+    }
+
+    fn reset(&mut self) -> anyhow::Result<()> {
+        self.seed = next_free_seed(self.dataset.as_ref(), self.config.split, self.seed + 1);
+        self.episode = Episode::new(self.config.task, self.config.split, self.seed)?;
+        self.episode_count += 1;
+        // The hand starts where the gripper is: no jump on the first tick.
+        *lock(&self.shared.hand) = None;
+        self.clock = Clock::new();
+        self.publish_scene();
+        Ok(())
+    }
+
+    fn stop_recording(&mut self) -> anyhow::Result<()> {
+        let Some((rec, _camera)) = self.recording.take() else {
+            return Ok(());
+        };
+        self.publish_status(true);
+        let (path, outcome) = rec.finish(&mut self.episode)?;
+        let path = match (path, self.dataset.as_mut()) {
+            (Some(p), Some(dataset)) if outcome.success => {
+                self.kept += 1;
+                dataset.add(&p)?
+            }
+            (Some(p), Some(dataset)) => {
+                let failures = dataset.dir().join("failures");
+                std::fs::create_dir_all(&failures)?;
+                let to = failures.join(p.file_name().unwrap_or_default());
+                std::fs::rename(&p, &to)
+                    .with_context(|| format!("moving {} to {}", p.display(), to.display()))?;
+                to
+            }
+            (p, _) => p.unwrap_or_default(),
+        };
+        self.last = Some(Finished {
+            path: (!path.as_os_str().is_empty()).then_some(path),
+            success: outcome.success,
+            detail: outcome.detail,
+            ticks: outcome.length_ticks,
+        });
+        // The judge moved the robot: start the next episode from a fresh state.
+        self.reset()?;
+        self.publish_status(false);
+        Ok(())
+    }
+
+    /// One control tick: take the hand, command, step 100 ms paced by the wall clock.
+    fn tick(&mut self) -> anyhow::Result<()> {
+        let hand = lock(&self.shared.hand)
+            .clone()
+            .filter(|h| h.episode == self.episode_count);
+        let robot = self.episode.world.robot();
+        let before = robot.target(Arm::Right);
+        let (target, closed) = match &hand {
+            Some(h) => (h.base_from_target, h.closed),
+            None => (before, robot.gripper_closed(Arm::Right)),
+        };
+        if let Some(h) = &hand {
+            let steps = self.shared.steps.load(Ordering::Acquire);
+            let applied = Applied {
+                seq: h.seq,
+                latency_steps: steps.saturating_sub(h.arrived_step),
+                latency_s: h.arrived.elapsed().as_secs_f64(),
+            };
+            if self.applied.is_none_or(|a| a.seq != h.seq) {
+                self.worst_latency_steps = self.worst_latency_steps.max(applied.latency_steps);
+                self.applied = Some(applied);
+            }
+        }
+        let observation = match self.recording.as_mut() {
+            Some((_, camera)) => Some(self.episode.observe(camera)?),
+            None => None,
+        };
+        let at: Vec<u32> = (0..100).step_by(PUBLISH_EVERY_STEPS as usize).collect();
+        let shared = Arc::clone(&self.shared);
+        let clock = &mut self.clock;
+        let realtime = self.config.realtime;
+        let command = self.episode.command_observing(&target, closed, &at, &mut |world| {
+            if realtime {
+                clock.pace(u64::from(PUBLISH_EVERY_STEPS));
+            }
+            *lock(&shared.scene) = Some(Arc::new(world.scene()));
+            shared.scenes.fetch_add(1, Ordering::AcqRel);
+            shared
+                .steps
+                .fetch_add(u64::from(PUBLISH_EVERY_STEPS), Ordering::AcqRel);
+            Ok(())
+        });
+        if let Err(e) = command {
+            // A rejected target (NaN from a device) is named and skipped, never fatal.
+            lock(&self.shared.status).error = Some(format!("target refused: {e}"));
+            // Nothing stepped: run the tick with the last accepted target.
+            self.episode.command(&before, closed)?;
+            self.shared.steps.fetch_add(STEPS_PER_TICK, Ordering::AcqRel);
+        }
+        if let (Some((rec, _)), Some(o)) = (self.recording.as_mut(), observation.as_ref()) {
+            rec.tick(&self.episode, o, &before, closed, Operator::Person)?;
+            if self.judge.idle() && self.clock.since_judged() > Duration::from_secs(1) {
+                self.judge.submit(self.episode.snapshot()?);
+                self.clock.judged();
+            }
+        }
+        if self.recording.is_some() && self.episode.timed_out() {
+            self.stop_recording()?;
+        }
+        self.publish_status(false);
+        Ok(())
+    }
+
+    fn publish_scene(&self) {
+        *lock(&self.shared.scene) = Some(Arc::new(self.episode.world.scene()));
+        self.shared.scenes.fetch_add(1, Ordering::AcqRel);
+    }
+
+    fn publish_status(&mut self, judging: bool) {
+        let robot = self.episode.world.robot();
+        let status = Status {
+            episode: self.episode_count,
+            seed: self.seed,
+            tick: self.episode.ticks,
+            time_limit_ticks: self.episode.info().time_limit_ticks,
+            recording: self.recording.is_some(),
+            judging,
+            success_now: if self.recording.is_some() {
+                self.judge.verdict()
+            } else {
+                None
+            },
+            kept: self.kept,
+            last: self.last.clone(),
+            interventions: robot.governor_stats(Arm::Right).interventions(),
+            steps: self.shared.steps.load(Ordering::Acquire),
+            real_time_factor: self.clock.real_time_factor(),
+            applied: self.applied,
+            worst_latency_steps: self.worst_latency_steps,
+            error: lock(&self.shared.status).error.clone(),
+        };
+        if self.recording.is_none() {
+            self.judge.clear();
+        }
+        *lock(&self.shared.status) = status;
+    }
+}
+
+/// The next seed from `from` whose episode is not in the dataset yet.
+fn next_free_seed(dataset: Option<&Dataset>, split: Split, from: u64) -> u64 {
+    let mut seed = from;
+    while dataset.is_some_and(|d| d.contains(split.as_str(), seed)) {
+        seed += 1;
+    }
+    seed
+}
+
+/// Simulated time locked to the wall clock.
+struct Clock {
+    anchor: Instant,
+    steps: u64,
+    window: (Instant, u64),
+    rtf: f64,
+    judged: Instant,
+}
+
+impl Clock {
+    fn new() -> Self {
+        let now = Instant::now();
+        Self {
+            anchor: now,
+            steps: 0,
+            window: (now, 0),
+            rtf: 0.0,
+            judged: now,
+        }
+    }
+
+    /// Counts `steps` more physics steps (1 ms each) and waits until the wall clock
+    /// reaches them; when the physics has fallen more than [`MAX_LAG`] behind, it
+    /// re-anchors instead of racing to catch up.
+    fn pace(&mut self, steps: u64) {
+        self.steps += steps;
+        let due = self.anchor + Duration::from_millis(self.steps);
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        } else if now - due > MAX_LAG {
+            self.anchor = now - Duration::from_millis(self.steps);
+        }
+        let (t0, s0) = self.window;
+        let elapsed = t0.elapsed();
+        if elapsed >= Duration::from_secs(1) {
+            self.rtf = (self.steps - s0) as f64 * 1e-3 / elapsed.as_secs_f64();
+            self.window = (Instant::now(), self.steps);
+        }
+    }
+
+    fn real_time_factor(&self) -> f64 {
+        self.rtf
+    }
+
+    fn since_judged(&self) -> Duration {
+        self.judged.elapsed()
+    }
+
+    fn judged(&mut self) {
+        self.judged = Instant::now();
+    }
+}
+
+/// The task's success test run on a copy of the episode, on its own thread, so the
+/// person sees when the task is done without the physics pausing for the rest wait.
+struct LiveJudge {
+    jobs: Option<Sender<Vec<u8>>>,
+    busy: Arc<AtomicBool>,
+    verdict: Arc<Mutex<Option<bool>>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl LiveJudge {
+    fn start() -> Self {
+        let (tx, rx) = channel::<Vec<u8>>();
+        let busy = Arc::new(AtomicBool::new(false));
+        let verdict = Arc::new(Mutex::new(None));
+        let (b, v) = (Arc::clone(&busy), Arc::clone(&verdict));
+        let thread = std::thread::Builder::new()
+            .name("live-judge".into())
+            .spawn(move || {
+                while let Ok(bytes) = rx.recv() {
+                    let result = Episode::restore(&bytes).and_then(|mut ep| ep.evaluate());
+                    *lock(&v) = result.ok().map(|o| o.success);
+                    b.store(false, Ordering::Release);
+                }
+            })
+            .ok();
+        Self {
+            jobs: thread.as_ref().map(|_| tx),
+            busy,
+            verdict,
+            thread,
+        }
+    }
+
+    fn idle(&self) -> bool {
+        self.jobs.is_some() && !self.busy.load(Ordering::Acquire)
+    }
+
+    fn submit(&self, snapshot: Vec<u8>) {
+        if let Some(tx) = &self.jobs {
+            self.busy.store(true, Ordering::Release);
+            if tx.send(snapshot).is_err() {
+                self.busy.store(false, Ordering::Release);
+            }
+        }
+    }
+
+    fn verdict(&self) -> Option<bool> {
+        *lock(&self.verdict)
+    }
+
+    fn clear(&self) {
+        *lock(&self.verdict) = None;
+    }
+}
+
+impl Drop for LiveJudge {
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
