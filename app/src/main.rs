@@ -80,6 +80,10 @@ enum Command {
         /// Draw this many frames, then stop (a recording in progress is kept).
         #[arg(long)]
         frames: Option<u64>,
+        /// Draw the cloud from every N-th camera pixel (1 to 4; default: chosen from
+        /// the frame rate, 1 on a GPU).
+        #[arg(long)]
+        stride: Option<u32>,
         /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
@@ -411,9 +415,16 @@ fn main() -> anyhow::Result<()> {
             no_noise,
             xr,
             frames,
+            stride,
             rerun,
             json,
         } => {
+            if stride.is_some_and(|s| !(1..=vril_render::MAX_STRIDE).contains(&s)) {
+                anyhow::bail!(
+                    "--stride must be between 1 and {}",
+                    vril_render::MAX_STRIDE
+                );
+            }
             let rerun = rerun
                 .as_ref()
                 .map(|r| vril::rerun_sink::open(r, "vril teleop"))
@@ -430,6 +441,7 @@ fn main() -> anyhow::Result<()> {
                 },
                 xr,
                 frames,
+                stride,
             };
             let report = vril::teleop::run(options)?;
             if let Some(rec) = &rerun {

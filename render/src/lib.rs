@@ -29,7 +29,9 @@ mod target;
 pub use gpu::{Gpu, GpuConfig, block_on};
 pub use head_camera::PolicyCamera;
 pub use noise::SensorNoise;
-pub use operator::{CloudStride, CloudStyle, Eye, Hud, OffscreenTarget, OperatorView, Overlays};
+pub use operator::{
+    CloudStride, CloudStyle, Eye, Hud, MAX_STRIDE, OffscreenTarget, OperatorView, Overlays,
+};
 pub use projection::{Frustum, ViewCamera};
 pub use scene_pass::SceneRenderer;
 pub use target::{RgbdFrame, RgbdTarget};

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use nalgebra::Vector3;
 use vril_render::{
-    CloudStyle, Gpu, Hud, OffscreenTarget, OperatorView, Overlays, RgbdTarget, SceneRenderer,
+    CloudStride, CloudStyle, Eye, Gpu, Hud, OperatorView, Overlays, RgbdTarget, SceneRenderer,
 };
 use vril_sim::{Arm, Scene};
 use winit::application::ApplicationHandler;
@@ -29,11 +29,19 @@ pub const WINDOW_SIZE: (u32, u32) = (1280, 720);
 pub const PANEL_WIDTH: f32 = 260.0;
 /// The head camera's operator frames: the Carmine's 30 Hz.
 const CAMERA_PERIOD: Duration = Duration::from_micros(33_333);
+/// The frame time the desktop loop keeps to (20 frames a second), lowering the cloud's
+/// sample density when it cannot.
+pub const FRAME_BUDGET_S: f64 = 0.045;
 /// The window title (tests find the window by it).
 pub const TITLE: &str = "vril teleop";
 
 /// Runs the desktop window until it is closed or `frames` frames are drawn.
-pub fn run(gpu: &Gpu, config: SessionConfig, frames: Option<u64>) -> anyhow::Result<TeleopReport> {
+pub fn run(
+    gpu: &Gpu,
+    config: SessionConfig,
+    frames: Option<u64>,
+    stride: Option<u32>,
+) -> anyhow::Result<TeleopReport> {
     let event_loop = EventLoop::new().map_err(|e| {
         anyhow::anyhow!(
             "no display to open the teleoperation window on ({e}); set DISPLAY, or run under Xvfb"
@@ -44,6 +52,7 @@ pub fn run(gpu: &Gpu, config: SessionConfig, frames: Option<u64>) -> anyhow::Res
         gpu: gpu.clone(),
         config: Some(config),
         frames,
+        stride,
         window: None,
         error: None,
         report: None,
@@ -62,6 +71,7 @@ struct App {
     gpu: Gpu,
     config: Option<SessionConfig>,
     frames: Option<u64>,
+    stride: Option<u32>,
     window: Option<Desktop>,
     error: Option<anyhow::Error>,
     report: Option<TeleopReport>,
@@ -93,7 +103,7 @@ impl ApplicationHandler for App {
         let Some(config) = self.config.take() else {
             return;
         };
-        match Desktop::open(el, &self.gpu, config) {
+        match Desktop::open(el, &self.gpu, config, self.stride) {
             Ok(d) => self.window = Some(d),
             Err(e) => self.fail(el, e),
         }
@@ -146,7 +156,8 @@ struct Desktop {
     scene_renderer: SceneRenderer,
     head: RgbdTarget,
     view: OperatorView,
-    view_target: Option<(OffscreenTarget, egui::TextureId)>,
+    /// Chooses the cloud's stride from frame times (none: fixed by the caller).
+    stride: Option<CloudStride>,
     session: Session,
     task: String,
     camera: FreeCamera,
@@ -162,7 +173,12 @@ struct Desktop {
 }
 
 impl Desktop {
-    fn open(el: &ActiveEventLoop, gpu: &Gpu, config: SessionConfig) -> anyhow::Result<Self> {
+    fn open(
+        el: &ActiveEventLoop,
+        gpu: &Gpu,
+        config: SessionConfig,
+        stride: Option<u32>,
+    ) -> anyhow::Result<Self> {
         let task = config.task.as_str().to_owned();
         let attributes = Window::default_attributes()
             .with_title(TITLE)
@@ -176,13 +192,13 @@ impl Desktop {
             .create_surface(Arc::clone(&window))
             .context("a wgpu surface for the window")?;
         let caps = surface.get_capabilities(&gpu.adapter);
-        // egui wants a non-sRGB target; the operator view is sampled from its own sRGB
-        // texture, so the picture is the same either way.
+        // The operator view draws straight into the surface and writes linear colour:
+        // an sRGB surface encodes it (egui draws into it too, in its linear mode).
         let format = caps
             .formats
             .iter()
             .copied()
-            .find(|f| !f.is_srgb())
+            .find(|f| f.is_srgb())
             .or_else(|| caps.formats.first().copied())
             .with_context(|| {
                 format!(
@@ -236,8 +252,15 @@ impl Desktop {
             egui_renderer,
             scene_renderer: SceneRenderer::new(gpu),
             head,
-            view: OperatorView::new(gpu),
-            view_target: None,
+            view: {
+                let mut v = OperatorView::new(gpu);
+                v.stride = stride.unwrap_or(1);
+                v
+            },
+            stride: match stride {
+                Some(_) => None,
+                None => Some(CloudStride::new(FRAME_BUDGET_S)),
+            },
             status: session.status(),
             session,
             task,
@@ -303,16 +326,24 @@ impl Desktop {
             .get(&egui::ViewportId::ROOT)
             .and_then(|v| v.native_pixels_per_point)
             .unwrap_or(1.0);
-        let texture = self.view_target.as_ref().map(|(_, id)| *id);
         let mut actions = UiActions::default();
         let status = self.status.clone();
         let task = self.task.clone();
         let hand_closed = self.hand.as_ref().is_some_and(|h| h.closed);
         let output = self.egui_ctx.run_ui(raw, |ui| {
-            actions = draw_ui(ui, &task, &status, hand_closed, texture);
+            actions = draw_ui(ui, &task, &status, hand_closed);
         });
         self.egui_state
             .handle_platform_output(&self.window, output.platform_output);
+        let mut textures = output.textures_delta;
+        for (id, deltas) in &textures.set {
+            for delta in deltas {
+                self.egui_renderer
+                    .update_texture(&self.gpu.device, &self.gpu.queue, *id, delta);
+            }
+        }
+        let freed: Vec<egui::TextureId> = textures.free.iter().copied().collect();
+        textures.clear();
         let quit = actions.quit;
         let view_px = (
             (actions.view_size.x * pixels_per_point).round().max(1.0) as u32,
@@ -320,31 +351,6 @@ impl Desktop {
         );
         self.apply(&actions, view_px, pixels_per_point);
 
-        // The operator view, offscreen at the 3-D area's size.
-        if self
-            .view_target
-            .as_ref()
-            .is_none_or(|(t, _)| (t.width, t.height) != view_px)
-        {
-            let target = OffscreenTarget::new(&self.gpu, view_px.0, view_px.1)?;
-            let id = match self.view_target.take() {
-                Some((_, id)) => {
-                    self.egui_renderer.update_egui_texture_from_wgpu_texture(
-                        &self.gpu.device,
-                        target.view(),
-                        vril_render::wgpu::FilterMode::Linear,
-                        id,
-                    );
-                    id
-                }
-                None => self.egui_renderer.register_native_texture(
-                    &self.gpu.device,
-                    target.view(),
-                    vril_render::wgpu::FilterMode::Linear,
-                ),
-            };
-            self.view_target = Some((target, id));
-        }
         let mut overlays = Overlays::from_scene(
             &scene,
             Some(hud(&self.task, &self.status, self.started.elapsed().as_secs_f64())),
@@ -356,34 +362,38 @@ impl Desktop {
                 g.closed = h.closed;
             }
         }
-        if let Some((target, _)) = &self.view_target {
-            let eye = target.eye(self.camera.view_camera(target.width, target.height));
-            self.view
-                .render(&self.head, &overlays, CloudStyle::Surface, &[eye])?;
-        }
-
-        // egui over the surface.
         let frame = match self.surface.get_current_texture() {
             vril_render::wgpu::CurrentSurfaceTexture::Success(f)
             | vril_render::wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
-            other => {
+            _ => {
+                // Lost, outdated, occluded or timed out: reconfigure and skip the frame.
                 self.resize(self.surface_config.width, self.surface_config.height);
-                tracing_skip(&other);
                 return Ok(!quit);
             }
         };
         let target_view = frame.texture.create_view(&Default::default());
+        // The 3-D view fills the window; the panel covers its right part, and the
+        // frustum is widened under the panel so the visible part is the free camera's.
+        let (width, height) = (self.surface_config.width, self.surface_config.height);
+        let camera = self.camera.view_camera_beside(view_px.0.min(width), width, height);
+        self.view.render(
+            &self.head,
+            &overlays,
+            CloudStyle::Surface,
+            &[Eye {
+                camera,
+                target: &target_view,
+                format: self.surface_config.format,
+                width,
+                height,
+            }],
+        )?;
+
         let screen = egui_wgpu::ScreenDescriptor {
             size_in_pixels: [self.surface_config.width, self.surface_config.height],
             pixels_per_point,
         };
         let jobs = self.egui_ctx.tessellate(output.shapes, pixels_per_point);
-        for (id, deltas) in &output.textures_delta.set {
-            for delta in deltas {
-                self.egui_renderer
-                    .update_texture(&self.gpu.device, &self.gpu.queue, *id, delta);
-            }
-        }
         let mut encoder =
             self.gpu
                 .device
@@ -405,7 +415,7 @@ impl Desktop {
                     depth_slice: None,
                     resolve_target: None,
                     ops: vril_render::wgpu::Operations {
-                        load: vril_render::wgpu::LoadOp::Clear(vril_render::wgpu::Color::BLACK),
+                        load: vril_render::wgpu::LoadOp::Load,
                         store: vril_render::wgpu::StoreOp::Store,
                     },
                 })],
@@ -422,11 +432,15 @@ impl Desktop {
             .submit(extra.into_iter().chain([encoder.finish()]));
         self.window.pre_present_notify();
         self.gpu.queue.present(frame);
-        for id in &output.textures_delta.free {
+        for id in &freed {
             self.egui_renderer.free_texture(id);
         }
-        self.stats
-            .record(frame_start.elapsed(), self.status.real_time_factor);
+        let took = frame_start.elapsed();
+        self.stats.record(took, self.status.real_time_factor);
+        if let Some(s) = self.stride.as_mut() {
+            self.view.stride = s.observe(took.as_secs_f64());
+        }
+        self.stats.stride = self.view.stride;
         Ok(!quit)
     }
 
@@ -500,11 +514,6 @@ impl Desktop {
     }
 }
 
-fn tracing_skip(_status: &vril_render::wgpu::CurrentSurfaceTexture) {
-    // A lost or outdated surface is reconfigured above and the frame skipped; the next
-    // frame draws normally.
-}
-
 /// What the UI asked for this frame.
 #[derive(Default)]
 struct UiActions {
@@ -530,7 +539,6 @@ fn draw_ui(
     task: &str,
     status: &Status,
     closed: bool,
-    texture: Option<egui::TextureId>,
 ) -> UiActions {
     let mut a = UiActions::default();
     egui::Panel::right("teleop panel")
@@ -595,15 +603,8 @@ fn draw_ui(
     egui::CentralPanel::no_frame().show(ui, |ui| {
         let size = ui.available_size();
         a.view_size = size;
-        let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
-        if let Some(id) = texture {
-            ui.painter().image(
-                id,
-                rect,
-                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
-                egui::Color32::WHITE,
-            );
-        }
+        // The operator view is drawn under egui; this area only takes the mouse.
+        let (_rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
         let (modifiers, notches) = ui.input(|i| {
             let notches: f32 = i
                 .events

@@ -71,6 +71,17 @@ impl FreeCamera {
         }
     }
 
+    /// The camera of a window `width` x `height` whose left `visible` pixels show the
+    /// view (a panel covers the rest): the visible part is exactly
+    /// [`FreeCamera::view_camera`] of `visible` x `height`, the frustum widened to the
+    /// right under the panel.
+    pub fn view_camera_beside(&self, visible: u32, width: u32, height: u32) -> ViewCamera {
+        let mut c = self.view_camera(visible, height);
+        let per_px = (c.frustum.tan_right - c.frustum.tan_left) / f64::from(visible.max(1));
+        c.frustum.tan_right += per_px * f64::from(width.saturating_sub(visible));
+        c
+    }
+
     /// Turns around the focus by a drag of `(dx, dy)` pixels.
     pub fn orbit(&mut self, dx: f64, dy: f64) {
         self.yaw -= dx * ORBIT_RAD_PER_PX;

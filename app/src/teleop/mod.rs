@@ -19,6 +19,8 @@ use session::Status;
 pub struct FrameStats {
     /// Frames drawn.
     pub frames: u64,
+    /// The cloud's sample stride at the end.
+    pub stride: u32,
     frame_s: Vec<f64>,
     rtf: Vec<f64>,
     input_s: Vec<f64>,
@@ -58,6 +60,8 @@ pub struct TeleopReport {
     pub frames: u64,
     /// Median frame time (ms), the first 10 frames left out (start-up).
     pub frame_ms: f64,
+    /// The cloud's sample stride at the end (1: every camera pixel).
+    pub cloud_stride: u32,
     /// Median physics real-time factor while the window ran.
     pub physics_rtf: f64,
     /// Median time from an input event's arrival to the session receiving the hand (ms).
@@ -104,6 +108,7 @@ impl TeleopReport {
             } else {
                 &settled
             }) * 1e3,
+            cloud_stride: stats.stride,
             physics_rtf: median(&stats.rtf),
             event_to_session_ms: median(&stats.input_s) * 1e3,
             worst_input_to_target_steps: status.worst_latency_steps,
@@ -120,8 +125,13 @@ impl TeleopReport {
     /// A readable summary.
     pub fn summary(&self) -> String {
         let mut s = format!(
-            "{}: {} frames, {:.1} ms a frame (median), physics {:.2}x real time, {} episodes kept\n",
-            self.task, self.frames, self.frame_ms, self.physics_rtf, self.episodes_kept
+            "{}: {} frames, {:.1} ms a frame (median, cloud stride {}), physics {:.2}x real time, {} episodes kept\n",
+            self.task,
+            self.frames,
+            self.frame_ms,
+            self.cloud_stride,
+            self.physics_rtf,
+            self.episodes_kept
         );
         if let Some(last) = &self.status.last {
             s += &format!(
@@ -150,6 +160,8 @@ pub struct TeleopOptions {
     pub xr: bool,
     /// Draw this many frames, then stop (tests, benchmarks).
     pub frames: Option<u64>,
+    /// A fixed cloud sample stride (none: chosen from frame times).
+    pub stride: Option<u32>,
 }
 
 /// Runs `vril teleop`: the headset when asked and present, else the desktop window.
@@ -169,7 +181,7 @@ pub fn run(options: TeleopOptions) -> anyhow::Result<TeleopReport> {
         eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
         fallback = Some(why);
     }
-    let mut report = desktop::run(&gpu, options.session, options.frames)?;
+    let mut report = desktop::run(&gpu, options.session, options.frames, options.stride)?;
     report.xr_fallback = fallback;
     Ok(report)
 }
