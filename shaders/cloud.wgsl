@@ -52,9 +52,10 @@ fn unproject(uv: vec2<f32>, depth_m: f32) -> vec4<f32> {
 }
 
 // Two depths belong to one surface when both are returns and they differ by less
-// than the cut fraction of the nearer one.
+// than the cut fraction of the nearer one per pixel between them (samples `stride`
+// pixels apart on a slanted surface differ `stride` times as much).
 fn connected(a: f32, b: f32) -> bool {
-    return a > 0.0 && b > 0.0 && abs(a - b) <= cloud.size.z * min(a, b);
+    return a > 0.0 && b > 0.0 && abs(a - b) <= cloud.size.z * f32(stride()) * min(a, b);
 }
 
 fn culled() -> VertexOut {
@@ -73,8 +74,8 @@ fn emit(p: vec2<i32>, uv: vec2<f32>, depth_m: f32) -> VertexOut {
 }
 
 // The cloud is drawn from a grid of samples `stride` pixels apart (1: every pixel; 2 on
-// slow rasterisers); sample (gx, gy) is pixel (gx, gy) * stride and stands for the
-// stride x stride block of pixels it starts.
+// slow rasterisers); sample (gx, gy) stands for the stride x stride block of pixels
+// starting at (gx, gy) * stride.
 fn stride() -> u32 {
     return max(u32(cloud.size.w), 1u);
 }
@@ -84,34 +85,36 @@ fn grid_size() -> vec2<u32> {
     return (vec2<u32>(u32(cloud.size.x), u32(cloud.size.y)) + vec2<u32>(s - 1u)) / s;
 }
 
+// The pixel that stands for grid sample `g`: the first of its block. (Taking the
+// block's nearest return instead, to keep thin foreground, measured no better on the
+// hole metric and cost a third more per frame.)
+fn block_pixel(g: vec2<i32>) -> vec2<i32> {
+    return g * i32(stride());
+}
+
 fn sample_depth(g: vec2<i32>) -> f32 {
-    return depth_at(g * i32(stride()));
+    return depth_at(block_pixel(g));
 }
 
-// Whether grid sample `g` (with a return at depth `d`) borders a cut or the image.
-fn on_boundary(g: vec2<i32>, d: f32) -> bool {
-    let n = vec2<i32>(grid_size());
-    if g.x == 0 || g.y == 0 || g.x == n.x - 1 || g.y == n.y - 1 {
-        return true;
-    }
-    for (var dy = -1; dy <= 1; dy++) {
-        for (var dx = -1; dx <= 1; dx++) {
-            if !connected(d, sample_depth(g + vec2<i32>(dx, dy))) {
-                return true;
-            }
-        }
-    }
-    return false;
+// `cs_classify` works on 8 x 8 samples per workgroup with their depths, and a one-sample
+// halo, loaded once into workgroup memory: each depth is read from the texture about
+// 1.6 times instead of 16 (a software rasteriser's texel fetch is the pass's cost).
+const TILE: i32 = 8;
+const HALO: i32 = 10;
+var<workgroup> tile: array<f32, 100>;
+
+fn tile_depth(l: vec2<i32>) -> f32 {
+    return tile[(l.y + 1) * HALO + (l.x + 1)];
 }
 
-fn write_triangle(base: u32, a: vec2<i32>, b: vec2<i32>, c: vec2<i32>, n: i32) {
-    let da = sample_depth(a);
-    let db = sample_depth(b);
-    let dc = sample_depth(c);
+fn write_triangle(base: u32, la: vec2<i32>, lb: vec2<i32>, lc: vec2<i32>, ga: vec2<i32>, gb: vec2<i32>, gc: vec2<i32>, n: i32) {
+    let da = tile_depth(la);
+    let db = tile_depth(lb);
+    let dc = tile_depth(lc);
     if connected(da, db) && connected(db, dc) && connected(da, dc) {
-        mesh_indices[base] = u32(a.y * n + a.x);
-        mesh_indices[base + 1u] = u32(b.y * n + b.x);
-        mesh_indices[base + 2u] = u32(c.y * n + c.x);
+        mesh_indices[base] = u32(ga.y * n + ga.x);
+        mesh_indices[base + 1u] = u32(gb.y * n + gb.x);
+        mesh_indices[base + 2u] = u32(gc.y * n + gc.x);
     } else {
         mesh_indices[base] = 0u;
         mesh_indices[base + 1u] = 0u;
@@ -122,23 +125,47 @@ fn write_triangle(base: u32, a: vec2<i32>, b: vec2<i32>, c: vec2<i32>, n: i32) {
 // One invocation per grid sample: the two triangles of the quad whose top-left it is,
 // and its skirt. Index layout: quad q's triangles at 6q (over the grid minus its last
 // row and column), sample i's skirt at 6i, referring to skirt vertices 4i + corner.
-@compute @workgroup_size(64)
-fn cs_classify(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let n = grid_size();
-    let i = gid.x;
-    if i >= n.x * n.y {
+@compute @workgroup_size(8, 8)
+fn cs_classify(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+    @builtin(local_invocation_id) lid: vec3<u32>,
+) {
+    let n = vec2<i32>(grid_size());
+    let origin = vec2<i32>(wg.xy) * TILE - vec2<i32>(1);
+    for (var k = i32(li); k < HALO * HALO; k += TILE * TILE) {
+        let g = origin + vec2<i32>(k % HALO, k / HALO);
+        var d = 0.0;
+        if g.x >= 0 && g.y >= 0 && g.x < n.x && g.y < n.y {
+            d = sample_depth(g);
+        }
+        tile[k] = d;
+    }
+    workgroupBarrier();
+    let l = vec2<i32>(lid.xy);
+    let g = vec2<i32>(wg.xy) * TILE + l;
+    if g.x >= n.x || g.y >= n.y {
         return;
     }
-    let g = vec2<i32>(i32(i % n.x), i32(i / n.x));
-    let nx = i32(n.x);
-    if u32(g.x) < n.x - 1u && u32(g.y) < n.y - 1u {
-        let q = u32(g.y) * (n.x - 1u) + u32(g.x);
-        write_triangle(6u * q, g, g + vec2<i32>(1, 0), g + vec2<i32>(0, 1), nx);
-        write_triangle(6u * q + 3u, g + vec2<i32>(1, 0), g + vec2<i32>(1, 1), g + vec2<i32>(0, 1), nx);
+    let i = u32(g.y * n.x + g.x);
+    if g.x < n.x - 1 && g.y < n.y - 1 {
+        let q = u32(g.y * (n.x - 1) + g.x);
+        let x = vec2<i32>(1, 0);
+        let y = vec2<i32>(0, 1);
+        write_triangle(6u * q, l, l + x, l + y, g, g + x, g + y, n.x);
+        write_triangle(6u * q + 3u, l + x, l + x + y, l + y, g + x, g + x + y, g + y, n.x);
     }
-    let d = sample_depth(g);
+    let d = tile_depth(l);
+    var boundary = g.x == 0 || g.y == 0 || g.x == n.x - 1 || g.y == n.y - 1;
+    for (var dy = -1; dy <= 1; dy++) {
+        for (var dx = -1; dx <= 1; dx++) {
+            if !connected(d, tile_depth(l + vec2<i32>(dx, dy))) {
+                boundary = true;
+            }
+        }
+    }
     let s = 6u * i;
-    if d > 0.0 && on_boundary(g, d) {
+    if d > 0.0 && boundary {
         skirt_indices[s] = 4u * i;
         skirt_indices[s + 1u] = 4u * i + 1u;
         skirt_indices[s + 2u] = 4u * i + 2u;
@@ -153,17 +180,16 @@ fn cs_classify(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 // The mesh's vertex of grid sample `vi` (indexed by `mesh_indices`), at the centre of
-// its block.
+// the pixel that stands for it.
 @vertex
 fn vs_mesh(@builtin(vertex_index) vi: u32) -> VertexOut {
     let n = grid_size();
-    let st = i32(stride());
-    let p = vec2<i32>(i32(vi % n.x), i32(vi / n.x)) * st;
+    let p = block_pixel(vec2<i32>(i32(vi % n.x), i32(vi / n.x)));
     let d = depth_at(p);
     if d <= 0.0 {
         return culled();
     }
-    return emit(p, vec2<f32>(p) + vec2<f32>(0.5 * f32(st)), d);
+    return emit(p, vec2<f32>(p) + vec2<f32>(0.5), d);
 }
 
 // Corner `vi % 4` of the block of grid sample `vi / 4` (indexed by `skirt_indices`).
@@ -173,13 +199,24 @@ fn vs_skirt(@builtin(vertex_index) vi: u32) -> VertexOut {
     let st = i32(stride());
     let sample = vi / 4u;
     let corner = vi % 4u;
-    let p = vec2<i32>(i32(sample % n.x), i32(sample / n.x)) * st;
+    let g = vec2<i32>(i32(sample % n.x), i32(sample / n.x));
+    let p = block_pixel(g);
     let d = depth_at(p);
     if d <= 0.0 {
         return culled();
     }
-    let offset = vec2<f32>(f32(corner & 1u), f32(corner >> 1u)) * f32(st);
-    return emit(p, vec2<f32>(p) + offset, d);
+    let c = vec2<i32>(i32(corner & 1u), i32(corner >> 1u));
+    // The corner follows the surface: it takes the depth of the block's pixel in that
+    // corner when that pixel is on the same surface (a fronto-parallel quad seen from
+    // the side leaves slivers along slanted surfaces at coarse strides).
+    let size = vec2<i32>(i32(cloud.size.x), i32(cloud.size.y));
+    let q = min(g * st + c * (st - 1), size - vec2<i32>(1));
+    let dq = depth_at(q);
+    var dc = d;
+    if connected(d, dq) {
+        dc = dq;
+    }
+    return emit(p, vec2<f32>(g * st + c * st), dc);
 }
 
 // One point per pixel centre (one output pixel each): the naive cloud.

@@ -253,11 +253,14 @@ pub struct OperatorView {
     pub stride: u32,
 }
 
-/// Most pixels between the samples the surface is drawn from.
-pub const MAX_STRIDE: u32 = 4;
+/// Most pixels between the samples the surface is drawn from: at 3 the hole fraction
+/// near the head passes 1 % (1.1 % measured), at 2 it stays under (0.85 %).
+pub const MAX_STRIDE: u32 = 2;
 
 /// Chooses the cloud's stride from measured frame times: coarser when frames take
-/// longer than the budget, finer again when they are well inside it.
+/// longer than the budget; finer again when the finer stride has not been measured over
+/// budget lately (a measurement expires after [`CloudStride::MEMORY`] decisions, so a
+/// transient slow spell does not pin the view coarse for ever).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CloudStride {
     /// The frame time wanted (s).
@@ -265,30 +268,46 @@ pub struct CloudStride {
     /// The stride now.
     pub stride: u32,
     recent: Vec<f64>,
+    /// Per stride: the last median measured there and the decision it was made at.
+    measured: [Option<(f64, u64)>; MAX_STRIDE as usize + 1],
+    decisions: u64,
 }
 
 impl CloudStride {
+    /// Frames per decision (their median decides).
+    pub const WINDOW: usize = 8;
+    /// Decisions a measurement is remembered for.
+    pub const MEMORY: u64 = 30;
+
     /// Starts at stride 1 with a budget of `budget_s` a frame.
     pub fn new(budget_s: f64) -> Self {
         Self {
             budget_s,
             stride: 1,
             recent: Vec::new(),
+            measured: [None; MAX_STRIDE as usize + 1],
+            decisions: 0,
         }
     }
 
     /// Counts one frame that took `frame_s`; returns the stride for the next frame.
-    /// Decisions are made on the median of 8 frames, so one slow frame changes nothing.
     pub fn observe(&mut self, frame_s: f64) -> u32 {
         self.recent.push(frame_s);
-        if self.recent.len() >= 8 {
-            self.recent.sort_by(f64::total_cmp);
-            let median = self.recent[self.recent.len() / 2];
-            self.recent.clear();
-            if median > self.budget_s && self.stride < MAX_STRIDE {
-                self.stride += 1;
-            } else if median * 4.0 < self.budget_s && self.stride > 1 {
-                // A finer grid costs up to (s / (s - 1))^2 more: only when far inside.
+        if self.recent.len() < Self::WINDOW {
+            return self.stride;
+        }
+        self.recent.sort_by(f64::total_cmp);
+        let median = self.recent[self.recent.len() / 2];
+        self.recent.clear();
+        self.decisions += 1;
+        self.measured[self.stride as usize] = Some((median, self.decisions));
+        if median > self.budget_s {
+            self.stride = (self.stride + 1).min(MAX_STRIDE);
+        } else if self.stride > 1 {
+            let finer = self.measured[self.stride as usize - 1];
+            let over = finer
+                .is_some_and(|(m, at)| m > self.budget_s && self.decisions - at < Self::MEMORY);
+            if !over {
                 self.stride -= 1;
             }
         }
@@ -772,10 +791,10 @@ impl OperatorView {
             )));
         }
         let (w, h) = source.size();
-        let groups = (w * h).div_ceil(64);
+        let groups = w.max(h).div_ceil(8);
         if w < 2 || h < 2 || groups > self.gpu.device.limits().max_compute_workgroups_per_dimension {
             return Err(RenderError::Invalid(format!(
-                "a {w}x{h} camera frame is outside what the cloud draws (2x2 to 4 megapixels)"
+                "a {w}x{h} camera frame is outside what the cloud draws (at least 2x2)"
             )));
         }
         self.bind_source(source);
@@ -798,7 +817,7 @@ impl OperatorView {
             pass.set_pipeline(&self.classify);
             pass.set_bind_group(1, &cloud.group, &[]);
             pass.set_bind_group(2, &cloud.indices_group, &[]);
-            pass.dispatch_workgroups((gw * gh).div_ceil(64), 1, 1);
+            pass.dispatch_workgroups(gw.div_ceil(8), gh.div_ceil(8), 1);
         }
         for (i, eye) in eyes.iter().enumerate() {
             let (Some(p), Some(z)) = (

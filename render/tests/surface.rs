@@ -104,3 +104,73 @@ fn surface_drawn_from_the_head_camera_gives_back_the_camera_image() {
     assert!(r.hole_fraction < 1e-4, "{r:?}");
     assert!(r.psnr_db > 35.0, "{r:?}");
 }
+
+#[test]
+fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_head() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let (mut renderer, source) = common::head_rgbd(&gpu, &scene);
+    let head = source.read().unwrap();
+    let mut view = OperatorView::new(&gpu);
+    let mut probe = HoleProbe::new(
+        &gpu,
+        640,
+        480,
+        &Frustum::from_intrinsics(&scene.head_camera.intrinsics),
+    )
+    .unwrap();
+    for stride in 2..=vril_render::MAX_STRIDE {
+        view.stride = stride;
+        let mut worst = 0.0f64;
+        for (t, yaw, pitch) in &near_offsets() {
+            let pose = offset_view(&scene.head_camera.world_from_camera, *t, *yaw, *pitch);
+            let s = probe
+                .measure(
+                    &mut renderer,
+                    &mut view,
+                    &source,
+                    &head,
+                    &pose,
+                    CloudStyle::Surface,
+                )
+                .unwrap();
+            assert!(s.psnr_db > 20.0, "stride {stride}: colour follows the truth: {s:?}");
+            worst = worst.max(s.hole_fraction);
+        }
+        println!("stride {stride}: worst hole fraction {:.3} %", worst * 100.0);
+        assert!(
+            worst <= 0.01,
+            "stride {stride}: {:.3} % holes near the head",
+            worst * 100.0
+        );
+    }
+}
+
+#[test]
+fn the_stride_coarsens_over_budget_and_refines_once_the_finer_one_is_forgotten() {
+    use vril_render::CloudStride;
+    let mut c = CloudStride::new(0.045);
+    let feed = |c: &mut CloudStride, s: f64| {
+        for _ in 0..CloudStride::WINDOW {
+            c.observe(s);
+        }
+        c.stride
+    };
+    assert_eq!(feed(&mut c, 0.100), 2, "over budget: coarser");
+    assert_eq!(feed(&mut c, 0.100), 2, "never coarser than MAX_STRIDE");
+    // Inside the budget at 2, but 1 was just measured over it: stay.
+    assert_eq!(feed(&mut c, 0.030), 2);
+    // One slow frame in a window changes nothing (the median decides).
+    for i in 0..CloudStride::WINDOW {
+        c.observe(if i == 0 { 1.0 } else { 0.030 });
+    }
+    assert_eq!(c.stride, 2);
+    let mut waited = 0;
+    while feed(&mut c, 0.030) == 2 {
+        waited += 1;
+        assert!(waited <= CloudStride::MEMORY, "stride 1 is never tried again");
+    }
+    assert_eq!(c.stride, 1, "the slow measurement at 1 expired: try it again");
+    // Stride 1 was measured at the first of the four decisions above.
+    assert_eq!(waited, CloudStride::MEMORY - 4, "retried when its measurement expired");
+}
