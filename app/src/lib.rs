@@ -4,6 +4,7 @@
 //! only parses arguments and calls into here.
 
 pub mod bench;
+pub mod bench_app;
 pub mod bench_learn;
 pub mod bench_record;
 pub mod bench_render;

@@ -87,6 +87,10 @@ enum Command {
         /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
+        /// Write the run's report to this file five times a second (for programs that
+        /// watch the session).
+        #[arg(long)]
+        status_file: Option<std::path::PathBuf>,
         /// Print the run's report as JSON.
         #[arg(long)]
         json: bool,
@@ -300,6 +304,20 @@ enum BenchArea {
         #[arg(long)]
         no_torch: bool,
     },
+    /// The desktop teleoperation loop at 1280x720 with physics running and a moving
+    /// hand: frame time, physics real-time factor, input-to-target latency (needs a
+    /// display; Xvfb does).
+    App {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Frames drawn.
+        #[arg(long, default_value_t = 200)]
+        frames: u64,
+        /// The task shown.
+        #[arg(long, default_value = "reaching")]
+        task: String,
+    },
     /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
     Render {
         /// Print JSON instead of the readable report.
@@ -416,6 +434,7 @@ fn main() -> anyhow::Result<()> {
             xr,
             frames,
             stride,
+            status_file,
             rerun,
             json,
         } => {
@@ -440,8 +459,12 @@ fn main() -> anyhow::Result<()> {
                     rerun: rerun.clone(),
                 },
                 xr,
-                frames,
-                stride,
+                desktop: vril::teleop::desktop::DesktopOptions {
+                    frames,
+                    stride,
+                    status_file,
+                    circle_input: false,
+                },
             };
             let report = vril::teleop::run(options)?;
             if let Some(rec) = &rerun {
@@ -681,6 +704,16 @@ fn main() -> anyhow::Result<()> {
             }
             let result = vril::bench_learn::learn(steps, !no_torch)
                 .context("running the learn benchmark")?;
+            print_result(json, &result.report(), &result)?;
+        }
+        Command::Bench {
+            area: BenchArea::App { json, frames, task },
+        } => {
+            if !(20..=100_000).contains(&frames) {
+                anyhow::bail!("--frames must be between 20 and 100000, got {frames}");
+            }
+            let result = vril::bench_app::app(frames, task.parse()?)
+                .context("running the desktop loop benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
         Command::Bench {

@@ -39,8 +39,7 @@ pub const TITLE: &str = "vril teleop";
 pub fn run(
     gpu: &Gpu,
     config: SessionConfig,
-    frames: Option<u64>,
-    stride: Option<u32>,
+    options: DesktopOptions,
 ) -> anyhow::Result<TeleopReport> {
     let event_loop = EventLoop::new().map_err(|e| {
         anyhow::anyhow!(
@@ -51,8 +50,7 @@ pub fn run(
     let mut app = App {
         gpu: gpu.clone(),
         config: Some(config),
-        frames,
-        stride,
+        options,
         window: None,
         error: None,
         report: None,
@@ -67,11 +65,24 @@ pub fn run(
         .context("the window closed before it opened (no display?)")
 }
 
+/// How the desktop loop runs.
+#[derive(Clone, Debug, Default)]
+pub struct DesktopOptions {
+    /// Draw this many frames, then close.
+    pub frames: Option<u64>,
+    /// A fixed cloud stride (none: chosen from frame times).
+    pub stride: Option<u32>,
+    /// Write the run's report here (atomically) five times a second, for programs that
+    /// watch the session (tests wait on it instead of sleeping).
+    pub status_file: Option<std::path::PathBuf>,
+    /// Move the hand on a 5 cm circle by itself (the benchmark's stand-in for a person).
+    pub circle_input: bool,
+}
+
 struct App {
     gpu: Gpu,
     config: Option<SessionConfig>,
-    frames: Option<u64>,
-    stride: Option<u32>,
+    options: DesktopOptions,
     window: Option<Desktop>,
     error: Option<anyhow::Error>,
     report: Option<TeleopReport>,
@@ -103,7 +114,7 @@ impl ApplicationHandler for App {
         let Some(config) = self.config.take() else {
             return;
         };
-        match Desktop::open(el, &self.gpu, config, self.stride) {
+        match Desktop::open(el, &self.gpu, config, self.options.clone()) {
             Ok(d) => self.window = Some(d),
             Err(e) => self.fail(el, e),
         }
@@ -128,7 +139,7 @@ impl ApplicationHandler for App {
                     Err(e) => self.fail(el, e),
                 }
                 if let Some(d) = self.window.as_ref()
-                    && self.frames.is_some_and(|n| d.stats.frames >= n)
+                    && self.options.frames.is_some_and(|n| d.stats.frames >= n)
                 {
                     self.close(el);
                 }
@@ -170,6 +181,9 @@ struct Desktop {
     stats: FrameStats,
     last_event: Option<Instant>,
     started: Instant,
+    options: DesktopOptions,
+    status_written: Option<Instant>,
+    circle_centre: Option<(u64, Vector3<f64>)>,
 }
 
 impl Desktop {
@@ -177,8 +191,9 @@ impl Desktop {
         el: &ActiveEventLoop,
         gpu: &Gpu,
         config: SessionConfig,
-        stride: Option<u32>,
+        options: DesktopOptions,
     ) -> anyhow::Result<Self> {
+        let stride = options.stride;
         let task = config.task.as_str().to_owned();
         let attributes = Window::default_attributes()
             .with_title(TITLE)
@@ -273,6 +288,9 @@ impl Desktop {
             stats: FrameStats::default(),
             last_event: None,
             started: Instant::now(),
+            options,
+            status_written: None,
+            circle_centre: None,
         })
     }
 
@@ -350,6 +368,9 @@ impl Desktop {
             (actions.view_size.y * pixels_per_point).round().max(1.0) as u32,
         );
         self.apply(&actions, view_px, pixels_per_point);
+        if self.options.circle_input {
+            self.circle();
+        }
 
         let mut overlays = Overlays::from_scene(
             &scene,
@@ -435,6 +456,14 @@ impl Desktop {
         for id in &freed {
             self.egui_renderer.free_texture(id);
         }
+        if self.options.status_file.is_some()
+            && self
+                .status_written
+                .is_none_or(|t| t.elapsed() >= Duration::from_millis(200))
+        {
+            self.write_status()?;
+            self.status_written = Some(Instant::now());
+        }
         let took = frame_start.elapsed();
         self.stats.record(took, self.status.real_time_factor);
         if let Some(s) = self.stride.as_mut() {
@@ -442,6 +471,48 @@ impl Desktop {
         }
         self.stats.stride = self.view.stride;
         Ok(!quit)
+    }
+
+    /// The report so far.
+    fn report(&self) -> TeleopReport {
+        TeleopReport::new(
+            self.task.clone(),
+            self.stats.clone(),
+            self.status.clone(),
+            self.hand.as_ref().map(|h| h.world_from_target),
+            self.scene.as_deref(),
+        )
+    }
+
+    fn write_status(&self) -> anyhow::Result<()> {
+        if let Some(path) = &self.options.status_file {
+            let json = serde_json::to_vec_pretty(&self.report())?;
+            vril_learn::policy::write_atomically(path, &json)
+                .with_context(|| format!("writing the status file {}", path.display()))?;
+        }
+        Ok(())
+    }
+
+    /// The benchmark's hand: a 5 cm circle in the horizontal plane, one turn in 4 s.
+    fn circle(&mut self) {
+        let episode = self.status.episode;
+        let t = self.started.elapsed().as_secs_f64();
+        let Some(hand) = self.hand.as_mut() else {
+            return;
+        };
+        let centre = match self.circle_centre {
+            Some((e, c)) if e == episode => c,
+            _ => {
+                let c = hand.world_from_target.translation.vector;
+                self.circle_centre = Some((episode, c));
+                c
+            }
+        };
+        let a = t * std::f64::consts::TAU / 4.0;
+        hand.world_from_target.translation.vector =
+            centre + 0.05 * Vector3::new(a.cos() - 1.0, a.sin(), 0.0);
+        let (target, closed) = (hand.world_from_target, hand.closed);
+        self.session.set_hand(episode, &target, closed);
     }
 
     /// Turns the UI's input into camera moves, hand moves and session requests.

@@ -66,6 +66,9 @@ pub struct TeleopReport {
     pub physics_rtf: f64,
     /// Median time from an input event's arrival to the session receiving the hand (ms).
     pub event_to_session_ms: f64,
+    /// Median time from the session receiving the hand to the controller taking it as
+    /// its target (ms): the wait for the next 10 Hz control tick.
+    pub session_to_target_ms: f64,
     /// The largest wait of an input for the controller (physics steps, 1 ms each).
     pub worst_input_to_target_steps: u64,
     /// Episodes kept in the dataset.
@@ -111,6 +114,7 @@ impl TeleopReport {
             cloud_stride: stats.stride,
             physics_rtf: median(&stats.rtf),
             event_to_session_ms: median(&stats.input_s) * 1e3,
+            session_to_target_ms: status.median_latency_ms,
             worst_input_to_target_steps: status.worst_latency_steps,
             episodes_kept: status.kept,
             status,
@@ -158,10 +162,8 @@ pub struct TeleopOptions {
     pub session: session::SessionConfig,
     /// Use a headset (falls back to the desktop window, saying why, when there is none).
     pub xr: bool,
-    /// Draw this many frames, then stop (tests, benchmarks).
-    pub frames: Option<u64>,
-    /// A fixed cloud sample stride (none: chosen from frame times).
-    pub stride: Option<u32>,
+    /// How the desktop window runs.
+    pub desktop: desktop::DesktopOptions,
 }
 
 /// Runs `vril teleop`: the headset when asked and present, else the desktop window.
@@ -181,7 +183,7 @@ pub fn run(options: TeleopOptions) -> anyhow::Result<TeleopReport> {
         eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
         fallback = Some(why);
     }
-    let mut report = desktop::run(&gpu, options.session, options.frames, options.stride)?;
+    let mut report = desktop::run(&gpu, options.session, options.desktop)?;
     report.xr_fallback = fallback;
     Ok(report)
 }

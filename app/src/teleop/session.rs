@@ -145,6 +145,10 @@ pub struct Status {
     pub applied: Option<Applied>,
     /// The largest input-to-target latency seen (physics steps).
     pub worst_latency_steps: u64,
+    /// Median wall time from an input's arrival to the controller taking it (ms).
+    pub median_latency_ms: f64,
+    /// Inputs that reached the controller.
+    pub inputs_applied: u64,
     /// The session stopped on an error.
     pub error: Option<String>,
 }
@@ -286,6 +290,7 @@ struct Physics {
     clock: Clock,
     applied: Option<Applied>,
     worst_latency_steps: u64,
+    latencies_s: Vec<f64>,
     judge: LiveJudge,
 }
 
@@ -315,6 +320,7 @@ impl Physics {
             clock: Clock::new(),
             applied: None,
             worst_latency_steps: 0,
+            latencies_s: Vec::new(),
             judge: LiveJudge::start(),
         };
         p.publish_scene();
@@ -453,6 +459,7 @@ impl Physics {
             };
             if self.applied.is_none_or(|a| a.seq != h.seq) {
                 self.worst_latency_steps = self.worst_latency_steps.max(applied.latency_steps);
+                self.latencies_s.push(applied.latency_s);
                 self.applied = Some(applied);
             }
         }
@@ -522,6 +529,8 @@ impl Physics {
             real_time_factor: self.clock.real_time_factor(),
             applied: self.applied,
             worst_latency_steps: self.worst_latency_steps,
+            median_latency_ms: median_s(&self.latencies_s) * 1e3,
+            inputs_applied: self.latencies_s.len() as u64,
             error: lock(&self.shared.status).error.clone(),
         };
         if self.recording.is_none() {
@@ -529,6 +538,15 @@ impl Physics {
         }
         *lock(&self.shared.status) = status;
     }
+}
+
+fn median_s(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[s.len() / 2]
 }
 
 /// The next seed from `from` whose episode is not in the dataset yet.

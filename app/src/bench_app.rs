@@ -1,0 +1,106 @@
+//! `vril bench app`: the desktop teleoperation loop at 1280x720 with the physics
+//! running and a hand moving on its own (a 5 cm circle, one turn in 4 s): frame time,
+//! the physics' real-time factor meanwhile, and how long an input waits for the
+//! controller. Needs a display (Xvfb does).
+
+use serde::Serialize;
+use vril_render::{Gpu, GpuConfig};
+use vril_sim::tasks::{Split, TaskName};
+
+use crate::machine::Machine;
+use crate::teleop::desktop::{self, DesktopOptions};
+use crate::teleop::session::SessionConfig;
+
+/// Result of `vril bench app`.
+#[derive(Clone, Debug, Serialize)]
+pub struct AppBench {
+    /// The adapter: name (backend, device type).
+    pub adapter: String,
+    /// Whether it is a CPU rasteriser (figures are then CPU figures).
+    pub cpu_adapter: bool,
+    /// Window size (pixels).
+    pub window: [u32; 2],
+    /// Frames drawn.
+    pub frames: u64,
+    /// Median frame time (ms) after the first 10.
+    pub frame_ms: f64,
+    /// Frames per second from the median.
+    pub fps: f64,
+    /// The cloud's sample stride the loop settled at.
+    pub cloud_stride: u32,
+    /// Median physics real-time factor while the window ran.
+    pub physics_rtf: f64,
+    /// Median time from the hand's update to the controller taking it (ms).
+    pub input_to_target_ms: f64,
+    /// The longest such wait (physics steps of 1 ms).
+    pub worst_input_to_target_steps: u64,
+    /// The host.
+    pub machine: Machine,
+}
+
+/// Runs the desktop loop for `frames` frames on `task`.
+pub fn app(frames: u64, task: TaskName) -> anyhow::Result<AppBench> {
+    let gpu = Gpu::new(&GpuConfig::default())?;
+    let config = SessionConfig {
+        task,
+        split: Split::Train,
+        first_seed: 0,
+        out: None,
+        noise: true,
+        realtime: true,
+        rerun: None,
+    };
+    let report = desktop::run(
+        &gpu,
+        config,
+        DesktopOptions {
+            frames: Some(frames),
+            circle_input: true,
+            ..DesktopOptions::default()
+        },
+    )?;
+    let adapter = gpu.adapter_line();
+    let mut machine = Machine::detect();
+    machine.gpu = Some(adapter.clone());
+    Ok(AppBench {
+        cpu_adapter: gpu.info.device_type == vril_render::wgpu::DeviceType::Cpu,
+        adapter,
+        window: [desktop::WINDOW_SIZE.0, desktop::WINDOW_SIZE.1],
+        frames: report.frames,
+        frame_ms: report.frame_ms,
+        fps: if report.frame_ms > 0.0 {
+            1e3 / report.frame_ms
+        } else {
+            0.0
+        },
+        cloud_stride: report.cloud_stride,
+        physics_rtf: report.physics_rtf,
+        input_to_target_ms: report.session_to_target_ms,
+        worst_input_to_target_steps: report.worst_input_to_target_steps,
+        machine,
+    })
+}
+
+impl AppBench {
+    /// The human-readable report.
+    pub fn report(&self) -> String {
+        let mut s = format!("vril bench app — adapter {}\n", self.adapter);
+        if self.cpu_adapter {
+            s += "(a CPU rasteriser: these are CPU figures, not GPU ones)\n";
+        }
+        s += &format!("machine: {}\n", self.machine.line());
+        s += &format!(
+            "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud stride {}), {} frames\n",
+            self.window[0], self.window[1], self.frame_ms, self.fps, self.cloud_stride, self.frames
+        );
+        s += &format!(
+            "physics during it: {:.2}x real time\n",
+            self.physics_rtf
+        );
+        s += &format!(
+            "input to controller target: {:.1} ms median, at most {} physics steps\n",
+            self.input_to_target_ms, self.worst_input_to_target_steps
+        );
+        s
+    }
+}
