@@ -93,10 +93,7 @@ impl AppBench {
             "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud stride {}), {} frames\n",
             self.window[0], self.window[1], self.frame_ms, self.fps, self.cloud_stride, self.frames
         );
-        s += &format!(
-            "physics during it: {:.2}x real time\n",
-            self.physics_rtf
-        );
+        s += &format!("physics during it: {:.2}x real time\n", self.physics_rtf);
         s += &format!(
             "input to controller target: {:.1} ms median, at most {} physics steps\n",
             self.input_to_target_ms, self.worst_input_to_target_steps

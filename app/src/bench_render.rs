@@ -200,7 +200,9 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
     })?;
 
     let mut probe = HoleProbe::new(&gpu, 640, 480, &Frustum::from_intrinsics(&head.intrinsics))?;
-    let mut measure = |view: &mut OperatorView, offsets: &[(Vector3<f64>, f64, f64)]| -> Result<[f64; 4], RenderError> {
+    let mut measure = |view: &mut OperatorView,
+                       offsets: &[(Vector3<f64>, f64, f64)]|
+     -> Result<[f64; 4], RenderError> {
         let (mut worst, mut mean_pts, mut psnr, mut psnr_pts) = (0.0f64, 0.0, 0.0, 0.0);
         let n = offsets.len().max(1) as f64;
         for (t, yaw, pitch) in offsets {

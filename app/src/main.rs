@@ -439,10 +439,7 @@ fn main() -> anyhow::Result<()> {
             json,
         } => {
             if stride.is_some_and(|s| !(1..=vril_render::MAX_STRIDE).contains(&s)) {
-                anyhow::bail!(
-                    "--stride must be between 1 and {}",
-                    vril_render::MAX_STRIDE
-                );
+                anyhow::bail!("--stride must be between 1 and {}", vril_render::MAX_STRIDE);
             }
             let rerun = rerun
                 .as_ref()

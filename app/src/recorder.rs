@@ -192,7 +192,11 @@ impl Recording {
             frames: vec![
                 ("base", "right_tool", robot.tool_pose(Arm::Right)),
                 ("base", "left_tool", robot.tool_pose(Arm::Left)),
-                ("base", CAMERA_FRAME, ep.world.head_camera().world_from_camera),
+                (
+                    "base",
+                    CAMERA_FRAME,
+                    ep.world.head_camera().world_from_camera,
+                ),
             ],
             intrinsics: [k.fx, k.fy, k.cx, k.cy],
             left_gripper_points: left,

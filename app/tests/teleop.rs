@@ -25,7 +25,14 @@ impl Xvfb {
         let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
         let _ = std::fs::remove_file(&socket);
         let child = Command::new("Xvfb")
-            .args([display.as_str(), "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
+            .args([
+                display.as_str(),
+                "-screen",
+                "0",
+                "1600x900x24",
+                "-nolisten",
+                "tcp",
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -105,7 +112,10 @@ fn image_difference(a: &Path, b: &Path) -> f64 {
         .output()
         .expect("running Python (PIL)");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).trim().parse().expect("a number")
+    String::from_utf8_lossy(&o.stdout)
+        .trim()
+        .parse()
+        .expect("a number")
 }
 
 #[test]
@@ -115,7 +125,7 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     std::fs::create_dir_all(&dir).unwrap();
     let status = dir.join("status.json");
     let data = dir.join("data");
-    let mut app = common::vril()
+    let app = common::vril()
         .args(["teleop", "--task", "reaching", "--stride", "2", "--json"])
         .arg("--out")
         .arg(&data)
@@ -126,7 +136,9 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
         .stderr(Stdio::piped())
         .spawn()
         .expect("starting vril teleop");
-    wait_for(&status, "the first frames", 120, |s| s["frames"].as_u64() > Some(5));
+    wait_for(&status, "the first frames", 120, |s| {
+        s["frames"].as_u64() > Some(5)
+    });
     let window = x.xdotool(&["search", "--name", "^vril teleop$"]);
     let window = window.lines().next().expect("the window").to_owned();
     let geometry = x.xdotool(&["getwindowgeometry", "--shell", &window]);
@@ -147,7 +159,9 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
 
     // Enter: a fresh seeded state, recording.
     x.xdotool(&["key", "Return"]);
-    let s = wait_for(&status, "recording", 60, |s| s["status"]["recording"] == true);
+    let s = wait_for(&status, "recording", 60, |s| {
+        s["status"]["recording"] == true
+    });
     let before = xyz(&s["hand_target"]);
 
     // Drag the target 80 pixels right, in steps the window sees as a drag.
@@ -161,16 +175,26 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     });
     let after = xyz(&s["hand_target"]);
     // The free camera looks along +x from behind the robot: right on screen is -y.
-    let moved = [after[0] - before[0], after[1] - before[1], after[2] - before[2]];
+    let moved = [
+        after[0] - before[0],
+        after[1] - before[1],
+        after[2] - before[2],
+    ];
     assert!(
-        moved[1] < -0.05 && moved[0].abs() < 0.5 * moved[1].abs() && moved[2].abs() < 0.5 * moved[1].abs(),
+        moved[1] < -0.05
+            && moved[0].abs() < 0.5 * moved[1].abs()
+            && moved[2].abs() < 0.5 * moved[1].abs(),
         "a drag to the right moves the target to the robot's right: {moved:?}"
     );
 
     // Space closes the gripper; the robot follows the target within 1 cm.
     x.xdotool(&["key", "space"]);
     let s = wait_for(&status, "the gripper to follow and close", 60, |s| {
-        let (hand, tool, target) = (xyz(&s["hand_target"]), xyz(&s["tool"]), xyz(&s["robot_target"]));
+        let (hand, tool, target) = (
+            xyz(&s["hand_target"]),
+            xyz(&s["tool"]),
+            xyz(&s["robot_target"]),
+        );
         distance(hand, target) < 1e-3
             && distance(tool, target) < 0.01
             && s["gripper_gap_m"].as_f64().is_some_and(|g| g < 0.01)
@@ -200,8 +224,15 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
         x.display,
         shot.display()
     );
-    let o = Command::new(common::python()).args(["-c", &grab]).output().unwrap();
-    assert!(o.status.success(), "screenshot: {}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(common::python())
+        .args(["-c", &grab])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "screenshot: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let snapshot = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/teleop_desktop.png");
     if std::env::var_os("VRIL_UPDATE_SNAPSHOTS").is_some() || !snapshot.exists() {
         std::fs::create_dir_all(snapshot.parent().unwrap()).unwrap();
@@ -231,7 +262,11 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     let file = vril_learn::episode::read_episode(&episode).unwrap();
     assert_eq!(file.header.operator, "person");
     assert_eq!(file.header.task, "reaching");
-    assert!(!file.outcome.success, "nothing was grasped: {:?}", file.outcome);
+    assert!(
+        !file.outcome.success,
+        "nothing was grasped: {:?}",
+        file.outcome
+    );
     assert_eq!(file.samples.len() as u64, last["ticks"].as_u64().unwrap());
     assert!(file.samples.len() > 10, "{} ticks", file.samples.len());
     assert!(
@@ -245,7 +280,9 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
 fn xr_without_a_runtime_says_what_is_missing_and_opens_the_desktop_window() {
     let x = Xvfb::start(1);
     let o = common::vril()
-        .args(["teleop", "--task", "reaching", "--xr", "--frames", "5", "--json"])
+        .args([
+            "teleop", "--task", "reaching", "--xr", "--frames", "5", "--json",
+        ])
         .env("DISPLAY", &x.display)
         .env_remove("XR_RUNTIME_JSON")
         .output()

@@ -792,7 +792,15 @@ impl OperatorView {
         }
         let (w, h) = source.size();
         let groups = w.max(h).div_ceil(8);
-        if w < 2 || h < 2 || groups > self.gpu.device.limits().max_compute_workgroups_per_dimension {
+        if w < 2
+            || h < 2
+            || groups
+                > self
+                    .gpu
+                    .device
+                    .limits()
+                    .max_compute_workgroups_per_dimension
+        {
             return Err(RenderError::Invalid(format!(
                 "a {w}x{h} camera frame is outside what the cloud draws (at least 2x2)"
             )));
@@ -858,10 +866,7 @@ impl OperatorView {
                     pass.set_index_buffer(cloud.mesh_indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..(gw - 1) * (gh - 1) * 6, 0, 0..1);
                     pass.set_pipeline(&p.skirt);
-                    pass.set_index_buffer(
-                        cloud.skirt_indices.slice(..),
-                        wgpu::IndexFormat::Uint32,
-                    );
+                    pass.set_index_buffer(cloud.skirt_indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..gw * gh * 6, 0, 0..1);
                 }
                 CloudStyle::Points => {

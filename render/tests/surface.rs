@@ -134,10 +134,16 @@ fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_h
                     CloudStyle::Surface,
                 )
                 .unwrap();
-            assert!(s.psnr_db > 20.0, "stride {stride}: colour follows the truth: {s:?}");
+            assert!(
+                s.psnr_db > 20.0,
+                "stride {stride}: colour follows the truth: {s:?}"
+            );
             worst = worst.max(s.hole_fraction);
         }
-        println!("stride {stride}: worst hole fraction {:.3} %", worst * 100.0);
+        println!(
+            "stride {stride}: worst hole fraction {:.3} %",
+            worst * 100.0
+        );
         assert!(
             worst <= 0.01,
             "stride {stride}: {:.3} % holes near the head",
@@ -168,9 +174,19 @@ fn the_stride_coarsens_over_budget_and_refines_once_the_finer_one_is_forgotten()
     let mut waited = 0;
     while feed(&mut c, 0.030) == 2 {
         waited += 1;
-        assert!(waited <= CloudStride::MEMORY, "stride 1 is never tried again");
+        assert!(
+            waited <= CloudStride::MEMORY,
+            "stride 1 is never tried again"
+        );
     }
-    assert_eq!(c.stride, 1, "the slow measurement at 1 expired: try it again");
+    assert_eq!(
+        c.stride, 1,
+        "the slow measurement at 1 expired: try it again"
+    );
     // Stride 1 was measured at the first of the four decisions above.
-    assert_eq!(waited, CloudStride::MEMORY - 4, "retried when its measurement expired");
+    assert_eq!(
+        waited,
+        CloudStride::MEMORY - 4,
+        "retried when its measurement expired"
+    );
 }

@@ -253,7 +253,8 @@ impl Desktop {
         let (scene, scene_number) = session.scene();
         let scene = scene.context("the session published no scene")?;
         let head_camera = scene.head_camera;
-        let head = RgbdTarget::new(gpu, head_camera.intrinsics).context("the head camera target")?;
+        let head =
+            RgbdTarget::new(gpu, head_camera.intrinsics).context("the head camera target")?;
         // Start behind and above the head, looking at the table in front of the robot.
         let eye = head_camera.world_from_camera.translation.vector + Vector3::new(-0.25, 0.0, 0.15);
         let camera = FreeCamera::looking(eye, Vector3::new(0.62, -0.05, 0.7));
@@ -298,7 +299,8 @@ impl Desktop {
         if width > 0 && height > 0 {
             self.surface_config.width = width;
             self.surface_config.height = height;
-            self.surface.configure(&self.gpu.device, &self.surface_config);
+            self.surface
+                .configure(&self.gpu.device, &self.surface_config);
         }
     }
 
@@ -320,11 +322,11 @@ impl Desktop {
         };
         let right = scene.grippers.iter().find(|g| g.arm == Arm::Right).cloned();
         // A new episode (reset): the hand re-anchors at the gripper.
-        if self.hand.is_none() || self.hand_episode != self.status.episode {
-            if let Some(g) = &right {
-                self.hand = Some(HandTarget::at(g.world_from_tool, g.closed));
-                self.hand_episode = self.status.episode;
-            }
+        if (self.hand.is_none() || self.hand_episode != self.status.episode)
+            && let Some(g) = &right
+        {
+            self.hand = Some(HandTarget::at(g.world_from_tool, g.closed));
+            self.hand_episode = self.status.episode;
         }
         // The head camera at the Carmine's rate, from the newest scene.
         let camera_due = self
@@ -374,7 +376,11 @@ impl Desktop {
 
         let mut overlays = Overlays::from_scene(
             &scene,
-            Some(hud(&self.task, &self.status, self.started.elapsed().as_secs_f64())),
+            Some(hud(
+                &self.task,
+                &self.status,
+                self.started.elapsed().as_secs_f64(),
+            )),
         );
         // The ghost and the arrow show where the hand sends the gripper now.
         if let Some(h) = &self.hand {
@@ -396,7 +402,9 @@ impl Desktop {
         // The 3-D view fills the window; the panel covers its right part, and the
         // frustum is widened under the panel so the visible part is the free camera's.
         let (width, height) = (self.surface_config.width, self.surface_config.height);
-        let camera = self.camera.view_camera_beside(view_px.0.min(width), width, height);
+        let camera = self
+            .camera
+            .view_camera_beside(view_px.0.min(width), width, height);
         self.view.render(
             &self.head,
             &overlays,
@@ -605,12 +613,7 @@ struct UiActions {
 /// Fly speed (m per frame a key is held).
 const FLY_STEP_M: f64 = 0.01;
 
-fn draw_ui(
-    ui: &mut egui::Ui,
-    task: &str,
-    status: &Status,
-    closed: bool,
-) -> UiActions {
+fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiActions {
     let mut a = UiActions::default();
     egui::Panel::right("teleop panel")
         .resizable(false)
@@ -635,9 +638,15 @@ fn draw_ui(
                 Some(false) => ui.label("success test: not yet"),
                 None => ui.label(" "),
             };
-            ui.label(format!("gripper: {}", if closed { "closed" } else { "open" }));
+            ui.label(format!(
+                "gripper: {}",
+                if closed { "closed" } else { "open" }
+            ));
             ui.label(format!("governor interventions: {}", status.interventions));
-            ui.label(format!("physics: {:.2}x real time", status.real_time_factor));
+            ui.label(format!(
+                "physics: {:.2}x real time",
+                status.real_time_factor
+            ));
             ui.label(format!("episodes kept: {}", status.kept));
             if let Some(last) = &status.last {
                 ui.label(format!(
@@ -749,10 +758,8 @@ pub fn hud(task: &str, status: &Status, elapsed_s: f64) -> Hud {
         format!("TICK: {}/{}", status.tick, status.time_limit_ticks),
         white,
     ));
-    hud.lines.push((
-        format!("GOVERNOR: {}", status.interventions),
-        white,
-    ));
+    hud.lines
+        .push((format!("GOVERNOR: {}", status.interventions), white));
     if status.success_now == Some(true) {
         hud.lines
             .push(("SUCCESS TEST PASSES".to_owned(), [0.2, 1.0, 0.3, 1.0]));

@@ -174,8 +174,7 @@ impl HandTarget {
         let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dx * ROTATE_RAD_PER_PX)
             * UnitQuaternion::from_axis_angle(&right, dy * ROTATE_RAD_PER_PX);
         let t = self.world_from_target.translation;
-        self.world_from_target =
-            Isometry3::from_parts(t, r * self.world_from_target.rotation);
+        self.world_from_target = Isometry3::from_parts(t, r * self.world_from_target.rotation);
     }
 
     /// Holds or releases the clutch. Holding it re-anchors the target at the gripper's
@@ -242,7 +241,9 @@ mod tests {
         assert_eq!(hand.world_from_target, tool);
         hand.set_clutch(false, &Isometry3::identity());
         hand.drag(&view, 480, 10.0, 0.0);
-        assert!((hand.world_from_target.translation.vector - tool.translation.vector).norm() > 1e-3);
+        assert!(
+            (hand.world_from_target.translation.vector - tool.translation.vector).norm() > 1e-3
+        );
     }
 
     #[test]

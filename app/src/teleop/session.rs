@@ -361,8 +361,8 @@ impl Physics {
                         .config
                         .noise
                         .then(|| noise_for(self.config.task, self.config.split, self.seed));
-                    let camera = PolicyCamera::new(&self.camera_gpu, noise)
-                        .context("the head camera")?;
+                    let camera =
+                        PolicyCamera::new(&self.camera_gpu, noise).context("the head camera")?;
                     let header = recorder::header(
                         &self.episode,
                         Operator::Person,
@@ -471,23 +471,27 @@ impl Physics {
         let shared = Arc::clone(&self.shared);
         let clock = &mut self.clock;
         let realtime = self.config.realtime;
-        let command = self.episode.command_observing(&target, closed, &at, &mut |world| {
-            if realtime {
-                clock.pace(u64::from(PUBLISH_EVERY_STEPS));
-            }
-            *lock(&shared.scene) = Some(Arc::new(world.scene()));
-            shared.scenes.fetch_add(1, Ordering::AcqRel);
-            shared
-                .steps
-                .fetch_add(u64::from(PUBLISH_EVERY_STEPS), Ordering::AcqRel);
-            Ok(())
-        });
+        let command = self
+            .episode
+            .command_observing(&target, closed, &at, &mut |world| {
+                if realtime {
+                    clock.pace(u64::from(PUBLISH_EVERY_STEPS));
+                }
+                *lock(&shared.scene) = Some(Arc::new(world.scene()));
+                shared.scenes.fetch_add(1, Ordering::AcqRel);
+                shared
+                    .steps
+                    .fetch_add(u64::from(PUBLISH_EVERY_STEPS), Ordering::AcqRel);
+                Ok(())
+            });
         if let Err(e) = command {
             // A rejected target (NaN from a device) is named and skipped, never fatal.
             lock(&self.shared.status).error = Some(format!("target refused: {e}"));
             // Nothing stepped: run the tick with the last accepted target.
             self.episode.command(&before, closed)?;
-            self.shared.steps.fetch_add(STEPS_PER_TICK, Ordering::AcqRel);
+            self.shared
+                .steps
+                .fetch_add(STEPS_PER_TICK, Ordering::AcqRel);
         }
         if let (Some((rec, _)), Some(o)) = (self.recording.as_mut(), observation.as_ref()) {
             rec.tick(&self.episode, o, &before, closed, Operator::Person)?;
