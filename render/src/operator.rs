@@ -529,7 +529,19 @@ impl OperatorView {
                     buffers: &buffers,
                 },
                 primitive: Default::default(),
-                depth_stencil: depth_state(false, wgpu::CompareFunction::GreaterEqual),
+                // Overlays lie on the cloud's surfaces (a marker's bottom face on the
+                // table): biased towards the viewer (reversed Z: larger is nearer) so a
+                // face on a surface always passes instead of fighting it pixel by pixel.
+                depth_stencil: depth_state(false, wgpu::CompareFunction::GreaterEqual).map(
+                    |mut d| {
+                        d.bias = wgpu::DepthBiasState {
+                            constant: 64,
+                            slope_scale: 2.0,
+                            clamp: 0.0,
+                        };
+                        d
+                    },
+                ),
                 multisample: Default::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: scene_shader,
