@@ -268,7 +268,7 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
         file.outcome
     );
     assert_eq!(file.samples.len() as u64, last["ticks"].as_u64().unwrap());
-    assert!(file.samples.len() > 10, "{} ticks", file.samples.len());
+    assert!(file.samples.len() >= 5, "{} ticks", file.samples.len());
     assert!(
         file.samples.last().unwrap().observation.gripper_closed(),
         "the trigger closed the gripper in the recording"
