@@ -49,6 +49,7 @@ pub fn app(frames: u64, task: TaskName) -> anyhow::Result<AppBench> {
         noise: true,
         realtime: true,
         rerun: None,
+        policy: None,
     };
     let report = desktop::run(
         &gpu,

@@ -87,6 +87,9 @@ enum Command {
         /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
+        /// A trained model to replay (P in the window) and take over from (T or any drag).
+        #[arg(long)]
+        policy: Option<std::path::PathBuf>,
         /// Write the run's report to this file five times a second (for programs that
         /// watch the session).
         #[arg(long)]
@@ -434,6 +437,7 @@ fn main() -> anyhow::Result<()> {
             xr,
             frames,
             stride,
+            policy,
             status_file,
             rerun,
             json,
@@ -454,6 +458,10 @@ fn main() -> anyhow::Result<()> {
                     noise: !no_noise,
                     realtime: true,
                     rerun: rerun.clone(),
+                    policy: policy
+                        .as_deref()
+                        .map(vril::teleop::policy_maker)
+                        .transpose()?,
                 },
                 xr,
                 desktop: vril::teleop::desktop::DesktopOptions {

@@ -221,6 +221,7 @@ impl Recording {
                     .map(|(p, c, f)| ((*p).to_owned(), (*c).to_owned(), *f))
                     .collect(),
                 intrinsics: record.intrinsics,
+                source: source.as_str().to_owned(),
             };
             crate::rerun_sink::log_sample(rec, &self.name, &sample)?;
         }

@@ -20,7 +20,7 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
 use super::input::{FreeCamera, HandTarget};
-use super::session::{HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
+use super::session::{Driver, HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
 use super::{FrameStats, TeleopReport};
 
 /// The window's size at start (logical pixels).
@@ -328,6 +328,13 @@ impl Desktop {
             self.hand = Some(HandTarget::at(g.world_from_tool, g.closed));
             self.hand_episode = self.status.episode;
         }
+        // While the policy drives, the hand follows its target, so taking over starts
+        // exactly there: the gripper does not jump.
+        if self.status.driver == Driver::Policy
+            && let (Some(g), Some(h)) = (&right, self.hand.as_mut())
+        {
+            *h = HandTarget::at(g.world_from_target, g.closed);
+        }
         // The head camera at the Carmine's rate, from the newest scene.
         let camera_due = self
             .camera_rendered
@@ -545,6 +552,17 @@ impl Desktop {
             .and_then(|s| s.grippers.iter().find(|g| g.arm == Arm::Right))
             .map(|g| g.world_from_tool);
         let episode = self.status.episode;
+        let hand_moves = a.drag != egui::Vec2::ZERO || a.depth != 0.0 || a.trigger;
+        if self.status.driver == Driver::Policy {
+            if hand_moves || a.take_over {
+                // Any move of the hand takes over from the policy.
+                self.session.request(Request::TakeOver);
+            }
+            for r in &a.requests {
+                self.session.request(r.clone());
+            }
+            return;
+        }
         if let Some(hand) = self.hand.as_mut() {
             let before = hand.clone();
             if let Some(tool) = tool {
@@ -606,6 +624,7 @@ struct UiActions {
     depth: f64,
     trigger: bool,
     clutch: bool,
+    take_over: bool,
     requests: Vec<Request>,
     quit: bool,
 }
@@ -672,12 +691,27 @@ fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiAc
                     a.requests.push(Request::Reset);
                 }
             });
+            ui.horizontal(|ui| {
+                if status.driver == Driver::Policy {
+                    if ui.button("Take over (T)").clicked() {
+                        a.take_over = true;
+                    }
+                } else if ui.button("Replay policy (P)").clicked() {
+                    a.requests.push(Request::Replay);
+                }
+            });
+            ui.label(match (status.driver, status.took_over_at) {
+                (Driver::Policy, _) => "the policy drives".to_owned(),
+                (Driver::Person, Some(t)) => format!("you took over at tick {t}"),
+                (Driver::Person, None) => "you drive".to_owned(),
+            });
             ui.separator();
             ui.label("left drag: move the target (Ctrl: turn it)");
             ui.label("wheel over the view: zoom (Shift: target depth)");
             ui.label("right drag: orbit   middle drag: pan");
             ui.label("W A S D Q E: fly   arrows: head");
             ui.label("Space: trigger   C (hold): clutch");
+            ui.label("P: replay the policy   T or any drag: take over");
             ui.label("Esc: quit");
         });
     egui::CentralPanel::no_frame().show(ui, |ui| {
@@ -737,6 +771,10 @@ fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiAc
         if i.key_pressed(Key::R) {
             a.requests.push(Request::Reset);
         }
+        if i.key_pressed(Key::P) {
+            a.requests.push(Request::Replay);
+        }
+        a.take_over |= i.key_pressed(Key::T);
         let turn = |k: Key| if i.key_pressed(k) { HEAD_STEP_RAD } else { 0.0 };
         let (pan, tilt) = (
             turn(Key::ArrowLeft) - turn(Key::ArrowRight),

@@ -156,6 +156,17 @@ impl TeleopReport {
     }
 }
 
+/// Loads the trained model at `dir` once; each replay gets a fresh copy.
+pub fn policy_maker(dir: &std::path::Path) -> anyhow::Result<session::PolicyMaker> {
+    use anyhow::Context as _;
+    let device = vril_learn::policy::device("flex")?;
+    let model = vril_learn::policy::TrainedPolicy::open(dir, device)
+        .with_context(|| format!("loading the policy {}", dir.display()))?;
+    Ok(std::sync::Arc::new(move || {
+        Ok(Box::new(model.clone()) as Box<dyn vril_sim::policy::Policy + Send>)
+    }))
+}
+
 /// What `vril teleop` was asked.
 pub struct TeleopOptions {
     /// The session.

@@ -17,8 +17,9 @@ use anyhow::Context;
 use nalgebra::Isometry3;
 use vril_learn::dataset::Dataset;
 use vril_render::{Gpu, PolicyCamera};
+use vril_sim::policy::Policy;
 use vril_sim::tasks::{Episode, Split, TaskName};
-use vril_sim::{Arm, Scene};
+use vril_sim::{Arm, Scene, integrate_control};
 
 use crate::demo::{episode_name, noise_for};
 use crate::recorder::{self, Operator, Recording};
@@ -51,6 +52,22 @@ pub struct SessionConfig {
     pub realtime: bool,
     /// Stream every recorded tick to Rerun.
     pub rerun: Option<rerun::RecordingStream>,
+    /// Makes a fresh copy of the policy [`Request::Replay`] runs (none: no replays).
+    pub policy: Option<PolicyMaker>,
+}
+
+/// Makes a policy for one replay (each replay starts from a fresh copy).
+pub type PolicyMaker = Arc<dyn Fn() -> anyhow::Result<Box<dyn Policy + Send>> + Send + Sync>;
+
+/// Who commands the gripper now.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Driver {
+    /// The person's hand.
+    #[default]
+    Person,
+    /// The policy, from observations alone.
+    Policy,
 }
 
 /// A request from the person to the session.
@@ -63,6 +80,12 @@ pub enum Request {
     /// Stop recording: judge the episode and keep it (successes join the dataset,
     /// failures go to `failures/`).
     StopRecording,
+    /// Reset and replay the policy closed-loop, recording (operator `policy`).
+    Replay,
+    /// The person takes over from the policy at once: the hand re-anchors at the
+    /// gripper's current target, so the target does not jump, and the ticks from here on
+    /// are recorded as the person's.
+    TakeOver,
     /// Turn the head by these angles (rad).
     TurnHead {
         /// Pan (about the torso's vertical).
@@ -127,6 +150,10 @@ pub struct Status {
     pub time_limit_ticks: u32,
     /// An episode is being recorded.
     pub recording: bool,
+    /// Who commands the gripper.
+    pub driver: Driver,
+    /// The tick at which the person took over from the policy in this episode.
+    pub took_over_at: Option<u32>,
     /// The judge is running on a finished episode.
     pub judging: bool,
     /// The task's success test on a copy of the world right now (while recording).
@@ -285,6 +312,9 @@ struct Physics {
     seed: u64,
     episode_count: u64,
     recording: Option<(Recording, PolicyCamera)>,
+    driver: Driver,
+    policy: Option<Box<dyn Policy + Send>>,
+    took_over_at: Option<u32>,
     kept: u32,
     last: Option<Finished>,
     clock: Clock,
@@ -315,6 +345,9 @@ impl Physics {
             seed,
             episode_count: 0,
             recording: None,
+            driver: Driver::Person,
+            policy: None,
+            took_over_at: None,
             kept: 0,
             last: None,
             clock: Clock::new(),
@@ -356,35 +389,28 @@ impl Physics {
             }
             Request::StartRecording => {
                 if self.recording.is_none() {
-                    self.reset()?;
-                    let noise = self
-                        .config
-                        .noise
-                        .then(|| noise_for(self.config.task, self.config.split, self.seed));
-                    let camera =
-                        PolicyCamera::new(&self.camera_gpu, noise).context("the head camera")?;
-                    let header = recorder::header(
-                        &self.episode,
-                        Operator::Person,
-                        noise.as_ref(),
-                        false,
-                        serde_json::json!({ "input": "teleop" }),
-                    );
-                    let dir = self.dataset.as_ref().map(Dataset::work_dir);
-                    if let Some(d) = &dir {
-                        std::fs::create_dir_all(d)
-                            .with_context(|| format!("creating {}", d.display()))?;
-                    }
-                    let name = episode_name(self.config.task, self.config.split, self.seed);
-                    let rec = Recording::start(
-                        dir.as_deref(),
-                        &name,
-                        &header,
-                        self.config.rerun.clone(),
-                    )?;
-                    self.recording = Some((rec, camera));
+                    self.start_recording(Operator::Person)?;
                 }
             }
+            Request::Replay => {
+                let Some(make) = self.config.policy.clone() else {
+                    lock(&self.shared.status).error =
+                        Some("no policy to replay (start with --policy MODEL)".into());
+                    return Ok(());
+                };
+                self.stop_recording()?;
+                match make() {
+                    Ok(policy) => {
+                        self.start_recording(Operator::Policy)?;
+                        self.policy = Some(policy);
+                        self.driver = Driver::Policy;
+                    }
+                    Err(e) => {
+                        lock(&self.shared.status).error = Some(format!("the policy: {e:#}"));
+                    }
+                }
+            }
+            Request::TakeOver => self.take_over(),
             Request::StopRecording => self.stop_recording()?,
             Request::TurnHead { pan, tilt } => {
                 let (p, t) = self.episode.world.head_angles();
@@ -395,10 +421,57 @@ impl Physics {
         Ok(())
     }
 
+    /// Resets and starts recording an episode driven by `operator`.
+    fn start_recording(&mut self, operator: Operator) -> anyhow::Result<()> {
+        self.reset()?;
+        let noise = self
+            .config
+            .noise
+            .then(|| noise_for(self.config.task, self.config.split, self.seed));
+        let camera = PolicyCamera::new(&self.camera_gpu, noise).context("the head camera")?;
+        let header = recorder::header(
+            &self.episode,
+            operator,
+            noise.as_ref(),
+            false,
+            serde_json::json!({ "input": "teleop" }),
+        );
+        let dir = self.dataset.as_ref().map(Dataset::work_dir);
+        if let Some(d) = &dir {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        let name = episode_name(self.config.task, self.config.split, self.seed);
+        let rec = Recording::start(dir.as_deref(), &name, &header, self.config.rerun.clone())?;
+        self.recording = Some((rec, camera));
+        Ok(())
+    }
+
+    /// The person takes over: the hand starts at the current target.
+    fn take_over(&mut self) {
+        if self.driver != Driver::Policy {
+            return;
+        }
+        let robot = self.episode.world.robot();
+        *lock(&self.shared.hand) = Some(HandInput {
+            episode: self.episode_count,
+            base_from_target: robot.target(Arm::Right),
+            closed: robot.gripper_closed(Arm::Right),
+            seq: 0,
+            arrived: Instant::now(),
+            arrived_step: self.shared.steps.load(Ordering::Acquire),
+        });
+        self.driver = Driver::Person;
+        self.policy = None;
+        self.took_over_at = Some(self.episode.ticks);
+    }
+
     fn reset(&mut self) -> anyhow::Result<()> {
         self.seed = next_free_seed(self.dataset.as_ref(), self.config.split, self.seed + 1);
         self.episode = Episode::new(self.config.task, self.config.split, self.seed)?;
         self.episode_count += 1;
+        self.driver = Driver::Person;
+        self.policy = None;
+        self.took_over_at = None;
         // The hand starts where the gripper is: no jump on the first tick.
         *lock(&self.shared.hand) = None;
         self.clock = Clock::new();
@@ -443,10 +516,10 @@ impl Physics {
     fn tick(&mut self) -> anyhow::Result<()> {
         let hand = lock(&self.shared.hand)
             .clone()
-            .filter(|h| h.episode == self.episode_count);
+            .filter(|h| h.episode == self.episode_count && self.driver == Driver::Person);
         let robot = self.episode.world.robot();
         let before = robot.target(Arm::Right);
-        let (target, closed) = match &hand {
+        let (mut target, mut closed) = match &hand {
             Some(h) => (h.base_from_target, h.closed),
             None => (before, robot.gripper_closed(Arm::Right)),
         };
@@ -467,6 +540,30 @@ impl Physics {
             Some((_, camera)) => Some(self.episode.observe(camera)?),
             None => None,
         };
+        let source = match self.driver {
+            Driver::Person => Operator::Person,
+            Driver::Policy => Operator::Policy,
+        };
+        if let (Some(policy), Some(o)) = (self.policy.as_mut(), observation.as_ref()) {
+            match policy.act(o) {
+                Ok(u) if u.to_array().iter().all(|x| x.is_finite()) => {
+                    (target, closed) = integrate_control(&before, &u);
+                }
+                Ok(u) => {
+                    lock(&self.shared.status).error = Some(format!(
+                        "the policy's control at tick {} is not finite: {:?}; the person has it",
+                        self.episode.ticks,
+                        u.to_array()
+                    ));
+                    self.take_over();
+                }
+                Err(e) => {
+                    lock(&self.shared.status).error =
+                        Some(format!("the policy failed: {e}; the person has it"));
+                    self.take_over();
+                }
+            }
+        }
         let at: Vec<u32> = (0..100).step_by(PUBLISH_EVERY_STEPS as usize).collect();
         let shared = Arc::clone(&self.shared);
         let clock = &mut self.clock;
@@ -494,7 +591,7 @@ impl Physics {
                 .fetch_add(STEPS_PER_TICK, Ordering::AcqRel);
         }
         if let (Some((rec, _)), Some(o)) = (self.recording.as_mut(), observation.as_ref()) {
-            rec.tick(&self.episode, o, &before, closed, Operator::Person)?;
+            rec.tick(&self.episode, o, &before, closed, source)?;
             if self.judge.idle() && self.clock.since_judged() > Duration::from_secs(1) {
                 self.judge.submit(self.episode.snapshot()?);
                 self.clock.judged();
@@ -520,6 +617,8 @@ impl Physics {
             tick: self.episode.ticks,
             time_limit_ticks: self.episode.info().time_limit_ticks,
             recording: self.recording.is_some(),
+            driver: self.driver,
+            took_over_at: self.took_over_at,
             judging,
             success_now: if self.recording.is_some() {
                 self.judge.verdict()

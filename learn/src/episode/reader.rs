@@ -11,11 +11,13 @@ use prost::Message;
 use vril_sim::Control;
 use vril_sim::observation::{CameraFrame, GRIPPER_HISTORY_LEN, Observation};
 
-use super::schema::{AuxLabels, ControlStep, FinalLabels, GripperHistory, ObjectPosition};
+use super::schema::{
+    AuxLabels, ControlSource, ControlStep, FinalLabels, GripperHistory, ObjectPosition,
+};
 use super::{
     EpisodeHeader, EpisodeOutcome, HEADER_METADATA, OUTCOME_METADATA, TOPIC_CALIBRATION,
     TOPIC_CONTROL, TOPIC_DEPTH, TOPIC_FINAL, TOPIC_GRIPPER, TOPIC_LABELS, TOPIC_OBJECT, TOPIC_RGB,
-    TOPIC_TARGET, TOPIC_TF, from_metadata_records,
+    TOPIC_SOURCE, TOPIC_TARGET, TOPIC_TF, from_metadata_records,
 };
 use crate::LearnError;
 
@@ -39,6 +41,9 @@ pub struct Sample {
     pub frames: Vec<(String, String, Isometry3<f64>)>,
     /// The head camera's intrinsics `(fx, fy, cx, cy)` at the frames' size.
     pub intrinsics: [f64; 4],
+    /// Who commanded the tick: `scripted`, `person` or `policy` (a take-over switches
+    /// from `policy` to `person` mid-episode).
+    pub source: String,
 }
 
 /// A whole episode file.
@@ -67,6 +72,7 @@ struct TickParts {
     tf: Option<fg::FrameTransforms>,
     target: Option<fg::PoseInFrame>,
     calibration: Option<fg::CameraCalibration>,
+    source: Option<ControlSource>,
 }
 
 fn isometry(
@@ -245,6 +251,7 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
                     TOPIC_TF => parts.tf = Some(decode(path, topic, &data)?),
                     TOPIC_TARGET => parts.target = Some(decode(path, topic, &data)?),
                     TOPIC_CALIBRATION => parts.calibration = Some(decode(path, topic, &data)?),
+                    TOPIC_SOURCE => parts.source = Some(decode(path, topic, &data)?),
                     _ => {}
                 }
             }
@@ -373,6 +380,7 @@ pub fn parse_episode(path: &Path, bytes: &[u8]) -> Result<EpisodeFile, LearnErro
             base_from_target,
             frames,
             intrinsics: [k[0], k[4], k[2], k[5]],
+            source: parts.source.ok_or_else(|| missing(TOPIC_SOURCE))?.source,
         });
     }
     Ok(EpisodeFile {
