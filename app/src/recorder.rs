@@ -137,6 +137,11 @@ impl Recording {
         })
     }
 
+    /// The episode's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
     /// Ticks recorded.
     pub fn ticks(&self) -> u32 {
         self.ticks

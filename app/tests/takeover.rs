@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::{Translation3, Vector3};
+use vril::teleop::mind::{Opaque, ReplayPolicy};
 use vril::teleop::session::{Driver, PolicyMaker, Request, Session, SessionConfig, Status};
 use vril_render::{Gpu, GpuConfig};
 use vril_sim::observation::Observation;
@@ -49,7 +50,7 @@ fn wait_for(session: &Session, what: &str, ok: impl Fn(&Status) -> bool) -> Stat
 fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_ticks() {
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
     let dir = common::temp_dir("takeover", "replay");
-    let maker: PolicyMaker = Arc::new(|| Ok(Box::new(Forward) as Box<dyn Policy + Send>));
+    let maker: PolicyMaker = Arc::new(|| Ok(Box::new(Opaque(Forward)) as Box<dyn ReplayPolicy>));
     let mut session = Session::start(
         &gpu,
         SessionConfig {

@@ -216,3 +216,33 @@ fn same_seed_same_network_and_weights_round_trip_to_identical_outputs() {
     assert!(err.contains("w.bpk"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_feature_point_maps_to_the_centre_of_its_receptive_field_in_the_observation() {
+    let device = Device::flex();
+    for config in [NetworkConfig::small(), NetworkConfig::paper()] {
+        let (fw, fh) = config.feature_map_size();
+        // One-hot maps at the map's first pixel, its last, and one in between.
+        for (jx, jy) in [(0, 0), (fw - 1, fh - 1), (fw / 3, fh / 2)] {
+            let mut v = vec![0f32; fw * fh];
+            v[jy * fw + jx] = 80.0;
+            let f = floats(spatial_soft_argmax(Tensor::from_data(
+                TensorData::new(v, [1, 1, fh, fw]),
+                &device,
+            )));
+            let (u, w) = config.feature_point_pixel(f[0], f[1]);
+            // Map pixel j is the 7x7/2 layer's output j + 4 (two unpadded 5x5 layers),
+            // whose window covers input pixels 2(j + 4) .. 2(j + 4) + 7; an input pixel is
+            // a downsample-square block of the 160x120 frame.
+            let centre = |j: usize| (2.0 * (j as f64 + 4.0) + 3.5) * config.downsample as f64;
+            assert!(
+                (u - centre(jx)).abs() < 1e-3 && (w - centre(jy)).abs() < 1e-3,
+                "{}: map ({jx}, {jy}) -> ({u}, {w}), want ({}, {})",
+                config.name,
+                centre(jx),
+                centre(jy)
+            );
+            assert!((0.0..160.0).contains(&u) && (0.0..120.0).contains(&w));
+        }
+    }
+}

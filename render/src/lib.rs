@@ -30,7 +30,8 @@ pub use gpu::{Gpu, GpuConfig, block_on};
 pub use head_camera::PolicyCamera;
 pub use noise::SensorNoise;
 pub use operator::{
-    CloudStride, CloudStyle, Eye, Hud, MAX_STRIDE, OffscreenTarget, OperatorView, Overlays,
+    CloudStride, CloudStyle, Eye, Hud, MAX_STRIDE, OffscreenTarget, OperatorView, OverlayArrow,
+    OverlayPoint, Overlays,
 };
 pub use projection::{Frustum, ViewCamera};
 pub use scene_pass::SceneRenderer;

@@ -96,6 +96,32 @@ pub struct Overlays {
     pub grippers: Vec<GripperOverlay>,
     /// Text.
     pub hud: Option<Hud>,
+    /// Points (drawn as small spheres): a policy's feature points, its predictions.
+    pub points: Vec<OverlayPoint>,
+    /// Arrows: a policy's commanded velocity.
+    pub arrows: Vec<OverlayArrow>,
+}
+
+/// A point drawn over the cloud.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlayPoint {
+    /// Where (world).
+    pub world: Vector3<f64>,
+    /// Sphere radius (m).
+    pub radius_m: f64,
+    /// Linear RGBA.
+    pub colour: [f32; 4],
+}
+
+/// An arrow drawn over the cloud.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlayArrow {
+    /// Its tail (world).
+    pub from: Vector3<f64>,
+    /// Its tip (world).
+    pub to: Vector3<f64>,
+    /// Linear RGBA.
+    pub colour: [f32; 4],
 }
 
 impl Overlays {
@@ -110,6 +136,8 @@ impl Overlays {
             markers: scene.markers.clone(),
             grippers: scene.grippers.clone(),
             hud,
+            points: Vec::new(),
+            arrows: Vec::new(),
         }
     }
 }
@@ -120,8 +148,17 @@ pub const ARROW_COLOUR: [f32; 4] = [1.0, 0.8, 0.05, 0.95];
 pub const GHOST_COLOUR: [f32; 4] = [0.15, 0.85, 1.0, 0.4];
 
 fn gripper_overlay(batch: &mut InstanceBatch, g: &GripperOverlay) {
-    let from = g.world_from_tool.translation.vector;
-    let to = g.world_from_target.translation.vector;
+    arrow(
+        batch,
+        g.world_from_tool.translation.vector,
+        g.world_from_target.translation.vector,
+        ARROW_COLOUR,
+    );
+    ghost(batch, g);
+}
+
+/// An arrow from `from` to `to` (nothing when shorter than 5 mm).
+fn arrow(batch: &mut InstanceBatch, from: Vector3<f64>, to: Vector3<f64>, colour: [f32; 4]) {
     let d = to - from;
     let length = d.norm();
     if length > 0.005 {
@@ -137,7 +174,7 @@ fn gripper_overlay(batch: &mut InstanceBatch, g: &GripperOverlay) {
             Instance::new(
                 &at(shaft / 2.0),
                 Vector3::new(0.004, shaft / 2.0, 0.004),
-                ARROW_COLOUR,
+                colour,
             ),
         );
         batch.push(
@@ -145,10 +182,14 @@ fn gripper_overlay(batch: &mut InstanceBatch, g: &GripperOverlay) {
             Instance::new(
                 &at(shaft + head / 2.0),
                 Vector3::new(0.012, head / 2.0, 0.012),
-                ARROW_COLOUR,
+                colour,
             ),
         );
     }
+}
+
+/// The ghost of the commanded gripper.
+fn ghost(batch: &mut InstanceBatch, g: &GripperOverlay) {
     // Ghost of the commanded gripper: palm behind the tool point (tool x points out of
     // the gripper), fingers either side along y.
     let t = g.world_from_target;
@@ -697,6 +738,19 @@ impl OperatorView {
         }
         for g in &overlays.grippers {
             gripper_overlay(&mut self.batch, g);
+        }
+        for p in &overlays.points {
+            push_shape(
+                &mut self.batch,
+                &ShapeKind::Sphere {
+                    radius: p.radius_m as f32,
+                },
+                &Isometry3::from_parts(Translation3::from(p.world), UnitQuaternion::identity()),
+                p.colour,
+            );
+        }
+        for a in &overlays.arrows {
+            arrow(&mut self.batch, a.from, a.to, a.colour);
         }
         self.batch
             .upload(&self.gpu, &mut self.overlay_instances, &[]);

@@ -182,6 +182,7 @@ struct Desktop {
     last_event: Option<Instant>,
     started: Instant,
     options: DesktopOptions,
+    show_mind: bool,
     status_written: Option<Instant>,
     circle_centre: Option<(u64, Vector3<f64>)>,
 }
@@ -290,6 +291,7 @@ impl Desktop {
             last_event: None,
             started: Instant::now(),
             options,
+            show_mind: true,
             status_written: None,
             circle_centre: None,
         })
@@ -389,6 +391,14 @@ impl Desktop {
                 self.started.elapsed().as_secs_f64(),
             )),
         );
+        if self.show_mind
+            && self.status.driver == Driver::Policy
+            && let Some(m) = self.session.mind()
+        {
+            let (points, arrows) = super::mind::overlays(&m);
+            overlays.points = points;
+            overlays.arrows = arrows;
+        }
         // The ghost and the arrow show where the hand sends the gripper now.
         if let Some(h) = &self.hand {
             for g in overlays.grippers.iter_mut().filter(|g| g.arm == Arm::Right) {
@@ -551,6 +561,9 @@ impl Desktop {
             .as_ref()
             .and_then(|s| s.grippers.iter().find(|g| g.arm == Arm::Right))
             .map(|g| g.world_from_tool);
+        if a.toggle_mind {
+            self.show_mind = !self.show_mind;
+        }
         let episode = self.status.episode;
         let hand_moves = a.drag != egui::Vec2::ZERO || a.depth != 0.0 || a.trigger;
         if self.status.driver == Driver::Policy {
@@ -625,6 +638,7 @@ struct UiActions {
     trigger: bool,
     clutch: bool,
     take_over: bool,
+    toggle_mind: bool,
     requests: Vec<Request>,
     quit: bool,
 }
@@ -712,6 +726,8 @@ fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiAc
             ui.label("W A S D Q E: fly   arrows: head");
             ui.label("Space: trigger   C (hold): clutch");
             ui.label("P: replay the policy   T or any drag: take over");
+            ui.label("M: the policy's mind on/off (feature points magenta, predicted");
+            ui.label("gripper orange / truth white, final violet, object yellow, velocity green)");
             ui.label("Esc: quit");
         });
     egui::CentralPanel::no_frame().show(ui, |ui| {
@@ -775,6 +791,7 @@ fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiAc
             a.requests.push(Request::Replay);
         }
         a.take_over |= i.key_pressed(Key::T);
+        a.toggle_mind = i.key_pressed(Key::M);
         let turn = |k: Key| if i.key_pressed(k) { HEAD_STEP_RAD } else { 0.0 };
         let (pan, tilt) = (
             turn(Key::ArrowLeft) - turn(Key::ArrowRight),

@@ -5,6 +5,7 @@
 
 pub mod desktop;
 pub mod input;
+pub mod mind;
 pub mod session;
 
 use std::time::Duration;
@@ -163,7 +164,7 @@ pub fn policy_maker(dir: &std::path::Path) -> anyhow::Result<session::PolicyMake
     let model = vril_learn::policy::TrainedPolicy::open(dir, device)
         .with_context(|| format!("loading the policy {}", dir.display()))?;
     Ok(std::sync::Arc::new(move || {
-        Ok(Box::new(model.clone()) as Box<dyn vril_sim::policy::Policy + Send>)
+        Ok(Box::new(mind::Network::new(model.clone())) as Box<dyn mind::ReplayPolicy>)
     }))
 }
 

@@ -17,12 +17,13 @@ use anyhow::Context;
 use nalgebra::Isometry3;
 use vril_learn::dataset::Dataset;
 use vril_render::{Gpu, PolicyCamera};
-use vril_sim::policy::Policy;
 use vril_sim::tasks::{Episode, Split, TaskName};
 use vril_sim::{Arm, Scene, integrate_control};
 
 use crate::demo::{episode_name, noise_for};
 use crate::recorder::{self, Operator, Recording};
+
+use super::mind::{self, MindView, ReplayPolicy};
 
 /// Physics steps between two published scenes (10 ms: 100 Hz, above any display's
 /// need for a robot that moves at most 1 m/s).
@@ -57,7 +58,7 @@ pub struct SessionConfig {
 }
 
 /// Makes a policy for one replay (each replay starts from a fresh copy).
-pub type PolicyMaker = Arc<dyn Fn() -> anyhow::Result<Box<dyn Policy + Send>> + Send + Sync>;
+pub type PolicyMaker = Arc<dyn Fn() -> anyhow::Result<Box<dyn ReplayPolicy>> + Send + Sync>;
 
 /// Who commands the gripper now.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
@@ -185,6 +186,7 @@ pub struct Status {
 pub struct Shared {
     hand: Mutex<Option<HandInput>>,
     scene: Mutex<Option<Arc<Scene>>>,
+    mind: Mutex<Option<Arc<MindView>>>,
     status: Mutex<Status>,
     steps: AtomicU64,
     scenes: AtomicU64,
@@ -268,6 +270,12 @@ impl Session {
         (s, self.shared.scenes.load(Ordering::Acquire))
     }
 
+    /// What the replayed policy last thought, in the world (none while the person
+    /// drives, or for a policy that does not say).
+    pub fn mind(&self) -> Option<Arc<MindView>> {
+        lock(&self.shared.mind).clone()
+    }
+
     /// The status now.
     pub fn status(&self) -> Status {
         lock(&self.shared.status).clone()
@@ -313,7 +321,7 @@ struct Physics {
     episode_count: u64,
     recording: Option<(Recording, PolicyCamera)>,
     driver: Driver,
-    policy: Option<Box<dyn Policy + Send>>,
+    policy: Option<Box<dyn ReplayPolicy>>,
     took_over_at: Option<u32>,
     kept: u32,
     last: Option<Finished>,
@@ -462,6 +470,7 @@ impl Physics {
         });
         self.driver = Driver::Person;
         self.policy = None;
+        *lock(&self.shared.mind) = None;
         self.took_over_at = Some(self.episode.ticks);
     }
 
@@ -471,6 +480,7 @@ impl Physics {
         self.episode_count += 1;
         self.driver = Driver::Person;
         self.policy = None;
+        *lock(&self.shared.mind) = None;
         self.took_over_at = None;
         // The hand starts where the gripper is: no jump on the first tick.
         *lock(&self.shared.hand) = None;
@@ -544,10 +554,23 @@ impl Physics {
             Driver::Person => Operator::Person,
             Driver::Policy => Operator::Policy,
         };
+        let camera = self.episode.world.head_camera();
         if let (Some(policy), Some(o)) = (self.policy.as_mut(), observation.as_ref()) {
             match policy.act(o) {
                 Ok(u) if u.to_array().iter().all(|x| x.is_finite()) => {
                     (target, closed) = integrate_control(&before, &u);
+                    if let Some(t) = policy.thoughts() {
+                        let k = camera
+                            .intrinsics
+                            .scaled(o.frame().width(), o.frame().height());
+                        let view = mind::mind_view(o, &k, &camera.world_from_camera, &t, &u);
+                        if let (Some(rec), Some((r, _))) =
+                            (&self.config.rerun, self.recording.as_ref())
+                        {
+                            mind::log_to_rerun(rec, r.name(), &view)?;
+                        }
+                        *lock(&self.shared.mind) = Some(Arc::new(view));
+                    }
                 }
                 Ok(u) => {
                     lock(&self.shared.status).error = Some(format!(

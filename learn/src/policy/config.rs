@@ -144,6 +144,22 @@ impl NetworkConfig {
         let after = |n: usize| (n - 7) / 2 + 1 - 4 - 4;
         (after(w), after(h))
     }
+
+    /// Where a spatial soft-argmax output `(x, y)` (each in [-1, 1] from the feature
+    /// map's first pixel centre to its last) lies in the 160x120 observation frame, as a
+    /// continuous position (pixel `(i, j)` spans `[i, i + 1) x [j, j + 1)`): the centre of
+    /// the receptive field of that feature-map position. Map pixel `j` is the 7x7/2
+    /// convolution's output `j + 4` (two unpadded 5x5 layers shift it by 2 each), whose
+    /// window starts at input pixel `2 (j + 4)` and is centred 3.5 pixels on; an input
+    /// pixel is a `downsample`-square block of the frame.
+    pub fn feature_point_pixel(&self, x: f32, y: f32) -> (f64, f64) {
+        let (fw, fh) = self.feature_map_size();
+        let axis = |v: f32, n: usize| {
+            let j = (f64::from(v) + 1.0) / 2.0 * (n.max(1) - 1) as f64;
+            (2.0 * (j + 4.0) + 3.5) * self.downsample as f64
+        };
+        (axis(x, fw), axis(y, fh))
+    }
 }
 
 /// An auxiliary prediction of Eq. 2, with its label.
