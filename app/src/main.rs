@@ -51,7 +51,8 @@ enum Command {
         /// Also record the full 640x480 head camera at 30 Hz (the paper's Carmine rate).
         #[arg(long)]
         hd_camera: bool,
-        /// Stream to Rerun while recording: spawn, save:OUT.rrd or connect:HOST:PORT.
+        /// Stream to Rerun while recording: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+        /// the web viewer on loopback and prints its URL).
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
         /// Print JSON instead of the readable summary.
@@ -84,7 +85,8 @@ enum Command {
         /// the frame rate, 1 on a GPU).
         #[arg(long)]
         stride: Option<u32>,
-        /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
+        /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+        /// the web viewer on loopback and prints its URL).
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
         /// A trained model to replay (P in the window) and take over from (T or any drag).
@@ -102,7 +104,8 @@ enum Command {
     View {
         /// An episode file or a dataset directory.
         path: std::path::PathBuf,
-        /// spawn (a native viewer), save:OUT.rrd or connect:HOST:PORT.
+        /// spawn (a native viewer), save:OUT.rrd, connect:HOST:PORT or web (the web viewer,
+        /// served on loopback).
         #[arg(long, default_value = "spawn")]
         rerun: vril::rerun_sink::RerunTarget,
     },
@@ -140,7 +143,8 @@ enum Command {
         /// Compute device: flex (CPU).
         #[arg(long, default_value = "flex")]
         device: String,
-        /// Stream every loss term to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
+        /// Stream every loss term to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+        /// the web viewer on loopback and prints its URL).
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
         /// Print JSON instead of the readable summary.
@@ -178,7 +182,8 @@ enum Command {
         /// Record each rollout as an episode (operator kind `policy`) into this dataset.
         #[arg(long)]
         record: Option<std::path::PathBuf>,
-        /// Stream the rollouts to Rerun: spawn, save:OUT.rrd or connect:HOST:PORT.
+        /// Stream the rollouts to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+        /// the web viewer on loopback and prints its URL).
         #[arg(long)]
         rerun: Option<vril::rerun_sink::RerunTarget>,
         /// Render noise-free depth (the structured-light model is on by default).
@@ -428,6 +433,7 @@ fn main() -> anyhow::Result<()> {
                 rec.flush_blocking()?;
             }
             print_result(json, &summary.report(), &summary)?;
+            vril::rerun_sink::linger(rerun.as_ref());
         }
         Command::Teleop {
             task,
@@ -445,7 +451,8 @@ fn main() -> anyhow::Result<()> {
             if stride.is_some_and(|s| !(1..=vril_render::MAX_STRIDE).contains(&s)) {
                 anyhow::bail!("--stride must be between 1 and {}", vril_render::MAX_STRIDE);
             }
-            let rerun = rerun
+            let rerun_target = rerun;
+            let rerun = rerun_target
                 .as_ref()
                 .map(|r| vril::rerun_sink::open(r, "vril teleop"))
                 .transpose()?;
@@ -476,6 +483,7 @@ fn main() -> anyhow::Result<()> {
                 rec.flush_blocking()?;
             }
             print_result(json, &report.summary(), &report)?;
+            vril::rerun_sink::linger(rerun_target.as_ref());
         }
         Command::Train {
             data,
@@ -528,6 +536,7 @@ fn main() -> anyhow::Result<()> {
                 rec.flush_blocking()?;
             }
             print_result(json, &summary.report(), &summary)?;
+            vril::rerun_sink::linger(rerun.as_ref());
         }
         Command::Eval {
             merge:
@@ -596,6 +605,7 @@ fn main() -> anyhow::Result<()> {
             }
             write_report(report.as_deref(), &result)?;
             print_result(json, &result.report(), &result.summary)?;
+            vril::rerun_sink::linger(rerun.as_ref());
         }
         Command::Quickstart {
             out,
@@ -641,6 +651,7 @@ fn main() -> anyhow::Result<()> {
             }
             rec.flush_blocking()?;
             println!("{} episode(s) sent to Rerun ({rerun:?})", files.len());
+            vril::rerun_sink::linger(Some(&rerun));
         }
         Command::Scripted {
             task,

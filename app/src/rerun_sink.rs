@@ -1,5 +1,5 @@
 //! Rerun: the one `--rerun` flag every subcommand shares (`spawn`, `save:OUT.rrd`,
-//! `connect:ADDR`), and episodes drawn into a recording: colour and depth under the head
+//! `connect:ADDR`, `web`), and episodes drawn into a recording: colour and depth under the head
 //! camera's `Pinhole` (so the viewer shows the 3-D cloud), robot frames, the target and
 //! the intent arrow, controls and labels as time series, one timeline per episode, and
 //! a blueprint that lays them out.
@@ -19,6 +19,9 @@ pub enum RerunTarget {
     Save(PathBuf),
     /// Stream to a running viewer: `rerun+http://HOST:PORT/proxy`.
     Connect(String),
+    /// Serve Rerun's web viewer and the gRPC stream it reads on loopback, and print the
+    /// URL to open (the viewer's Wasm is built into vril: no network needed).
+    Web,
 }
 
 impl std::str::FromStr for RerunTarget {
@@ -26,6 +29,8 @@ impl std::str::FromStr for RerunTarget {
     fn from_str(s: &str) -> Result<Self, String> {
         if s == "spawn" {
             Ok(Self::Spawn)
+        } else if s == "web" {
+            Ok(Self::Web)
         } else if let Some(path) = s.strip_prefix("save:") {
             if path.is_empty() {
                 return Err("--rerun save: needs a file, e.g. save:out.rrd".into());
@@ -40,7 +45,7 @@ impl std::str::FromStr for RerunTarget {
             Ok(Self::Connect(url))
         } else {
             Err(format!(
-                "--rerun {s:?}: use spawn, save:OUT.rrd or connect:HOST:PORT"
+                "--rerun {s:?}: use spawn, save:OUT.rrd, connect:HOST:PORT or web"
             ))
         }
     }
@@ -49,9 +54,15 @@ impl std::str::FromStr for RerunTarget {
 /// Opens a recording named `app` at `target`, laid out for episodes.
 pub fn open(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingStream> {
     let rec = connect(target, app)?;
-    layout().send(&rec, rerun::blueprint::BlueprintActivation::default())?;
+    layout(None).send(&rec, rerun::blueprint::BlueprintActivation::default())?;
+    EPISODE_LAYOUT_PENDING.store(true, std::sync::atomic::Ordering::Release);
     Ok(rec)
 }
+
+/// Set by [`open`]: the first episode logged sends the layout that shows its camera
+/// image (a 2-D view must be rooted at one camera).
+static EPISODE_LAYOUT_PENDING: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
 
 /// Opens a recording named `app` at `target`, laid out for training: the training and
 /// validation loss terms over steps.
@@ -83,17 +94,96 @@ fn connect(target: &RerunTarget, app: &str) -> anyhow::Result<rerun::RecordingSt
         RerunTarget::Connect(url) => builder
             .connect_grpc_opts(url.clone())
             .with_context(|| format!("connecting to the Rerun viewer at {url}"))?,
+        RerunTarget::Web => serve_web(builder)?,
     };
     rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
     Ok(rec)
 }
 
+/// The web viewer's servers, kept for the life of the process (dropping one stops it).
+static WEB_SERVERS: std::sync::Mutex<Vec<Box<dyn std::any::Any + Send>>> =
+    std::sync::Mutex::new(Vec::new());
+/// The URL of the web viewer this process serves, once it does.
+static WEB_URL: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// A free TCP port on loopback.
+fn free_port() -> anyhow::Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+    Ok(l.local_addr()?.port())
+}
+
+/// Percent-encodes everything but ASCII letters and digits (what the viewer's `url=`
+/// query parameter wants).
+fn percent_encode(s: &str) -> String {
+    s.bytes()
+        .map(|b| {
+            if b.is_ascii_alphanumeric() {
+                (b as char).to_string()
+            } else {
+                format!("%{b:02X}")
+            }
+        })
+        .collect()
+}
+
+/// Serves the gRPC stream and the web viewer on loopback; prints the URL.
+fn serve_web(builder: rerun::RecordingStreamBuilder) -> anyhow::Result<rerun::RecordingStream> {
+    let grpc_port = free_port()?;
+    let rec = builder
+        .serve_grpc_opts(
+            "127.0.0.1",
+            grpc_port,
+            rerun::ServerOptions {
+                memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+                ..Default::default()
+            },
+        )
+        .with_context(|| format!("serving Rerun's gRPC stream on 127.0.0.1:{grpc_port}"))?;
+    let proxy = format!("rerun+http://127.0.0.1:{grpc_port}/proxy");
+    let server = rerun::web_viewer::WebViewerConfig {
+        bind_ip: "127.0.0.1".to_owned(),
+        connect_to: vec![proxy.clone()],
+        open_browser: false,
+        ..Default::default()
+    }
+    .host_web_viewer()
+    .context("serving Rerun's web viewer")?;
+    let url = format!("{}?url={}", server.server_url(), percent_encode(&proxy));
+    eprintln!("Rerun web viewer: {url}");
+    let _ = WEB_URL.set(url);
+    WEB_SERVERS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .push(Box::new(server));
+    Ok(rec)
+}
+
+/// With `--rerun web`, keeps the process (and so the viewer) serving after the work is
+/// done, until it is interrupted; otherwise returns at once.
+pub fn linger(target: Option<&RerunTarget>) {
+    if target == Some(&RerunTarget::Web)
+        && let Some(url) = WEB_URL.get()
+    {
+        eprintln!("the web viewer keeps serving at {url}; press Ctrl-C to stop");
+        loop {
+            std::thread::park();
+        }
+    }
+}
+
 /// vril's layout: the robot, the target and the camera's 3-D cloud on the left; the head
 /// camera's colour image and the controls over time on the right.
-fn layout() -> rerun::blueprint::Blueprint {
+/// With `episode`, the image and controls views show that episode: a 2-D view must be
+/// rooted at the camera whose image it draws.
+fn layout(episode: Option<&str>) -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{
         Blueprint, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical,
     };
+    let root = match episode {
+        Some(name) => format!("/episodes/{name}"),
+        None => "/episodes".to_owned(),
+    };
+    let camera = vril_learn::episode::CAMERA_FRAME;
     Blueprint::new(
         Horizontal::new([
             Spatial3DView::new("robot, target and cloud")
@@ -101,12 +191,11 @@ fn layout() -> rerun::blueprint::Blueprint {
                 .into(),
             Vertical::new([
                 Spatial2DView::new("head camera")
-                    .with_origin("/episodes")
-                    .with_contents(["/episodes/**/head_camera_optical/rgb"])
+                    .with_origin(format!("{root}/{camera}"))
+                    .with_contents([format!("{root}/{camera}/rgb")])
                     .into(),
                 TimeSeriesView::new("control u_t")
-                    .with_origin("/episodes")
-                    .with_contents(["/episodes/**/control/**"])
+                    .with_origin(format!("{root}/control"))
                     .into(),
             ])
             .into(),
@@ -126,6 +215,9 @@ fn transform(p: &Isometry3<f64>) -> rerun::Transform3D {
 
 /// Logs one sample of episode `name` at its tick on the episode's own timeline.
 pub fn log_sample(rec: &rerun::RecordingStream, name: &str, s: &Sample) -> anyhow::Result<()> {
+    if EPISODE_LAYOUT_PENDING.swap(false, std::sync::atomic::Ordering::AcqRel) {
+        layout(Some(name)).send(rec, rerun::blueprint::BlueprintActivation::default())?;
+    }
     let o = &s.observation;
     let timeline = rerun::TimelineName::try_new(name)
         .map_err(|e| anyhow::anyhow!("timeline {name:?}: {e}"))?;
