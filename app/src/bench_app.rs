@@ -3,13 +3,17 @@
 //! the physics' real-time factor meanwhile, and how long an input waits for the
 //! controller. Needs a display (Xvfb does).
 
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
 use serde::Serialize;
 use vril_render::{Gpu, GpuConfig};
 use vril_sim::tasks::{Split, TaskName};
 
 use crate::machine::Machine;
 use crate::teleop::desktop::{self, DesktopOptions};
-use crate::teleop::session::SessionConfig;
+use crate::teleop::mind::{Opaque, ReplayPolicy};
+use crate::teleop::session::{Driver, PolicyMaker, Request, Session, SessionConfig, Status};
 
 /// Result of `vril bench app`.
 #[derive(Clone, Debug, Serialize)]
@@ -34,12 +38,60 @@ pub struct AppBench {
     pub input_to_target_ms: f64,
     /// The longest such wait (physics steps of 1 ms).
     pub worst_input_to_target_steps: u64,
+    /// A policy replayed closed-loop as fast as it goes, headless (rendering its
+    /// observations, recording in memory): simulated seconds per wall second.
+    pub replay_rtf: f64,
+    /// What was replayed.
+    pub replay_policy: String,
     /// The host.
     pub machine: Machine,
 }
 
-/// Runs the desktop loop for `frames` frames on `task`.
-pub fn app(frames: u64, task: TaskName) -> anyhow::Result<AppBench> {
+/// Replays `maker`'s policy for one episode of `task` as fast as it goes; simulated
+/// seconds per wall second.
+pub fn replay_rtf(gpu: &Gpu, task: TaskName, maker: PolicyMaker) -> anyhow::Result<f64> {
+    let session = Session::start(
+        gpu,
+        SessionConfig {
+            task,
+            split: Split::Test,
+            first_seed: 0,
+            out: None,
+            noise: true,
+            realtime: false,
+            rerun: None,
+            policy: Some(maker),
+        },
+    )?;
+    session.request(Request::Replay);
+    let wait = |session: &Session, ok: &dyn Fn(&Status) -> bool| -> anyhow::Result<Status> {
+        loop {
+            let s = session.status();
+            if ok(&s) {
+                return Ok(s);
+            }
+            if !session.running() {
+                anyhow::bail!("the session stopped: {:?}", s.error);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    let started = wait(&session, &|s| s.recording && s.driver == Driver::Policy)?;
+    let t0 = Instant::now();
+    let first = started.tick;
+    let s = wait(&session, &|s| s.tick >= first + 50 || !s.recording)?;
+    let rtf = f64::from(s.tick - first) * 0.1 / t0.elapsed().as_secs_f64();
+    session.stop()?;
+    Ok(rtf)
+}
+
+/// Runs the desktop loop for `frames` frames on `task`, then replays `policy` (a model
+/// directory; none: a policy that stands still, so the figure is the loop's own cost).
+pub fn app(
+    frames: u64,
+    task: TaskName,
+    policy: Option<&std::path::Path>,
+) -> anyhow::Result<AppBench> {
     let gpu = Gpu::new(&GpuConfig::default())?;
     let config = SessionConfig {
         task,
@@ -60,6 +112,16 @@ pub fn app(frames: u64, task: TaskName) -> anyhow::Result<AppBench> {
             ..DesktopOptions::default()
         },
     )?;
+    let (maker, replay_policy): (PolicyMaker, String) = match policy {
+        Some(dir) => (crate::teleop::policy_maker(dir)?, dir.display().to_string()),
+        None => (
+            Arc::new(
+                || Ok(Box::new(Opaque(vril_sim::policy::StandStill)) as Box<dyn ReplayPolicy>),
+            ),
+            "stand-still (no network)".to_owned(),
+        ),
+    };
+    let replay_rtf = replay_rtf(&gpu, task, maker)?;
     let adapter = gpu.adapter_line();
     let mut machine = Machine::detect();
     machine.gpu = Some(adapter.clone());
@@ -78,6 +140,8 @@ pub fn app(frames: u64, task: TaskName) -> anyhow::Result<AppBench> {
         physics_rtf: report.physics_rtf,
         input_to_target_ms: report.session_to_target_ms,
         worst_input_to_target_steps: report.worst_input_to_target_steps,
+        replay_rtf,
+        replay_policy,
         machine,
     })
 }
@@ -98,6 +162,10 @@ impl AppBench {
         s += &format!(
             "input to controller target: {:.1} ms median, at most {} physics steps\n",
             self.input_to_target_ms, self.worst_input_to_target_steps
+        );
+        s += &format!(
+            "policy replay, headless, as fast as it goes: {:.1}x real time ({})\n",
+            self.replay_rtf, self.replay_policy
         );
         s
     }

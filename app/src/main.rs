@@ -325,6 +325,9 @@ enum BenchArea {
         /// The task shown.
         #[arg(long, default_value = "reaching")]
         task: String,
+        /// A trained model to time the replay with (default: a policy that stands still).
+        #[arg(long)]
+        policy: Option<std::path::PathBuf>,
     },
     /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
     Render {
@@ -723,12 +726,18 @@ fn main() -> anyhow::Result<()> {
             print_result(json, &result.report(), &result)?;
         }
         Command::Bench {
-            area: BenchArea::App { json, frames, task },
+            area:
+                BenchArea::App {
+                    json,
+                    frames,
+                    task,
+                    policy,
+                },
         } => {
             if !(20..=100_000).contains(&frames) {
                 anyhow::bail!("--frames must be between 20 and 100000, got {frames}");
             }
-            let result = vril::bench_app::app(frames, task.parse()?)
+            let result = vril::bench_app::app(frames, task.parse()?, policy.as_deref())
                 .context("running the desktop loop benchmark")?;
             print_result(json, &result.report(), &result)?;
         }

@@ -58,6 +58,9 @@ pub struct Eye<'a> {
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
+    /// Only this rectangle `[x, y, width, height]` is drawn (a window's part that a panel
+    /// does not cover); none: all of it.
+    pub scissor: Option<[u32; 4]>,
 }
 
 /// Text in the corner of the view.
@@ -924,6 +927,11 @@ impl OperatorView {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
+            if let Some([x, y, w, h]) = eye.scissor {
+                let x = x.min(eye.width - 1);
+                let y = y.min(eye.height - 1);
+                pass.set_scissor_rect(x, y, w.clamp(1, eye.width - x), h.clamp(1, eye.height - y));
+            }
             pass.set_bind_group(0, &self.view_group, &offset);
             pass.set_bind_group(1, &cloud.group, &[]);
             match style {
@@ -1004,6 +1012,7 @@ impl OffscreenTarget {
             format: COLOUR_FORMAT,
             width: self.width,
             height: self.height,
+            scissor: None,
         }
     }
 

@@ -432,6 +432,8 @@ impl Desktop {
                 format: self.surface_config.format,
                 width,
                 height,
+                // The panel covers the rest; egui draws it over whatever is there.
+                scissor: Some([0, 0, view_px.0.min(width), height]),
             }],
         )?;
 
