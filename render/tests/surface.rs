@@ -5,22 +5,52 @@
 mod common;
 
 use vril_render::quality::{HoleProbe, near_offsets, offset_view};
-use vril_render::{CloudStyle, Frustum, OperatorView};
+use vril_render::{CloudStyle, Frustum, OperatorView, RgbdFrame, RgbdTarget, SceneRenderer};
+use vril_sim::Scene;
 
-#[test]
-fn surface_has_at_most_one_percent_holes_within_30_cm_and_20_degrees_and_points_do_far_worse() {
+/// The table scene seen by the head camera, and what measures holes from elsewhere.
+struct Probing {
+    scene: Scene,
+    renderer: SceneRenderer,
+    source: RgbdTarget,
+    head: RgbdFrame,
+    view: OperatorView,
+    probe: HoleProbe,
+}
+
+fn probing() -> Probing {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let (mut renderer, source) = common::head_rgbd(&gpu, &scene);
+    let (renderer, source) = common::head_rgbd(&gpu, &scene);
     let head = source.read().unwrap();
-    let mut view = OperatorView::new(&gpu);
-    let mut probe = HoleProbe::new(
+    let view = OperatorView::new(&gpu);
+    let probe = HoleProbe::new(
         &gpu,
         640,
         480,
         &Frustum::from_intrinsics(&scene.head_camera.intrinsics),
     )
     .unwrap();
+    Probing {
+        scene,
+        renderer,
+        source,
+        head,
+        view,
+        probe,
+    }
+}
+
+#[test]
+fn surface_has_at_most_one_percent_holes_within_30_cm_and_20_degrees_and_points_do_far_worse() {
+    let Probing {
+        scene,
+        mut renderer,
+        source,
+        head,
+        mut view,
+        mut probe,
+    } = probing();
     let mut worst_surface = 0.0f64;
     let mut mean_points = 0.0f64;
     let offsets = near_offsets();
@@ -73,18 +103,14 @@ fn surface_has_at_most_one_percent_holes_within_30_cm_and_20_degrees_and_points_
 
 #[test]
 fn surface_drawn_from_the_head_camera_gives_back_the_camera_image() {
-    let gpu = common::gpu();
-    let scene = common::table_scene();
-    let (mut renderer, source) = common::head_rgbd(&gpu, &scene);
-    let head = source.read().unwrap();
-    let mut view = OperatorView::new(&gpu);
-    let mut probe = HoleProbe::new(
-        &gpu,
-        640,
-        480,
-        &Frustum::from_intrinsics(&scene.head_camera.intrinsics),
-    )
-    .unwrap();
+    let Probing {
+        scene,
+        mut renderer,
+        source,
+        head,
+        mut view,
+        mut probe,
+    } = probing();
     let r = probe
         .measure(
             &mut renderer,
@@ -107,18 +133,14 @@ fn surface_drawn_from_the_head_camera_gives_back_the_camera_image() {
 
 #[test]
 fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_head() {
-    let gpu = common::gpu();
-    let scene = common::table_scene();
-    let (mut renderer, source) = common::head_rgbd(&gpu, &scene);
-    let head = source.read().unwrap();
-    let mut view = OperatorView::new(&gpu);
-    let mut probe = HoleProbe::new(
-        &gpu,
-        640,
-        480,
-        &Frustum::from_intrinsics(&scene.head_camera.intrinsics),
-    )
-    .unwrap();
+    let Probing {
+        scene,
+        mut renderer,
+        source,
+        head,
+        mut view,
+        mut probe,
+    } = probing();
     for stride in 2..=vril_render::MAX_STRIDE {
         view.stride = stride;
         let mut worst = 0.0f64;

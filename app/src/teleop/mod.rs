@@ -43,7 +43,8 @@ impl FrameStats {
     }
 }
 
-fn median(v: &[f64]) -> f64 {
+/// The median of `v` (the upper one of an even count; 0 when empty).
+pub(crate) fn median(v: &[f64]) -> f64 {
     if v.is_empty() {
         return 0.0;
     }

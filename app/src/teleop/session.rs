@@ -655,7 +655,7 @@ impl Physics {
             real_time_factor: self.clock.real_time_factor(),
             applied: self.applied,
             worst_latency_steps: self.worst_latency_steps,
-            median_latency_ms: median_s(&self.latencies_s) * 1e3,
+            median_latency_ms: super::median(&self.latencies_s) * 1e3,
             inputs_applied: self.latencies_s.len() as u64,
             error: lock(&self.shared.status).error.clone(),
         };
@@ -664,15 +664,6 @@ impl Physics {
         }
         *lock(&self.shared.status) = status;
     }
-}
-
-fn median_s(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s[s.len() / 2]
 }
 
 /// The next seed from `from` whose episode is not in the dataset yet.
