@@ -294,7 +294,11 @@ fn a_wrong_rerun_flag_is_a_clear_error() {
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("spawn, save:OUT.rrd or connect"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("spawn, save:OUT.rrd, connect:HOST:PORT or web"),
+        "{stderr}"
+    );
 }
 
 #[test]
