@@ -118,6 +118,17 @@ fn log_losses(
 
 /// Runs `vril train`.
 pub fn train(args: &TrainArgs, progress: bool) -> anyhow::Result<(TrainSummary, TrainedPolicy)> {
+    train_with(args, progress, &mut |_| {}, &|| false)
+}
+
+/// [`train`], telling `on_event` of every step and validation, and stopping (with a
+/// checkpoint the same arguments resume from) once `stop` says so.
+pub fn train_with(
+    args: &TrainArgs,
+    progress: bool,
+    on_event: &mut dyn FnMut(&TrainEvent),
+    stop: &dyn Fn() -> bool,
+) -> anyhow::Result<(TrainSummary, TrainedPolicy)> {
     let started = Instant::now();
     let device = vril_learn::policy::device(&args.device)?;
     let spinner = if progress {
@@ -171,6 +182,7 @@ pub fn train(args: &TrainArgs, progress: bool) -> anyhow::Result<(TrainSummary, 
     let mut log_error: Option<anyhow::Error> = None;
     let rerun = args.rerun.clone();
     let mut observer = |e: &TrainEvent| {
+        on_event(e);
         let logged = match e {
             TrainEvent::Step { step, loss } => {
                 smoothed = Some(smoothed.map_or(loss.total, |s| 0.95 * s + 0.05 * loss.total));
@@ -199,7 +211,7 @@ pub fn train(args: &TrainArgs, progress: bool) -> anyhow::Result<(TrainSummary, 
         }
     };
     let limit = args.time_limit_s;
-    let stop = move || limit.is_some_and(|l| run_start.elapsed().as_secs_f64() >= l);
+    let stop = move || stop() || limit.is_some_and(|l| run_start.elapsed().as_secs_f64() >= l);
     let steps_before = trainer.step_count();
     trainer.run(&mut observer, &stop)?;
     bar.finish_and_clear();

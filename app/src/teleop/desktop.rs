@@ -20,6 +20,7 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
 use super::input::{FreeCamera, HandTarget};
+use super::learner::{BackgroundTraining, TrainingProgress};
 use super::session::{Driver, HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
 use super::{FrameStats, TeleopReport};
 
@@ -183,6 +184,11 @@ struct Desktop {
     started: Instant,
     options: DesktopOptions,
     show_mind: bool,
+    /// The dataset episodes are recorded into (the learner trains on it).
+    dataset: Option<std::path::PathBuf>,
+    training: Option<BackgroundTraining>,
+    train_steps: u64,
+    learner_note: String,
     status_written: Option<Instant>,
     circle_centre: Option<(u64, Vector3<f64>)>,
 }
@@ -196,6 +202,7 @@ impl Desktop {
     ) -> anyhow::Result<Self> {
         let stride = options.stride;
         let task = config.task.as_str().to_owned();
+        let dataset = config.out.clone();
         let attributes = Window::default_attributes()
             .with_title(TITLE)
             .with_inner_size(winit::dpi::LogicalSize::new(WINDOW_SIZE.0, WINDOW_SIZE.1));
@@ -292,6 +299,10 @@ impl Desktop {
             started: Instant::now(),
             options,
             show_mind: true,
+            dataset,
+            training: None,
+            train_steps: 400,
+            learner_note: String::new(),
             status_written: None,
             circle_centre: None,
         })
@@ -359,9 +370,16 @@ impl Desktop {
         let status = self.status.clone();
         let task = self.task.clone();
         let hand_closed = self.hand.as_ref().is_some_and(|h| h.closed);
+        let learner = LearnerView {
+            dataset: self.dataset.is_some(),
+            progress: self.training.as_ref().map(BackgroundTraining::progress),
+            steps: self.train_steps,
+            note: self.learner_note.clone(),
+        };
         let output = self.egui_ctx.run_ui(raw, |ui| {
-            actions = draw_ui(ui, &task, &status, hand_closed);
+            actions = draw_ui(ui, &task, &status, hand_closed, &learner);
         });
+        self.learn(&actions);
         self.egui_state
             .handle_platform_output(&self.window, output.platform_output);
         let mut textures = output.textures_delta;
@@ -498,6 +516,56 @@ impl Desktop {
         }
         self.stats.stride = self.view.stride;
         Ok(!quit)
+    }
+
+    /// Starts, stops and finishes background training as the panel asked.
+    fn learn(&mut self, a: &UiActions) {
+        self.train_steps = a.train_steps.unwrap_or(self.train_steps);
+        if a.train
+            && self
+                .training
+                .as_ref()
+                .is_none_or(BackgroundTraining::finished)
+            && let Some(data) = &self.dataset
+        {
+            // Beside the dataset: DATASET.model.
+            let model = data.with_extension("model");
+            match BackgroundTraining::start(data.clone(), model, self.train_steps) {
+                Ok(t) => {
+                    self.training = Some(t);
+                    self.learner_note = "training...".into();
+                }
+                Err(e) => self.learner_note = format!("training: {e:#}"),
+            }
+        }
+        if a.stop_training
+            && let Some(t) = &self.training
+        {
+            t.stop();
+        }
+        let done = self
+            .training
+            .as_ref()
+            .and_then(|t| t.progress().finished.map(|f| (f, t.model.clone())));
+        if let Some((result, model)) = done {
+            self.training = None;
+            self.learner_note = match result {
+                Ok(summary) => match super::policy_maker(&model) {
+                    Ok(maker) => {
+                        self.session.set_policy(maker);
+                        format!(
+                            "trained {} steps (validation loss {}): P replays it",
+                            summary.steps,
+                            summary
+                                .validation_loss
+                                .map_or("-".into(), |v| format!("{v:.3}"))
+                        )
+                    }
+                    Err(e) => format!("the model: {e:#}"),
+                },
+                Err(e) => format!("training failed: {e}"),
+            };
+        }
     }
 
     /// The report so far.
@@ -641,6 +709,9 @@ struct UiActions {
     clutch: bool,
     take_over: bool,
     toggle_mind: bool,
+    train: bool,
+    stop_training: bool,
+    train_steps: Option<u64>,
     requests: Vec<Request>,
     quit: bool,
 }
@@ -648,7 +719,52 @@ struct UiActions {
 /// Fly speed (m per frame a key is held).
 const FLY_STEP_M: f64 = 0.01;
 
-fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiActions {
+/// What the learner section shows.
+struct LearnerView {
+    dataset: bool,
+    progress: Option<TrainingProgress>,
+    steps: u64,
+    note: String,
+}
+
+/// A loss curve (log scale) in a `size` box.
+fn loss_curve(ui: &mut egui::Ui, points: &[[f64; 2]], steps: u64, size: egui::Vec2) {
+    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
+    let logs: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p[1] > 0.0)
+        .map(|p| (p[0], p[1].ln()))
+        .collect();
+    let (lo, hi) = logs.iter().fold((f64::MAX, f64::MIN), |(lo, hi), (_, l)| {
+        (lo.min(*l), hi.max(*l))
+    });
+    if logs.len() < 2 || hi <= lo {
+        return;
+    }
+    let line: Vec<egui::Pos2> = logs
+        .iter()
+        .map(|(s, l)| {
+            egui::pos2(
+                rect.left() + rect.width() * (*s / steps.max(1) as f64) as f32,
+                rect.bottom() - rect.height() * ((l - lo) / (hi - lo)) as f32,
+            )
+        })
+        .collect();
+    painter.add(egui::Shape::line(
+        line,
+        egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 170, 60)),
+    ));
+}
+
+fn draw_ui(
+    ui: &mut egui::Ui,
+    task: &str,
+    status: &Status,
+    closed: bool,
+    learner: &LearnerView,
+) -> UiActions {
     let mut a = UiActions::default();
     egui::Panel::right("teleop panel")
         .resizable(false)
@@ -721,6 +837,45 @@ fn draw_ui(ui: &mut egui::Ui, task: &str, status: &Status, closed: bool) -> UiAc
                 (Driver::Person, Some(t)) => format!("you took over at tick {t}"),
                 (Driver::Person, None) => "you drive".to_owned(),
             });
+            ui.separator();
+            ui.strong("learner");
+            if learner.dataset {
+                let mut steps = learner.steps;
+                ui.horizontal(|ui| {
+                    ui.label("steps");
+                    ui.add(egui::DragValue::new(&mut steps).range(10..=100_000));
+                    match &learner.progress {
+                        Some(_) => {
+                            if ui.button("Stop training").clicked() {
+                                a.stop_training = true;
+                            }
+                        }
+                        None => {
+                            if ui.button("Train on the dataset").clicked() {
+                                a.train = true;
+                            }
+                        }
+                    }
+                });
+                if steps != learner.steps {
+                    a.train_steps = Some(steps);
+                }
+                if let Some(p) = &learner.progress {
+                    ui.add(
+                        egui::ProgressBar::new(p.step as f32 / p.steps.max(1) as f32)
+                            .text(format!("step {} / {}", p.step, p.steps)),
+                    );
+                    loss_curve(ui, &p.train, p.steps, egui::vec2(PANEL_WIDTH - 20.0, 70.0));
+                    if let Some(v) = p.validation.last() {
+                        ui.label(format!("validation loss {:.3}", v[1]));
+                    }
+                }
+                if !learner.note.is_empty() {
+                    ui.label(&learner.note);
+                }
+            } else {
+                ui.label("start with --out DATASET to record and train");
+            }
             ui.separator();
             ui.label("left drag: move the target (Ctrl: turn it)");
             ui.label("wheel over the view: zoom (Shift: target depth)");

@@ -5,6 +5,7 @@
 
 pub mod desktop;
 pub mod input;
+pub mod learner;
 pub mod mind;
 pub mod session;
 

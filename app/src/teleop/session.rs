@@ -187,6 +187,7 @@ pub struct Shared {
     hand: Mutex<Option<HandInput>>,
     scene: Mutex<Option<Arc<Scene>>>,
     mind: Mutex<Option<Arc<MindView>>>,
+    new_policy: Mutex<Option<PolicyMaker>>,
     status: Mutex<Status>,
     steps: AtomicU64,
     scenes: AtomicU64,
@@ -268,6 +269,11 @@ impl Session {
     pub fn scene(&self) -> (Option<Arc<Scene>>, u64) {
         let s = lock(&self.shared.scene).clone();
         (s, self.shared.scenes.load(Ordering::Acquire))
+    }
+
+    /// Replays from now on use `maker` (a model the learner just trained, say).
+    pub fn set_policy(&self, maker: PolicyMaker) {
+        *lock(&self.shared.new_policy) = Some(maker);
     }
 
     /// What the replayed policy last thought, in the world (none while the person
@@ -374,6 +380,9 @@ impl Physics {
             if self.shared.quit.load(Ordering::Acquire) {
                 self.stop_recording()?;
                 return Ok(());
+            }
+            if let Some(maker) = lock(&self.shared.new_policy).take() {
+                self.config.policy = Some(maker);
             }
             loop {
                 match requests.try_recv() {

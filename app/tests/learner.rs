@@ -1,0 +1,64 @@
+//! The learner trains off the UI thread: a background run on a recorded dataset reports
+//! every step's loss, validates, finishes a model the session can replay, and stops early
+//! when asked (leaving a model too).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use vril::teleop::learner::BackgroundTraining;
+
+fn wait(t: &BackgroundTraining) -> vril::teleop::learner::TrainingProgress {
+    let deadline = Instant::now() + Duration::from_secs(600);
+    while !t.finished() {
+        assert!(
+            Instant::now() < deadline,
+            "training never ended: {:?}",
+            t.progress().step
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    t.progress()
+}
+
+#[test]
+fn background_training_reports_its_losses_and_leaves_a_model_to_replay() {
+    let dir = common::temp_dir("learner", "train");
+    let data = dir.join("data");
+    let o = common::vril()
+        .args(["demo", "--task", "reaching", "--episodes", "6", "--json"])
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let t = BackgroundTraining::start(data.clone(), dir.join("model"), 30).unwrap();
+    let p = wait(&t);
+    let summary = p.finished.clone().unwrap().expect("training succeeded");
+    assert_eq!(summary.steps, 30);
+    assert_eq!(p.step, 30);
+    assert_eq!(p.train.len(), 30, "one loss per step");
+    assert!(p.train.iter().all(|l| l[1].is_finite() && l[1] > 0.0));
+    assert!(!p.validation.is_empty(), "validated along the way");
+    let maker = vril::teleop::policy_maker(&t.model).expect("the model loads");
+    assert!(maker().is_ok(), "a replay policy is made from it");
+
+    // Stopped at once, a run still ends with a model (the checkpoint resumes).
+    let early = BackgroundTraining::start(data, dir.join("model-early"), 100_000).unwrap();
+    early.stop();
+    let p = wait(&early);
+    let summary = p
+        .finished
+        .clone()
+        .unwrap()
+        .expect("a stopped run ends cleanly");
+    assert!(
+        summary.steps < 100_000,
+        "stopped early at {}",
+        summary.steps
+    );
+    assert!(vril::teleop::policy_maker(&early.model).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}
