@@ -1,7 +1,9 @@
 //! `vril bench app`: the desktop teleoperation loop at 1280x720 with the physics
 //! running and a hand moving on its own (a 5 cm circle, one turn in 4 s): frame time,
 //! the physics' real-time factor meanwhile, and how long an input waits for the
-//! controller. Needs a display (Xvfb does).
+//! controller; the same with the learner training in the background
+//! (`frame_ms_training`); and a policy's headless replay speed (`replay_rtf`). Needs a
+//! display (Xvfb does).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -38,6 +40,13 @@ pub struct AppBench {
     pub input_to_target_ms: f64,
     /// The longest such wait (physics steps of 1 ms).
     pub worst_input_to_target_steps: u64,
+    /// Median frame time (ms) with the learner training the `small` network on 10
+    /// scripted demonstrations in the background.
+    pub frame_ms_training: f64,
+    /// Median physics real-time factor meanwhile.
+    pub physics_rtf_training: f64,
+    /// Training steps done meanwhile.
+    pub training_steps: u64,
     /// A policy replayed closed-loop as fast as it goes, headless (rendering its
     /// observations, recording in memory): simulated seconds per wall second.
     pub replay_rtf: f64,
@@ -85,14 +94,35 @@ pub fn replay_rtf(gpu: &Gpu, task: TaskName, maker: PolicyMaker) -> anyhow::Resu
     Ok(rtf)
 }
 
-/// Runs the desktop loop for `frames` frames on `task`, then replays `policy` (a model
-/// directory; none: a policy that stands still, so the figure is the loop's own cost).
+/// Runs the desktop loop for `frames` frames on `task`, then `frames` more with the
+/// learner training in the background on 10 scripted demonstrations, then replays
+/// `policy` headless (a model directory; none: a policy that stands still, so the
+/// figure is the loop's own cost).
 pub fn app(
     frames: u64,
     task: TaskName,
     policy: Option<&std::path::Path>,
 ) -> anyhow::Result<AppBench> {
     let gpu = Gpu::new(&GpuConfig::default())?;
+    // Demonstrations for the training half of the run, made here.
+    let scratch = std::env::temp_dir().join(format!("vril-bench-app-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let data = scratch.join("data");
+    crate::demo::demo(
+        &crate::demo::DemoConfig {
+            task,
+            split: Split::Train,
+            first_seed: 0,
+            episodes: 10,
+            out: data.clone(),
+            jobs: 2,
+            noise: true,
+            keep_failures: false,
+            hd_camera: false,
+            rerun: None,
+        },
+        false,
+    )?;
     let config = SessionConfig {
         task,
         split: Split::Train,
@@ -107,11 +137,13 @@ pub fn app(
         &gpu,
         config,
         DesktopOptions {
-            frames: Some(frames),
+            frames: Some(2 * frames),
             circle_input: true,
+            train_at_frame: Some((frames, data, scratch.join("model"))),
             ..DesktopOptions::default()
         },
     )?;
+    let _ = std::fs::remove_dir_all(&scratch);
     let (maker, replay_policy): (PolicyMaker, String) = match policy {
         Some(dir) => (crate::teleop::policy_maker(dir)?, dir.display().to_string()),
         None => (
@@ -140,6 +172,9 @@ pub fn app(
         physics_rtf: report.physics_rtf,
         input_to_target_ms: report.session_to_target_ms,
         worst_input_to_target_steps: report.worst_input_to_target_steps,
+        frame_ms_training: report.frame_ms_training.unwrap_or(0.0),
+        physics_rtf_training: report.physics_rtf_training.unwrap_or(0.0),
+        training_steps: report.training_steps,
         replay_rtf,
         replay_policy,
         machine,
@@ -162,6 +197,10 @@ impl AppBench {
         s += &format!(
             "input to controller target: {:.1} ms median, at most {} physics steps\n",
             self.input_to_target_ms, self.worst_input_to_target_steps
+        );
+        s += &format!(
+            "with the learner training meanwhile: {:.1} ms a frame, physics {:.2}x real time, {} training steps\n",
+            self.frame_ms_training, self.physics_rtf_training, self.training_steps
         );
         s += &format!(
             "policy replay, headless, as fast as it goes: {:.1}x real time ({})\n",

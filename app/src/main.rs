@@ -479,6 +479,7 @@ fn main() -> anyhow::Result<()> {
                     stride,
                     status_file,
                     circle_input: false,
+                    train_at_frame: None,
                 },
             };
             let report = vril::teleop::run(options)?;

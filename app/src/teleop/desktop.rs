@@ -78,6 +78,9 @@ pub struct DesktopOptions {
     pub status_file: Option<std::path::PathBuf>,
     /// Move the hand on a 5 cm circle by itself (the benchmark's stand-in for a person).
     pub circle_input: bool,
+    /// At this frame, start the learner training on this dataset into this model
+    /// directory, as the panel's button does (the benchmark's training phase).
+    pub train_at_frame: Option<(u64, std::path::PathBuf, std::path::PathBuf)>,
 }
 
 struct App {
@@ -509,8 +512,25 @@ impl Desktop {
             self.write_status()?;
             self.status_written = Some(Instant::now());
         }
+        if let Some((at, data, model)) = &self.options.train_at_frame
+            && self.stats.frames == *at
+            && self.training.is_none()
+        {
+            self.training = Some(BackgroundTraining::start(
+                data.clone(),
+                model.clone(),
+                1_000_000,
+            )?);
+        }
+        if let Some(t) = &self.training {
+            self.stats.training_steps = t.progress().step;
+        }
         let took = frame_start.elapsed();
-        self.stats.record(took, self.status.real_time_factor);
+        self.stats.record(
+            took,
+            self.status.real_time_factor,
+            self.training.as_ref().is_some_and(|t| !t.finished()),
+        );
         if let Some(s) = self.stride.as_mut() {
             self.view.stride = s.observe(took.as_secs_f64());
         }

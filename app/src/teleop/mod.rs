@@ -26,15 +26,25 @@ pub struct FrameStats {
     frame_s: Vec<f64>,
     rtf: Vec<f64>,
     input_s: Vec<f64>,
+    frame_s_training: Vec<f64>,
+    rtf_training: Vec<f64>,
+    /// Training steps the learner did while the window ran.
+    pub training_steps: u64,
 }
 
 impl FrameStats {
-    /// Counts a frame that took `took`, with the physics at `rtf` real time.
-    pub fn record(&mut self, took: Duration, rtf: f64) {
+    /// Counts a frame that took `took`, with the physics at `rtf` real time and the
+    /// learner `training` in the background or not.
+    pub fn record(&mut self, took: Duration, rtf: f64, training: bool) {
         self.frames += 1;
-        self.frame_s.push(took.as_secs_f64());
+        let (frames, rtfs) = if training {
+            (&mut self.frame_s_training, &mut self.rtf_training)
+        } else {
+            (&mut self.frame_s, &mut self.rtf)
+        };
+        frames.push(took.as_secs_f64());
         if rtf > 0.0 {
-            self.rtf.push(rtf);
+            rtfs.push(rtf);
         }
     }
 
@@ -67,6 +77,13 @@ pub struct TeleopReport {
     pub cloud_stride: u32,
     /// Median physics real-time factor while the window ran.
     pub physics_rtf: f64,
+    /// Median frame time (ms) while the learner trained in the background (after its
+    /// first 10 such frames).
+    pub frame_ms_training: Option<f64>,
+    /// Median physics real-time factor meanwhile.
+    pub physics_rtf_training: Option<f64>,
+    /// Training steps done while the window ran.
+    pub training_steps: u64,
     /// Median time from an input event's arrival to the session receiving the hand (ms).
     pub event_to_session_ms: f64,
     /// Median time from the session receiving the hand to the controller taking it as
@@ -116,6 +133,11 @@ impl TeleopReport {
             }) * 1e3,
             cloud_stride: stats.stride,
             physics_rtf: median(&stats.rtf),
+            frame_ms_training: (stats.frame_s_training.len() > 10)
+                .then(|| median(&stats.frame_s_training[10..]) * 1e3),
+            physics_rtf_training: (!stats.rtf_training.is_empty())
+                .then(|| median(&stats.rtf_training)),
+            training_steps: stats.training_steps,
             event_to_session_ms: median(&stats.input_s) * 1e3,
             session_to_target_ms: status.median_latency_ms,
             worst_input_to_target_steps: status.worst_latency_steps,
