@@ -16,6 +16,9 @@ pub const PARTIAL_DIR: &str = "partial";
 /// Where episodes are written before they join the dataset.
 pub const WORK_DIR: &str = ".work";
 
+/// Where excluded episodes are kept (inside the dataset; not trained on, not counted).
+pub const EXCLUDED_DIR: &str = "excluded";
+
 /// One episode in the manifest.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeEntry {
@@ -235,6 +238,42 @@ impl Dataset {
         self.manifest.episodes.push(entry_of(&file, &e));
         self.save()?;
         Ok(to)
+    }
+
+    /// The manifest entry of `file`, or an error naming it.
+    fn entry(&self, file: &str) -> Result<(), LearnError> {
+        if self.manifest.episodes.iter().any(|e| e.file == file) {
+            Ok(())
+        } else {
+            Err(LearnError::format(
+                &self.dir.join(file),
+                "not an episode of this dataset",
+            ))
+        }
+    }
+
+    /// Takes the episode `file` out of the dataset into `excluded/` (kept, no longer
+    /// trained on) and returns where it went. A crash between the two steps leaves a
+    /// dataset whose next `open` drops the entry of the moved file: consistent either way.
+    pub fn exclude(&mut self, file: &str) -> Result<PathBuf, LearnError> {
+        self.entry(file)?;
+        let excluded = self.dir.join(EXCLUDED_DIR);
+        std::fs::create_dir_all(&excluded).map_err(|e| LearnError::io(&excluded, e))?;
+        let (from, to) = (self.dir.join(file), excluded.join(file));
+        std::fs::rename(&from, &to).map_err(|e| LearnError::io(&from, e))?;
+        self.manifest.episodes.retain(|e| e.file != file);
+        self.save()?;
+        Ok(to)
+    }
+
+    /// Deletes the episode `file` and its entry (the file first: a crash between leaves
+    /// an entry the next `open` drops).
+    pub fn delete(&mut self, file: &str) -> Result<(), LearnError> {
+        self.entry(file)?;
+        let path = self.dir.join(file);
+        std::fs::remove_file(&path).map_err(|e| LearnError::io(&path, e))?;
+        self.manifest.episodes.retain(|e| e.file != file);
+        self.save()
     }
 
     /// Writes the manifest atomically (temporary file, fsync, rename).

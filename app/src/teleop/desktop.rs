@@ -893,6 +893,31 @@ fn draw_ui(
                 if !learner.note.is_empty() {
                     ui.label(&learner.note);
                 }
+                egui::CollapsingHeader::new(format!("dataset: {} episodes", status.episodes.len()))
+                    .show(ui, |ui| {
+                        egui::ScrollArea::vertical()
+                            .max_height(140.0)
+                            .show(ui, |ui| {
+                                for e in status.episodes.iter().rev() {
+                                    ui.horizontal(|ui| {
+                                        ui.label(format!(
+                                            "{} {} {} {} tk {}",
+                                            e.split,
+                                            e.seed,
+                                            e.operator,
+                                            e.length_ticks,
+                                            if e.success { "ok" } else { "failed" }
+                                        ));
+                                        if ui.small_button("exclude").clicked() {
+                                            a.requests.push(Request::Exclude(e.file.clone()));
+                                        }
+                                        if ui.small_button("delete").clicked() {
+                                            a.requests.push(Request::Delete(e.file.clone()));
+                                        }
+                                    });
+                                }
+                            });
+                    });
             } else {
                 ui.label("start with --out DATASET to record and train");
             }

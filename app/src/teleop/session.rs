@@ -87,6 +87,10 @@ pub enum Request {
     /// gripper's current target, so the target does not jump, and the ticks from here on
     /// are recorded as the person's.
     TakeOver,
+    /// Take the dataset's episode (its file name) out into `excluded/`.
+    Exclude(String),
+    /// Delete the dataset's episode (its file name).
+    Delete(String),
     /// Turn the head by these angles (rad).
     TurnHead {
         /// Pan (about the torso's vertical).
@@ -161,6 +165,8 @@ pub struct Status {
     pub success_now: Option<bool>,
     /// Episodes kept this session (successes in the dataset).
     pub kept: u32,
+    /// The dataset's episodes now (empty without one).
+    pub episodes: Vec<vril_learn::dataset::EpisodeEntry>,
     /// The last finished episode.
     pub last: Option<Finished>,
     /// Governor interventions on the right arm since the reset.
@@ -428,6 +434,23 @@ impl Physics {
                 }
             }
             Request::TakeOver => self.take_over(),
+            Request::Exclude(file) | Request::Delete(file) if self.dataset.is_none() => {
+                lock(&self.shared.status).error = Some(format!("no dataset to remove {file} from"));
+            }
+            Request::Exclude(file) => {
+                if let Some(d) = self.dataset.as_mut()
+                    && let Err(e) = d.exclude(&file)
+                {
+                    lock(&self.shared.status).error = Some(format!("excluding {file}: {e}"));
+                }
+            }
+            Request::Delete(file) => {
+                if let Some(d) = self.dataset.as_mut()
+                    && let Err(e) = d.delete(&file)
+                {
+                    lock(&self.shared.status).error = Some(format!("deleting {file}: {e}"));
+                }
+            }
             Request::StopRecording => self.stop_recording()?,
             Request::TurnHead { pan, tilt } => {
                 let (p, t) = self.episode.world.head_angles();
@@ -658,6 +681,11 @@ impl Physics {
                 None
             },
             kept: self.kept,
+            episodes: self
+                .dataset
+                .as_ref()
+                .map(|d| d.manifest().episodes.clone())
+                .unwrap_or_default(),
             last: self.last.clone(),
             interventions: robot.governor_stats(Arm::Right).interventions(),
             steps: self.shared.steps.load(Ordering::Acquire),
