@@ -158,26 +158,22 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         world_from_view: operator_pose,
         frustum: Frustum::symmetric(60f64.to_radians(), 1280.0 / 720.0),
     };
-    let operator_720p_ms = time_ms(frames, || {
-        view.render(
-            &big,
-            &overlays,
-            CloudStyle::Surface,
-            &[desktop.eye(desktop_camera)],
-        )?;
-        gpu.wait()
-    })?;
-    view.stride = 2;
-    let operator_720p_stride2_ms = time_ms(frames, || {
-        view.render(
-            &big,
-            &overlays,
-            CloudStyle::Surface,
-            &[desktop.eye(desktop_camera)],
-        )?;
-        gpu.wait()
-    })?;
-    view.stride = 1;
+    let operator_ms = |view: &mut OperatorView, stride: u32| {
+        view.stride = stride;
+        let ms = time_ms(frames, || {
+            view.render(
+                &big,
+                &overlays,
+                CloudStyle::Surface,
+                &[desktop.eye(desktop_camera)],
+            )?;
+            gpu.wait()
+        });
+        view.stride = 1;
+        ms
+    };
+    let operator_720p_ms = operator_ms(&mut view, 1)?;
+    let operator_720p_stride2_ms = operator_ms(&mut view, 2)?;
     let left = OffscreenTarget::new(&gpu, 1080, 1200)?;
     let right = OffscreenTarget::new(&gpu, 1080, 1200)?;
     let eye = |side: f64| ViewCamera {

@@ -5,24 +5,10 @@
 
 mod common;
 
-use std::time::{Duration, Instant};
-
-use vril::teleop::session::{Request, Session, SessionConfig, Status};
+use vril::teleop::session::{Request, Session, SessionConfig};
 use vril_learn::dataset::{Dataset, EXCLUDED_DIR};
 use vril_render::{Gpu, GpuConfig};
 use vril_sim::tasks::{Split, TaskName};
-
-fn wait_for(session: &Session, what: &str, ok: impl Fn(&Status) -> bool) -> Status {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let s = session.status();
-        if ok(&s) {
-            return s;
-        }
-        assert!(Instant::now() < deadline, "waited for {what}: {s:#?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
 
 #[test]
 fn excluding_and_deleting_episodes_keeps_the_dataset_consistent() {
@@ -50,7 +36,7 @@ fn excluding_and_deleting_episodes_keeps_the_dataset_consistent() {
         },
     )
     .unwrap();
-    let s = wait_for(&session, "the dataset's episodes", |s| {
+    let s = common::wait_for_status(&session, "the dataset's episodes", |s| {
         s.episodes.len() == 3
     });
     let (first, second, third) = (
@@ -61,7 +47,7 @@ fn excluding_and_deleting_episodes_keeps_the_dataset_consistent() {
     session.request(Request::Exclude(first.clone()));
     session.request(Request::Delete(second.clone()));
     session.request(Request::Delete("../dataset.json".into()));
-    let s = wait_for(&session, "one episode left and the bad name refused", |s| {
+    let s = common::wait_for_status(&session, "one episode left and the bad name refused", |s| {
         s.episodes.len() == 1 && s.error.is_some()
     });
     assert_eq!(s.episodes[0].file, third);

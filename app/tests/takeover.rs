@@ -6,11 +6,10 @@
 mod common;
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use nalgebra::{Translation3, Vector3};
 use vril::teleop::mind::{Opaque, ReplayPolicy};
-use vril::teleop::session::{Driver, PolicyMaker, Request, Session, SessionConfig, Status};
+use vril::teleop::session::{Driver, PolicyMaker, Request, Session, SessionConfig};
 use vril_render::{Gpu, GpuConfig};
 use vril_sim::observation::Observation;
 use vril_sim::policy::Policy;
@@ -27,22 +26,6 @@ impl Policy for Forward {
             v: Vector3::new(0.05, 0.0, 0.0),
             g: 0.0,
         })
-    }
-}
-
-fn wait_for(session: &Session, what: &str, ok: impl Fn(&Status) -> bool) -> Status {
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let s = session.status();
-        if ok(&s) {
-            return s;
-        }
-        assert!(
-            s.error.is_none() || session.running(),
-            "the session stopped: {s:?}"
-        );
-        assert!(Instant::now() < deadline, "waited for {what}: {s:#?}");
-        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -66,12 +49,12 @@ fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_
     )
     .unwrap();
     session.request(Request::Replay);
-    let s = wait_for(&session, "the replay's tenth tick", |s| {
+    let s = common::wait_for_status(&session, "the replay's tenth tick", |s| {
         s.driver == Driver::Policy && s.recording && s.tick >= 10
     });
     assert!(s.took_over_at.is_none());
     session.request(Request::TakeOver);
-    let s = wait_for(&session, "the take-over", |s| s.driver == Driver::Person);
+    let s = common::wait_for_status(&session, "the take-over", |s| s.driver == Driver::Person);
     let took_over_at = s.took_over_at.expect("the hand-over tick");
     assert!(took_over_at >= 10, "{s:?}");
     // The person now moves the target 3 cm up, from where the policy left it.
@@ -85,11 +68,11 @@ fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_
         .unwrap();
     let up = Translation3::new(0.0, 0.0, 0.03) * right.world_from_target;
     session.set_hand(s.episode, &up, false);
-    wait_for(&session, "ten of the person's ticks", |s| {
+    common::wait_for_status(&session, "ten of the person's ticks", |s| {
         s.tick >= took_over_at + 10
     });
     session.request(Request::StopRecording);
-    let s = wait_for(&session, "the verdict", |s| {
+    let s = common::wait_for_status(&session, "the verdict", |s| {
         s.last.is_some() && !s.recording
     });
     let last = s.last.clone().unwrap();

@@ -28,6 +28,11 @@ use super::mind::{self, MindView, ReplayPolicy};
 /// Physics steps between two published scenes (10 ms: 100 Hz, above any display's
 /// need for a robot that moves at most 1 m/s).
 pub const PUBLISH_EVERY_STEPS: u32 = 10;
+/// The steps of a tick before which a scene is published (every `PUBLISH_EVERY_STEPS`).
+const PUBLISH_AT_STEPS: [u32; 10] = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90];
+/// Inputs the latency median is taken over (the latest ones): the status is published
+/// every tick, and a session-long list would be sorted ever more slowly.
+const LATENCY_WINDOW: usize = 1000;
 /// Physics steps per control tick.
 pub const STEPS_PER_TICK: u64 = 100;
 /// How far the physics may fall behind the wall clock before it stops trying to catch
@@ -179,7 +184,8 @@ pub struct Status {
     pub applied: Option<Applied>,
     /// The largest input-to-target latency seen (physics steps).
     pub worst_latency_steps: u64,
-    /// Median wall time from an input's arrival to the controller taking it (ms).
+    /// Median wall time from an input's arrival to the controller taking it (ms), over
+    /// the latest 1000 inputs.
     pub median_latency_ms: f64,
     /// Inputs that reached the controller.
     pub inputs_applied: u64,
@@ -341,6 +347,7 @@ struct Physics {
     applied: Option<Applied>,
     worst_latency_steps: u64,
     latencies_s: Vec<f64>,
+    inputs_applied: u64,
     judge: LiveJudge,
 }
 
@@ -374,6 +381,7 @@ impl Physics {
             applied: None,
             worst_latency_steps: 0,
             latencies_s: Vec::new(),
+            inputs_applied: 0,
             judge: LiveJudge::start(),
         };
         p.publish_scene();
@@ -574,7 +582,11 @@ impl Physics {
             };
             if self.applied.is_none_or(|a| a.seq != h.seq) {
                 self.worst_latency_steps = self.worst_latency_steps.max(applied.latency_steps);
+                if self.latencies_s.len() == LATENCY_WINDOW {
+                    self.latencies_s.remove(0);
+                }
                 self.latencies_s.push(applied.latency_s);
+                self.inputs_applied += 1;
                 self.applied = Some(applied);
             }
         }
@@ -619,7 +631,7 @@ impl Physics {
                 }
             }
         }
-        let at: Vec<u32> = (0..100).step_by(PUBLISH_EVERY_STEPS as usize).collect();
+        let at = PUBLISH_AT_STEPS;
         let shared = Arc::clone(&self.shared);
         let clock = &mut self.clock;
         let realtime = self.config.realtime;
@@ -693,7 +705,7 @@ impl Physics {
             applied: self.applied,
             worst_latency_steps: self.worst_latency_steps,
             median_latency_ms: super::median(&self.latencies_s) * 1e3,
-            inputs_applied: self.latencies_s.len() as u64,
+            inputs_applied: self.inputs_applied,
             error: lock(&self.shared.status).error.clone(),
         };
         if self.recording.is_none() {

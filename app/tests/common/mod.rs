@@ -72,3 +72,28 @@ pub fn failure(cmd: &mut Command) -> String {
     assert!(!o.status.success(), "{cmd:?} succeeded");
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// Polls `session`'s status until `ok` holds (at most two minutes; a stopped session
+/// fails at once), naming `what` it waited for.
+pub fn wait_for_status(
+    session: &vril::teleop::session::Session,
+    what: &str,
+    ok: impl Fn(&vril::teleop::session::Status) -> bool,
+) -> vril::teleop::session::Status {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    loop {
+        let s = session.status();
+        if ok(&s) {
+            return s;
+        }
+        assert!(
+            s.error.is_none() || session.running(),
+            "the session stopped: {s:?}"
+        );
+        assert!(
+            std::time::Instant::now() < deadline,
+            "waited for {what}: {s:#?}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
