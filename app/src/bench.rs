@@ -63,6 +63,12 @@ pub struct SimBench {
     /// Real-time factor with one object and the left arm parked (tasks that use only the
     /// right arm).
     pub rtf_one_object_left_arm_parked: f64,
+    /// Real-time factor of rapier alone on a bare 7-link chain with one box (the floor).
+    pub rtf_bare_chain: f64,
+    /// How many bare chains one step of the robot (one object, both arms) costs.
+    pub robot_cost_in_bare_chains: f64,
+    /// The floor's detail.
+    pub bare_chain: vril_sim::floor::BareChain,
     /// Per-scene detail.
     pub scenes: Vec<SimScene>,
     /// Physics rate.
@@ -249,8 +255,10 @@ fn run_scene(
 }
 
 /// Measures the real-time factor of physics + controller at 1 kHz, with the tracking
-/// error and the contacts of a sweep through the objects.
+/// error and the contacts of a sweep through the objects, against rapier's floor on a
+/// bare chain in the same run.
 pub fn sim(seconds: f64, progress: bool) -> Result<SimBench, vril_sim::SimError> {
+    let floor = vril_sim::floor::bare_chain(seconds);
     let (one, m1) = run_scene("robot + table + 1 object", 1, true, seconds, progress)?;
     let (hundred, m2) = run_scene("robot + table + 100 objects", 100, true, seconds, progress)?;
     let (parked, m3) = run_scene("1 object, left arm parked", 1, false, seconds, progress)?;
@@ -259,6 +267,9 @@ pub fn sim(seconds: f64, progress: bool) -> Result<SimBench, vril_sim::SimError>
         rtf_one_object: one.rtf,
         rtf_hundred_objects: hundred.rtf,
         rtf_one_object_left_arm_parked: parked.rtf,
+        rtf_bare_chain: floor.rtf,
+        robot_cost_in_bare_chains: floor.rtf / one.rtf,
+        bare_chain: floor,
         scenes: vec![one, hundred, parked],
         physics_hz: WorldConfig::default().physics_hz,
         threads,
@@ -282,6 +293,18 @@ impl SimBench {
             }
         );
         s += &format!("machine: {}\n", self.machine.line());
+        s += &format!(
+            "{:<28} {:>6.1}x real time  ({:.1} us per step{}); the robot costs {:.1} of them\n",
+            "floor: rapier, bare chain",
+            self.bare_chain.rtf,
+            self.bare_chain.us_per_step,
+            if self.bare_chain.touched_box {
+                ", touching the box"
+            } else {
+                ""
+            },
+            self.robot_cost_in_bare_chains
+        );
         for sc in &self.scenes {
             s += &format!(
                 "{:<28} {:>6.1}x real time  {:>7.1} ms per simulated second  (controller {:.1} us + rapier {:.1} us per step)\n",
@@ -315,8 +338,14 @@ impl SimBench {
 /// One task's figures in `vril bench tasks`.
 #[derive(Clone, Debug, Serialize)]
 pub struct TaskFigures {
-    /// Scripted episodes (train split) per wall second, physics and operator only.
+    /// Scripted episodes (train split) per wall second on one core, physics and operator
+    /// only.
     pub episodes_per_second: f64,
+    /// The same episodes spread over `jobs` threads (each its own interleaved share of
+    /// the seeds), per wall second.
+    pub episodes_per_second_all_jobs: f64,
+    /// Whether those runs gave exactly the verdicts and lengths of the one-core run.
+    pub all_jobs_identical: bool,
     /// Episodes run.
     pub episodes: u64,
     /// Success rate of those episodes.
@@ -334,17 +363,65 @@ pub struct TaskFigures {
 pub struct TasksBench {
     /// Per task, by command-line name.
     pub tasks: std::collections::BTreeMap<String, TaskFigures>,
-    /// Threads used.
+    /// Threads of the one-core figures (1).
     pub threads: usize,
+    /// Threads of the all-jobs figures.
+    pub jobs: usize,
     /// The host.
     pub machine: Machine,
 }
 
-/// Scripted episodes per second for each implemented task (one thread, physics only:
-/// nothing is rendered or recorded).
+/// `(success, ticks)` of the scripted train episodes of `seeds`, run on `jobs` threads,
+/// each taking every `jobs`-th seed; in seed order.
+fn scripted_in_parallel(
+    task: vril_sim::tasks::TaskName,
+    seeds: &[u64],
+    jobs: usize,
+) -> Result<Vec<(bool, usize)>, vril_sim::SimError> {
+    let jobs = jobs.max(1);
+    let shares: Vec<Result<Vec<(usize, bool, usize)>, vril_sim::SimError>> =
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..jobs)
+                .map(|j| {
+                    s.spawn(move || {
+                        let mut out = Vec::new();
+                        for (i, &seed) in seeds.iter().enumerate().skip(j).step_by(jobs) {
+                            let (_, demo) = vril_sim::operator::demonstrate(
+                                task,
+                                vril_sim::tasks::Split::Train,
+                                seed,
+                            )?;
+                            out.push((i, demo.outcome.success, demo.commands.len()));
+                        }
+                        Ok(out)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Err(vril_sim::SimError::Config(
+                            "a benchmark thread panicked".into(),
+                        ))
+                    })
+                })
+                .collect()
+        });
+    let mut all = Vec::new();
+    for share in shares {
+        all.extend(share?);
+    }
+    all.sort_by_key(|r| r.0);
+    Ok(all.into_iter().map(|(_, ok, ticks)| (ok, ticks)).collect())
+}
+
+/// Scripted episodes per second for each implemented task, on one thread and on `jobs`
+/// (physics only: nothing is rendered or recorded).
 pub fn tasks(
     episodes: u64,
     only: Option<vril_sim::tasks::TaskName>,
+    jobs: usize,
     progress: bool,
 ) -> Result<TasksBench, vril_sim::SimError> {
     use vril_sim::tasks::{Split, TaskName};
@@ -354,7 +431,7 @@ pub fn tasks(
         .collect();
     let runnable = chosen;
     let bar = if progress {
-        ProgressBar::new(runnable.len() as u64 * episodes * 2)
+        ProgressBar::new(runnable.len() as u64 * episodes * 3)
     } else {
         ProgressBar::hidden()
     };
@@ -367,13 +444,20 @@ pub fn tasks(
         bar.set_message(task.as_str());
         let start = Instant::now();
         let (mut ok, mut ticks) = (0u64, 0usize);
+        let mut one_core = Vec::new();
         for seed in 0..episodes {
             let (_, demo) = vril_sim::operator::demonstrate(*task, Split::Train, seed)?;
             ok += u64::from(demo.outcome.success);
             ticks += demo.commands.len();
+            one_core.push((demo.outcome.success, demo.commands.len()));
             bar.inc(1);
         }
         let wall = start.elapsed().as_secs_f64();
+        let seeds: Vec<u64> = (0..episodes).collect();
+        let start = Instant::now();
+        let spread = scripted_in_parallel(*task, &seeds, jobs)?;
+        let wall_all = start.elapsed().as_secs_f64();
+        bar.inc(episodes);
         let mut test_ok = 0u64;
         for seed in 0..episodes {
             let (_, demo) = vril_sim::operator::demonstrate(*task, Split::Test, seed)?;
@@ -384,6 +468,8 @@ pub fn tasks(
             task.as_str().to_owned(),
             TaskFigures {
                 episodes_per_second: episodes as f64 / wall,
+                episodes_per_second_all_jobs: episodes as f64 / wall_all,
+                all_jobs_identical: spread == one_core,
                 episodes,
                 success_rate: ok as f64 / episodes.max(1) as f64,
                 test_success_rate: test_ok as f64 / episodes.max(1) as f64,
@@ -396,6 +482,7 @@ pub fn tasks(
     Ok(TasksBench {
         tasks: out,
         threads: 1,
+        jobs,
         machine: Machine::detect(),
     })
 }
@@ -404,14 +491,21 @@ impl TasksBench {
     /// The human-readable report.
     pub fn report(&self) -> String {
         let mut s = format!(
-            "vril bench tasks — scripted episodes, physics only, {} thread\n",
-            self.threads
+            "vril bench tasks — scripted episodes, physics only, on {} thread and on {}\n",
+            self.threads, self.jobs
         );
         s += &format!("machine: {}\n", self.machine.line());
         for (name, f) in &self.tasks {
             s += &format!(
-                "{name:<16} {:>6.2} episodes/s  success train {:>5.1} % test {:>5.1} % ({} each)  mean length {:>5.1} ticks (Table I {})\n",
+                "{name:<16} {:>6.2} episodes/s ({:>6.2} on {} threads{})  success train {:>5.1} % test {:>5.1} % ({} each)  mean length {:>5.1} ticks (Table I {})\n",
                 f.episodes_per_second,
+                f.episodes_per_second_all_jobs,
+                self.jobs,
+                if f.all_jobs_identical {
+                    ", same verdicts"
+                } else {
+                    ", VERDICTS DIFFER"
+                },
                 f.success_rate * 100.0,
                 f.test_success_rate * 100.0,
                 f.episodes,

@@ -313,6 +313,18 @@ fn run_one(
 
 /// Runs `vril eval`.
 pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
+    eval_with(config, progress, &mut |_| {}, &|| false)
+}
+
+/// [`eval`], telling `on_result` of every episode as it is judged, and ending early (a
+/// report of the episodes judged so far, not `complete`) once `stop` says so: the
+/// learner panel's evaluation, off the UI thread.
+pub fn eval_with(
+    config: &EvalConfig,
+    progress: bool,
+    on_result: &mut dyn FnMut(&EpisodeResult),
+    stop: &dyn Fn() -> bool,
+) -> anyhow::Result<EvalReport> {
     let trained = match &config.model {
         EvalModel::Scripted => None,
         EvalModel::Trained(model) => Some(
@@ -375,6 +387,9 @@ pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
     bar.set_message(format!("eval {}", config.task.as_str()));
     let mut results = Vec::new();
     for chunk in seeds.chunks(config.jobs.max(1)) {
+        if stop() {
+            break;
+        }
         let runs = in_parallel(chunk, "eval", |&seed| {
             run_one(&gpu, config, trained.as_ref(), &demo, seed, work.as_deref())
         });
@@ -395,6 +410,9 @@ pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
                 },
                 file,
             });
+            if let Some(r) = results.last() {
+                on_result(r);
+            }
             bar.inc(1);
             let k = results.iter().filter(|r| r.success).count();
             bar.set_prefix(format!("{k}/{} succeeded", results.len()));

@@ -96,6 +96,13 @@ enum Command {
         /// watch the session).
         #[arg(long)]
         status_file: Option<std::path::PathBuf>,
+        /// The learner's training steps (L or the panel's button trains the small
+        /// network on the `--out` dataset; the panel can change them).
+        #[arg(long, default_value_t = 400)]
+        train_steps: u64,
+        /// Test states the panel's evaluation (V) runs the model on.
+        #[arg(long, default_value_t = 20)]
+        eval_episodes: u64,
         /// Print the run's report as JSON.
         #[arg(long)]
         json: bool,
@@ -211,6 +218,14 @@ enum Command {
         /// Training steps.
         #[arg(long, default_value_t = 1600)]
         steps: u64,
+        /// A snapshot of the policy every this many steps (and at the end) is a
+        /// candidate; the one that does best on held-out train-split states is kept.
+        #[arg(long, default_value_t = 200)]
+        select_every: u64,
+        /// Closed-loop episodes per candidate (train-split states no demonstration
+        /// started from).
+        #[arg(long, default_value_t = 20)]
+        select_episodes: u64,
         /// Test episodes.
         #[arg(long, default_value_t = 50)]
         episodes: u64,
@@ -285,6 +300,9 @@ enum BenchArea {
         /// Only this task (kebab-case name, see `vril tasks`).
         #[arg(long)]
         task: Option<String>,
+        /// Threads of the all-cores figures (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Episode files: samples written and read per second, bytes per demonstration minute.
     Record {
@@ -448,9 +466,16 @@ fn main() -> anyhow::Result<()> {
             stride,
             policy,
             status_file,
+            train_steps,
+            eval_episodes,
             rerun,
             json,
         } => {
+            if !(1..=10_000_000).contains(&train_steps) || !(1..=100_000).contains(&eval_episodes) {
+                anyhow::bail!(
+                    "--train-steps must be between 1 and 10000000 and --eval-episodes between 1 and 100000"
+                );
+            }
             if stride.is_some_and(|s| !(1..=vril_render::MAX_STRIDE).contains(&s)) {
                 anyhow::bail!("--stride must be between 1 and {}", vril_render::MAX_STRIDE);
             }
@@ -480,6 +505,9 @@ fn main() -> anyhow::Result<()> {
                     status_file,
                     circle_input: false,
                     train_at_frame: None,
+                    model: policy.clone(),
+                    train_steps: Some(train_steps),
+                    eval_episodes: Some(eval_episodes),
                 },
             };
             let report = vril::teleop::run(options)?;
@@ -534,6 +562,7 @@ fn main() -> anyhow::Result<()> {
                     .map(|r| vril::rerun_sink::open_training(r, "vril train"))
                     .transpose()?,
                 time_limit_s: None,
+                snapshots: None,
             };
             let (summary, _) = vril::train_cli::train(&args, !json)?;
             if let Some(rec) = &args.rerun {
@@ -615,6 +644,8 @@ fn main() -> anyhow::Result<()> {
             out,
             demos,
             steps,
+            select_every,
+            select_episodes,
             episodes,
             jobs,
             json,
@@ -622,12 +653,19 @@ fn main() -> anyhow::Result<()> {
             if !(1..=100_000).contains(&demos) || !(1..=10_000_000).contains(&steps) {
                 anyhow::bail!("--demos and --steps must be at least 1");
             }
+            if select_every == 0 || !(1..=100_000).contains(&select_episodes) {
+                anyhow::bail!(
+                    "--select-every must be at least 1 and --select-episodes between 1 and 100000"
+                );
+            }
             if !(1..=100_000).contains(&episodes) {
                 anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
             }
             let mut config = vril::quickstart::QuickstartConfig::new(out, default_jobs(jobs)?);
             config.demos = demos;
             config.steps = steps;
+            config.select_every = select_every;
+            config.select_episodes = select_episodes;
             config.eval_episodes = episodes;
             let summary = vril::quickstart::quickstart(&config, !json)?;
             print_result(json, &summary.report(), &summary)?;
@@ -675,6 +713,7 @@ fn main() -> anyhow::Result<()> {
                     json,
                     episodes,
                     task,
+                    jobs,
                 },
         } => {
             if !(1..=10_000).contains(&episodes) {
@@ -684,7 +723,8 @@ fn main() -> anyhow::Result<()> {
                 .map(|t| t.parse::<vril_sim::tasks::TaskName>())
                 .transpose()?;
             let result =
-                vril::bench::tasks(episodes, only, !json).context("running the tasks benchmark")?;
+                vril::bench::tasks(episodes, only, default_jobs(jobs)?, !json)
+                    .context("running the tasks benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
         Command::Bench {

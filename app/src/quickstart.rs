@@ -1,6 +1,15 @@
 //! `vril quickstart`: the whole promise in one headless command. Scripted demonstrations
-//! of `reaching`, the `small` network trained on them, 50 closed-loop episodes on test
-//! initial states, and the Table I row. Every stage resumes: run it again after a kill.
+//! of `reaching`, the `small` network trained on them, the policy chosen among the run's
+//! snapshots by closed-loop success on held-out *train-split* states, 50 closed-loop
+//! episodes on test initial states, and the Table I row. Every stage resumes: run it
+//! again after a kill.
+//!
+//! Why a choice among snapshots: closed-loop success of behavioural cloning moves a lot
+//! from one checkpoint to the next while the validation loss keeps falling (measured on
+//! reaching: 35 % at 1200 steps, 80 % at 1600, 44 % at 2000). A few rollouts per
+//! snapshot from initial states of the demonstration regime that no demonstration
+//! started from track it; the test states are never looked at before the final
+//! evaluation.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,7 +20,12 @@ use vril_sim::tasks::{Split, TaskName};
 use crate::demo::DemoConfig;
 use crate::eval::{EvalConfig, EvalModel, EvalReport, Shard};
 use crate::rerun_sink::RerunTarget;
-use crate::train_cli::{TrainArgs, network_config};
+use crate::train_cli::{Snapshots, TrainArgs, network_config};
+
+/// The first train-split seed of the states snapshots are chosen on: far above any
+/// demonstration's seed (`--demos` is at most 100 000), so no demonstration started
+/// there.
+pub const SELECTION_FIRST_SEED: u64 = 1_000_000;
 
 /// What `vril quickstart` does.
 #[derive(Clone, Debug)]
@@ -24,6 +38,10 @@ pub struct QuickstartConfig {
     pub demos: u64,
     /// Optimiser steps.
     pub steps: u64,
+    /// A snapshot of the policy every this many steps (and at the end) is a candidate.
+    pub select_every: u64,
+    /// Closed-loop episodes per candidate, on train-split states no demonstration used.
+    pub select_episodes: u64,
     /// Test episodes evaluated.
     pub eval_episodes: u64,
     /// Rollouts of the evaluation written to the `.rrd` (with the loss curves).
@@ -43,6 +61,8 @@ impl QuickstartConfig {
             task: TaskName::Reaching,
             demos: 200,
             steps: 1600,
+            select_every: 200,
+            select_episodes: 20,
             eval_episodes: 50,
             rrd_rollouts: 3,
             jobs,
@@ -62,16 +82,22 @@ pub struct QuickstartSummary {
     pub demo_minutes: f64,
     /// Optimiser steps.
     pub steps: u64,
+    /// Every snapshot and its closed-loop score on the selection states.
+    pub candidates: Vec<Candidate>,
+    /// The step of the snapshot chosen (and evaluated).
+    pub chosen_step: u64,
     /// The evaluation.
     pub eval: crate::eval::EvalSummary,
-    /// Wall minutes per stage (demonstrations, training, evaluation) of this run.
-    pub stage_minutes: [f64; 3],
+    /// Wall minutes per stage (demonstrations, training, choice, evaluation) of this run.
+    pub stage_minutes: [f64; 4],
     /// Wall minutes in all.
     pub minutes: f64,
     /// The dataset.
     pub dataset: String,
-    /// The model directory.
+    /// The chosen policy's model directory.
     pub model: String,
+    /// The training run's directory (checkpoints, the last step's policy, the snapshots).
+    pub training: String,
     /// The JSON report.
     pub report: String,
     /// The Rerun recording (loss curves and the first rollouts).
@@ -80,14 +106,51 @@ pub struct QuickstartSummary {
     pub machine: crate::machine::Machine,
 }
 
+/// One snapshot of the training run and how it did on the selection states.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Candidate {
+    /// Its training step.
+    pub step: u64,
+    /// Successful episodes on the selection states.
+    pub successes: u64,
+    /// Episodes run, from train-split seed [`SELECTION_FIRST_SEED`] on.
+    pub episodes: u64,
+    /// The first seed of those episodes.
+    pub first_seed: u64,
+    /// Eq. 7 on the validation episodes at that step.
+    pub validation_loss: Option<f64>,
+    /// Its model directory.
+    pub model: String,
+}
+
+/// The candidate to keep: the most successes, then the lower validation loss, then the
+/// later step.
+pub fn choose(candidates: &[Candidate]) -> Option<&Candidate> {
+    candidates.iter().max_by(|a, b| {
+        let loss = |c: &Candidate| c.validation_loss.unwrap_or(f64::INFINITY);
+        a.successes
+            .cmp(&b.successes)
+            .then(loss(b).total_cmp(&loss(a)))
+            .then(a.step.cmp(&b.step))
+    })
+}
+
 impl QuickstartSummary {
     /// The Table I row and where things are.
     pub fn report(&self) -> String {
         let e = &self.eval;
+        let chosen = self.candidates.iter().find(|c| c.step == self.chosen_step);
+        let scores = self
+            .candidates
+            .iter()
+            .map(|c| format!("{}: {}/{}", c.step, c.successes, c.episodes))
+            .collect::<Vec<_>>()
+            .join(", ");
         format!(
             "{:<12} {:>6} {:>8} {:>9} {:>18}\n{:<12} {:>6} {:>8.1} {:>8.1}% {:>8.1}% - {:>5.1}%\n\
-             {} of {} test episodes succeeded; {} training steps; {:.1} min in all (demonstrations {:.1}, training {:.1}, evaluation {:.1}) on {}\n\
-             dataset {}\nmodel   {}\nreport  {}\nrerun   {} (open with `rerun {}`)\n",
+             {} of {} test episodes succeeded with the policy of step {} of {} (chosen by {} on train-split states no demonstration started from; snapshots {})\n\
+             {:.1} min in all (demonstrations {:.1}, training {:.1}, choice {:.1}, evaluation {:.1}) on {}\n\
+             dataset  {}\nmodel    {}\ntraining {}\nreport   {}\nrerun    {} (open with `rerun {}`)\n",
             "task",
             "demos",
             "minutes",
@@ -101,14 +164,22 @@ impl QuickstartSummary {
             100.0 * e.wilson_95[1],
             e.successes,
             e.episodes,
+            self.chosen_step,
             self.steps,
+            chosen.map_or("-".to_owned(), |c| format!(
+                "{}/{}",
+                c.successes, c.episodes
+            )),
+            scores,
             self.minutes,
             self.stage_minutes[0],
             self.stage_minutes[1],
             self.stage_minutes[2],
+            self.stage_minutes[3],
             self.machine.line(),
             self.dataset,
             self.model,
+            self.training,
             self.report,
             self.rrd,
             self.rrd,
@@ -116,21 +187,91 @@ impl QuickstartSummary {
     }
 }
 
+/// The selection score of the snapshot at `step`, read back when an earlier run of the
+/// same settings left it.
+fn score_snapshot(
+    config: &QuickstartConfig,
+    snapshots: &Snapshots,
+    step: u64,
+    progress: bool,
+) -> anyhow::Result<Candidate> {
+    let dir = snapshots.at(step);
+    let saved = dir.join("selection.json");
+    if let Ok(bytes) = std::fs::read(&saved)
+        && let Ok(c) = serde_json::from_slice::<Candidate>(&bytes)
+        && c.step == step
+        && c.episodes == config.select_episodes
+        && c.first_seed == SELECTION_FIRST_SEED
+    {
+        return Ok(c);
+    }
+    let policy = vril_learn::policy::PolicyMeta::read(&dir)
+        .with_context(|| format!("reading the snapshot {}", dir.display()))?;
+    if progress {
+        eprintln!(
+            "choosing: the snapshot of step {step} on {} train-split states",
+            config.select_episodes
+        );
+    }
+    let eval = EvalConfig {
+        model: EvalModel::Trained(dir.clone()),
+        task: config.task,
+        split: Split::Train,
+        first_seed: SELECTION_FIRST_SEED,
+        episodes: config.select_episodes,
+        shard: Shard { index: 0, count: 1 },
+        noise: true,
+        record: None,
+        rerun: None,
+        rerun_first: 0,
+        device: "flex".into(),
+        jobs: config.jobs,
+    };
+    let report = crate::eval::eval(&eval, progress)
+        .with_context(|| format!("scoring the snapshot {}", dir.display()))?;
+    let c = Candidate {
+        step,
+        successes: report.summary.successes,
+        episodes: report.summary.episodes,
+        first_seed: SELECTION_FIRST_SEED,
+        validation_loss: policy.validation_loss,
+        model: dir.display().to_string(),
+    };
+    vril_learn::policy::write_atomically(&saved, &serde_json::to_vec_pretty(&c)?)?;
+    Ok(c)
+}
+
+/// Copies the model directory `from` to `to` (each file written atomically).
+fn copy_model(from: &std::path::Path, to: &std::path::Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
+    for name in [
+        vril_learn::policy::WEIGHTS_FILE,
+        vril_learn::policy::META_FILE,
+    ] {
+        let bytes = std::fs::read(from.join(name))
+            .with_context(|| format!("reading {}", from.join(name).display()))?;
+        vril_learn::policy::write_atomically(&to.join(name), &bytes)?;
+    }
+    Ok(())
+}
 /// Runs `vril quickstart`.
 pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<QuickstartSummary> {
     let started = Instant::now();
     std::fs::create_dir_all(&config.out)
         .with_context(|| format!("creating {}", config.out.display()))?;
     let dataset = config.out.join("demos");
+    let training = config.out.join("training");
     let model = config.out.join("model");
     let report_path = config.out.join("report.json");
     let rrd = config.out.join("quickstart.rrd");
     if progress {
         eprintln!(
-            "vril quickstart: {} scripted {} demonstrations, {} steps of the small network, {} test episodes, under {}",
+            "vril quickstart: {} scripted {} demonstrations, {} steps of the small network (a snapshot every {}, each scored on {} train-split states), {} test episodes, under {}",
             config.demos,
             config.task.as_str(),
             config.steps,
+            config.select_every,
+            config.select_episodes,
             config.eval_episodes,
             config.out.display()
         );
@@ -161,18 +302,50 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     train.seed = config.seed;
     train.validate_every = 200;
     train.checkpoint_every = 200;
+    let snapshots = Snapshots {
+        every: config.select_every,
+        dir: training.join("snapshots"),
+    };
     let args = TrainArgs {
         data: vec![dataset.clone()],
-        out: model.clone(),
+        out: training.clone(),
         config: train,
         device: "flex".into(),
         rerun: Some(rec.clone()),
         time_limit_s: None,
+        snapshots: Some(snapshots.clone()),
     };
     let (trained, _) = crate::train_cli::train(&args, progress).context("training the policy")?;
     let train_minutes = t.elapsed().as_secs_f64() / 60.0;
 
-    // 3. Evaluation.
+    // 3. The choice among the snapshots, on train-split states no demonstration used.
+    let t = Instant::now();
+    anyhow::ensure!(
+        config.demos <= SELECTION_FIRST_SEED,
+        "--demos {} would reach the seeds the snapshots are chosen on ({SELECTION_FIRST_SEED} on)",
+        config.demos
+    );
+    // The last step's policy is always a candidate (the training directory holds it);
+    // snapshots a run with other settings did not leave are passed over.
+    let last = snapshots.at(trained.steps);
+    if !last.join(vril_learn::policy::META_FILE).exists() {
+        copy_model(&training, &last).context("keeping the last step's policy")?;
+    }
+    let mut candidates = Vec::new();
+    for step in snapshots.steps(trained.steps) {
+        if snapshots.at(step).join(vril_learn::policy::META_FILE).exists() {
+            candidates.push(score_snapshot(config, &snapshots, step, progress)?);
+        } else if progress {
+            eprintln!("choosing: no snapshot of step {step} (an earlier run's settings)");
+        }
+    }
+    let chosen = choose(&candidates)
+        .cloned()
+        .context("the training run left no snapshot")?;
+    copy_model(std::path::Path::new(&chosen.model), &model).context("keeping the chosen policy")?;
+    let choice_minutes = t.elapsed().as_secs_f64() / 60.0;
+
+    // 4. Evaluation.
     let t = Instant::now();
     let eval = EvalConfig {
         model: EvalModel::Trained(model.clone()),
@@ -198,13 +371,63 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         demos: demos.episodes,
         demo_minutes: demos.total_minutes,
         steps: trained.steps,
+        chosen_step: chosen.step,
+        candidates,
         eval: report.summary,
-        stage_minutes: [demo_minutes, train_minutes, eval_minutes],
+        stage_minutes: [demo_minutes, train_minutes, choice_minutes, eval_minutes],
         minutes: started.elapsed().as_secs_f64() / 60.0,
         dataset: dataset.display().to_string(),
         model: model.display().to_string(),
+        training: training.display().to_string(),
         report: report_path.display().to_string(),
         rrd: rrd.display().to_string(),
         machine: crate::machine::Machine::detect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn candidate(step: u64, successes: u64, loss: Option<f64>) -> Candidate {
+        Candidate {
+            step,
+            successes,
+            episodes: 20,
+            first_seed: SELECTION_FIRST_SEED,
+            validation_loss: loss,
+            model: format!("step-{step}"),
+        }
+    }
+
+    #[test]
+    fn the_choice_is_the_most_successes_then_the_lower_loss_then_the_later_step() {
+        let c = [
+            candidate(200, 9, Some(0.9)),
+            candidate(400, 14, Some(0.7)),
+            candidate(600, 14, Some(0.6)),
+            candidate(800, 12, Some(0.5)),
+        ];
+        assert_eq!(choose(&c).unwrap().step, 600);
+        let tie = [candidate(200, 5, None), candidate(400, 5, None)];
+        assert_eq!(choose(&tie).unwrap().step, 400);
+        let known_loss = [candidate(200, 5, Some(1.0)), candidate(400, 5, None)];
+        assert_eq!(choose(&known_loss).unwrap().step, 200);
+        assert!(choose(&[]).is_none());
+    }
+
+    #[test]
+    fn snapshots_fall_on_every_multiple_and_on_the_last_step() {
+        let s = Snapshots {
+            every: 200,
+            dir: "x".into(),
+        };
+        assert_eq!(
+            s.steps(1600),
+            vec![200, 400, 600, 800, 1000, 1200, 1400, 1600]
+        );
+        assert_eq!(s.steps(500), vec![200, 400, 500]);
+        assert_eq!(s.steps(100), vec![100]);
+        assert_eq!(s.at(400), std::path::Path::new("x/step-000400"));
+    }
 }

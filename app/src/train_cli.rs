@@ -25,6 +25,36 @@ pub struct TrainArgs {
     pub rerun: Option<rerun::RecordingStream>,
     /// Stop after this many seconds of training (checkpointed; the same command resumes).
     pub time_limit_s: Option<f64>,
+    /// Write the policy as it stands every so many steps (and at the end) as a model
+    /// directory of its own, for choosing among them afterwards.
+    pub snapshots: Option<Snapshots>,
+}
+
+/// Where and how often a training run leaves snapshots of its policy.
+#[derive(Clone, Debug)]
+pub struct Snapshots {
+    /// Every this many steps (and at the last step).
+    pub every: u64,
+    /// Under this directory, one `step-NNNNNN/` model directory each.
+    pub dir: PathBuf,
+}
+
+impl Snapshots {
+    /// The model directory of the snapshot at `step`.
+    pub fn at(&self, step: u64) -> PathBuf {
+        self.dir.join(format!("step-{step:06}"))
+    }
+
+    /// The snapshots a run to `steps` leaves, by step.
+    pub fn steps(&self, steps: u64) -> Vec<u64> {
+        let every = self.every.max(1);
+        let mut v: Vec<u64> = (1..)
+            .map(|k| k * every)
+            .take_while(|&s| s < steps)
+            .collect();
+        v.push(steps);
+        v
+    }
 }
 
 /// What a training run did.
@@ -211,9 +241,42 @@ pub fn train_with(
         }
     };
     let limit = args.time_limit_s;
-    let stop = move || stop() || limit.is_some_and(|l| run_start.elapsed().as_secs_f64() >= l);
+    let asked_to_stop =
+        move || stop() || limit.is_some_and(|l| run_start.elapsed().as_secs_f64() >= l);
     let steps_before = trainer.step_count();
-    trainer.run(&mut observer, &stop)?;
+    let total = args.config.steps;
+    // The run goes in legs that end at each snapshot's step (with a checkpoint, as a stop
+    // does), so a snapshot is the policy exactly at its step.
+    let snapshot_steps = args.snapshots.as_ref().map(|s| s.steps(total));
+    loop {
+        let at = trainer.step_count();
+        let leg_end = snapshot_steps
+            .as_ref()
+            .and_then(|v| v.iter().copied().find(|&s| s > at))
+            .unwrap_or(total);
+        let step_now = std::cell::Cell::new(at);
+        let mut leg_observer = |e: &TrainEvent| {
+            if let TrainEvent::Step { step, .. } = e {
+                step_now.set(*step);
+            }
+            observer(e);
+        };
+        let leg_stop = || asked_to_stop() || step_now.get() >= leg_end;
+        trainer.run(&mut leg_observer, &leg_stop)?;
+        let reached = trainer.step_count();
+        if let Some(s) = &args.snapshots
+            && reached == leg_end
+            && reached > at
+        {
+            let dir = s.at(reached);
+            trainer
+                .save_policy(&args.data, &dir)
+                .with_context(|| format!("writing the snapshot {}", dir.display()))?;
+        }
+        if reached >= total || reached < leg_end || asked_to_stop() {
+            break;
+        }
+    }
     bar.finish_and_clear();
     if let Some(e) = log_error {
         return Err(e.context("streaming the losses to Rerun"));

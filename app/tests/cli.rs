@@ -69,7 +69,9 @@ fn bench_tasks_reports_episodes_per_second_and_rejects_unknown_tasks() {
         "tasks",
         "--json",
         "--episodes",
-        "1",
+        "2",
+        "--jobs",
+        "2",
         "--task",
         "grasping",
     ]);
@@ -83,6 +85,10 @@ fn bench_tasks_reports_episodes_per_second_and_rejects_unknown_tasks() {
         .as_f64()
         .unwrap();
     assert!(eps > 0.0);
+    assert_eq!(
+        v["tasks"]["grasping"]["all_jobs_identical"], true,
+        "episodes spread over threads give the one-thread verdicts: {v:#}"
+    );
     let out = vril(&["bench", "tasks", "--task", "juggling"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown task \"juggling\""));

@@ -266,13 +266,26 @@ fn bad_models_and_data_are_errors_that_name_them() {
 
 #[test]
 fn quickstart_prints_the_table_row_and_leaves_a_model_a_report_and_a_valid_rrd() {
-    // The main job sized down (3 demonstrations, 4 steps, 2 episodes): every stage runs
-    // and says where its results are; its success figure is measured by the full run.
+    // The main job sized down (3 demonstrations, 4 steps with a snapshot every 2, one
+    // selection episode each, 2 test episodes): every stage runs and says where its
+    // results are; its success figure is measured by the full run.
     let dir = temp_dir("quickstart");
+    let args = [
+        "--demos",
+        "3",
+        "--steps",
+        "4",
+        "--select-every",
+        "2",
+        "--select-episodes",
+        "1",
+        "--episodes",
+        "2",
+    ];
     let o = vril()
         .args(["quickstart", "--out"])
         .arg(&dir)
-        .args(["--demos", "3", "--steps", "4", "--episodes", "2"])
+        .args(args)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -284,6 +297,8 @@ fn quickstart_prints_the_table_row_and_leaves_a_model_a_report_and_a_valid_rrd()
     for f in [
         "model/weights.bpk",
         "model/policy.json",
+        "training/snapshots/step-000002/policy.json",
+        "training/snapshots/step-000004/weights.bpk",
         "report.json",
         "quickstart.rrd",
     ] {
@@ -292,6 +307,23 @@ fn quickstart_prints_the_table_row_and_leaves_a_model_a_report_and_a_valid_rrd()
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["results"].as_array().unwrap().len(), 2);
+    // The snapshot of step 2 is the policy exactly at step 2; the kept model is the
+    // chosen snapshot, byte for byte, and the report evaluated it.
+    let meta = |p: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join(p).join("policy.json")).unwrap()).unwrap()
+    };
+    assert_eq!(meta("training/snapshots/step-000002")["steps"], 2);
+    let chosen = meta("model")["steps"].as_u64().unwrap();
+    assert!(
+        chosen == 2 || chosen == 4,
+        "kept the policy of step {chosen}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("model/weights.bpk")).unwrap(),
+        std::fs::read(dir.join(format!("training/snapshots/step-{chosen:06}/weights.bpk")))
+            .unwrap()
+    );
+    assert_eq!(report["model_info"]["steps"], chosen);
     let rrd = dir.join("quickstart.rrd");
     let printed = verified_rrd_contents(&rrd);
     for needle in [
@@ -301,11 +333,13 @@ fn quickstart_prints_the_table_row_and_leaves_a_model_a_report_and_a_valid_rrd()
     ] {
         assert!(printed.contains(needle), "the recording lacks {needle}");
     }
-    // Run again: every stage resumes and the table is the same.
+    // Run again: every stage resumes (the snapshots' scores are read back) and the table
+    // is the same.
     let again = vril()
         .args(["quickstart", "--out"])
         .arg(&dir)
-        .args(["--demos", "3", "--steps", "4", "--episodes", "2", "--json"])
+        .args(args)
+        .arg("--json")
         .output()
         .unwrap();
     assert!(
@@ -315,5 +349,10 @@ fn quickstart_prints_the_table_row_and_leaves_a_model_a_report_and_a_valid_rrd()
     );
     let j: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
     assert_eq!(j["eval"], report["summary"]);
+    assert_eq!(j["chosen_step"], chosen);
+    let candidates = j["candidates"].as_array().unwrap();
+    assert_eq!(candidates.len(), 2, "{j}");
+    assert_eq!(candidates[0]["step"], 2);
+    assert_eq!(candidates[1]["step"], 4);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -7,7 +7,8 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use vril::teleop::learner::BackgroundTraining;
+use vril::teleop::learner::{BackgroundEvaluation, BackgroundTraining};
+use vril_sim::tasks::TaskName;
 
 fn wait(t: &BackgroundTraining) -> vril::teleop::learner::TrainingProgress {
     let deadline = Instant::now() + Duration::from_secs(600);
@@ -44,6 +45,51 @@ fn background_training_reports_its_losses_and_leaves_a_model_to_replay() {
     assert!(!p.validation.is_empty(), "validated along the way");
     let maker = vril::teleop::policy_maker(&t.model).expect("the model loads");
     assert!(maker().is_ok(), "a replay policy is made from it");
+
+    // The panel's evaluation of it: `vril eval`'s table, episode by episode, off the UI
+    // thread; the same verdicts as the command gives.
+    let e = BackgroundEvaluation::start(t.model.clone(), TaskName::Reaching, 2).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(600);
+    while !e.finished() {
+        assert!(Instant::now() < deadline, "the evaluation never ended");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let p = e.progress();
+    let report = p.finished.clone().unwrap().expect("the evaluation ran");
+    assert!(report.complete);
+    assert_eq!(
+        p.results, report.results,
+        "every episode was reported as judged"
+    );
+    assert_eq!(p.summary(), report.summary);
+    let o = common::vril()
+        .args([
+            "eval",
+            "--task",
+            "reaching",
+            "--episodes",
+            "2",
+            "--json",
+            "--model",
+        ])
+        .arg(&t.model)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cli: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(cli, serde_json::to_value(&report.summary).unwrap());
+    // Stopped at once, it ends with the episodes judged so far, marked incomplete.
+    let stopped = BackgroundEvaluation::start(t.model.clone(), TaskName::Reaching, 50).unwrap();
+    stopped.stop();
+    while !stopped.finished() {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let report = stopped
+        .progress()
+        .finished
+        .unwrap()
+        .expect("a stopped evaluation ends");
+    assert!(!report.complete && report.results.len() < 50);
 
     // Stopped at once, a run still ends with a model (the checkpoint resumes).
     let early = BackgroundTraining::start(data, dir.join("model-early"), 100_000).unwrap();

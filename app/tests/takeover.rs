@@ -121,3 +121,67 @@ fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn opening_a_recorded_episode_plays_it_back_from_its_initial_state_without_recording_it() {
+    let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
+    let dir = common::temp_dir("takeover", "open");
+    let o = common::vril()
+        .args(["demo", "--task", "reaching", "--episodes", "1", "--json", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (dataset, _) = vril_learn::dataset::Dataset::open(&dir, "reaching").unwrap();
+    let name = dataset.manifest().episodes[0].file.clone();
+    let recorded = vril_learn::episode::read_episode(&dir.join(&name)).unwrap();
+    drop(dataset);
+    let last = recorded.samples.last().unwrap();
+    let (end, closed) = vril_sim::integrate_control(&last.base_from_target, &last.control);
+
+    let session = Session::start(
+        &gpu,
+        SessionConfig {
+            task: TaskName::Reaching,
+            split: Split::Train,
+            first_seed: 5,
+            out: Some(dir.clone()),
+            noise: false,
+            realtime: false,
+            rerun: None,
+            policy: None,
+        },
+    )
+    .unwrap();
+    session.request(Request::Open(name.clone()));
+    let s = common::wait_for_status(&session, "the playback", |s| {
+        s.driver == Driver::Playback
+    });
+    assert_eq!(s.seed, recorded.header.seed, "the episode's own initial state");
+    assert_eq!(s.playing.as_ref().map(|p| p.file.as_str()), Some(name.as_str()));
+    let s = common::wait_for_status(&session, "the playback's end", |s| {
+        s.driver == Driver::Person && s.playing.is_none()
+    });
+    assert!(s.took_over_at.is_none(), "nobody took over: {s:?}");
+    assert!(!s.recording, "a playback is not recorded again");
+    let (scene, _) = session.scene();
+    let right = scene
+        .unwrap()
+        .grippers
+        .iter()
+        .find(|g| g.arm == vril_sim::Arm::Right)
+        .cloned()
+        .unwrap();
+    let gap = (right.world_from_target.translation.vector - end.translation.vector).norm();
+    assert!(
+        gap < 1e-3,
+        "the playback ends at the recording's last target: {gap} m away"
+    );
+    assert_eq!(right.closed, closed, "and with its gripper state");
+    let status = session.stop().unwrap();
+    assert!(status.error.is_none(), "{status:?}");
+    assert_eq!(status.kept, 0);
+    let (dataset, _) = vril_learn::dataset::Dataset::open(&dir, "reaching").unwrap();
+    assert_eq!(dataset.manifest().episodes.len(), 1, "nothing new in the dataset");
+    let _ = std::fs::remove_dir_all(&dir);
+}

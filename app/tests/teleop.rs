@@ -139,20 +139,8 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     wait_for(&status, "the first frames", 120, |s| {
         s["frames"].as_u64() > Some(5)
     });
-    let window = x.xdotool(&["search", "--name", "^vril teleop$"]);
-    let window = window.lines().next().expect("the window").to_owned();
-    let geometry = x.xdotool(&["getwindowgeometry", "--shell", &window]);
-    let field = |k: &str| -> i64 {
-        geometry
-            .lines()
-            .find_map(|l| l.strip_prefix(&format!("{k}=")))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or_else(|| panic!("{k} in {geometry}"))
-    };
-    let (wx, wy, ww, wh) = (field("X"), field("Y"), field("WIDTH"), field("HEIGHT"));
+    let (wx, wy, ww, wh) = focused_window(&x);
     assert_eq!((ww, wh), (1280, 720), "the window's size");
-    // No window manager gives the window focus: the test does, as a person's click would.
-    x.xdotool(&["windowfocus", "--sync", &window]);
     // The pointer over the 3-D view (left of the 260-point panel).
     let (cx, cy) = (wx + (ww - 260) / 2, wy + wh / 2);
     x.xdotool(&["mousemove", &cx.to_string(), &cy.to_string()]);
@@ -217,34 +205,11 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
         s["status"]["tick"].as_u64() >= Some(20)
     });
     let shot = dir.join("teleop_desktop.png");
-    let grab = format!(
-        "from PIL import ImageGrab\nImageGrab.grab(bbox=({wx}, {wy}, {}, {}), xdisplay='{}').save('{}')\n",
-        wx + ww,
-        wy + wh,
-        x.display,
-        shot.display()
-    );
-    let o = Command::new(common::python())
-        .args(["-c", &grab])
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "screenshot: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let snapshot = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/teleop_desktop.png");
-    if std::env::var_os("VRIL_UPDATE_SNAPSHOTS").is_some() || !snapshot.exists() {
-        std::fs::create_dir_all(snapshot.parent().unwrap()).unwrap();
-        std::fs::copy(&shot, &snapshot).unwrap();
-    }
-    let diff = image_difference(&shot, &snapshot);
-    println!("screenshot differs from the snapshot by {diff:.2} of 255");
+    let diff = screenshot_against(&x, (wx, wy, ww, wh), &shot, "teleop_desktop.png");
     assert!(
         diff < 6.0,
-        "the window ({}) differs from its snapshot ({}) by {diff:.2} of 255",
-        shot.display(),
-        snapshot.display()
+        "the window ({}) differs from its snapshot by {diff:.2} of 255",
+        shot.display()
     );
 
     // Escape closes the window cleanly, with the report on stdout.
@@ -272,6 +237,167 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     assert!(
         file.samples.last().unwrap().observation.gripper_closed(),
         "the trigger closed the gripper in the recording"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The window's screen rectangle `(x, y, width, height)`, focused (no window manager
+/// gives it focus: the test does, as a person's click would).
+fn focused_window(x: &Xvfb) -> (i64, i64, i64, i64) {
+    let window = x.xdotool(&["search", "--name", "^vril teleop$"]);
+    let window = window.lines().next().expect("the window").to_owned();
+    let geometry = x.xdotool(&["getwindowgeometry", "--shell", &window]);
+    let field = |k: &str| -> i64 {
+        geometry
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("{k}=")))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{k} in {geometry}"))
+    };
+    x.xdotool(&["windowfocus", "--sync", &window]);
+    (field("X"), field("Y"), field("WIDTH"), field("HEIGHT"))
+}
+
+/// A screenshot of the window into `shot`, compared with the snapshot `name` (written
+/// when missing or when `VRIL_UPDATE_SNAPSHOTS` is set): the mean difference (0-255).
+fn screenshot_against(x: &Xvfb, rect: (i64, i64, i64, i64), shot: &Path, name: &str) -> f64 {
+    let (wx, wy, ww, wh) = rect;
+    let grab = format!(
+        "from PIL import ImageGrab\nImageGrab.grab(bbox=({wx}, {wy}, {}, {}), xdisplay='{}').save('{}')\n",
+        wx + ww,
+        wy + wh,
+        x.display,
+        shot.display()
+    );
+    let o = Command::new(common::python())
+        .args(["-c", &grab])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "screenshot: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let snapshot = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/snapshots")
+        .join(name);
+    if std::env::var_os("VRIL_UPDATE_SNAPSHOTS").is_some() || !snapshot.exists() {
+        std::fs::create_dir_all(snapshot.parent().unwrap()).unwrap();
+        std::fs::copy(shot, &snapshot).unwrap();
+    }
+    let diff = image_difference(shot, &snapshot);
+    println!("{name}: the screenshot differs from the snapshot by {diff:.2} of 255");
+    diff
+}
+
+#[test]
+fn the_panel_trains_evaluates_replays_and_hands_over_through_the_window() {
+    // Six scripted demonstrations to learn from.
+    let dir = common::temp_dir("teleop", "panel");
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = dir.join("data");
+    let o = common::vril()
+        .args([
+            "demo",
+            "--task",
+            "reaching",
+            "--episodes",
+            "6",
+            "--json",
+            "--out",
+        ])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let x = Xvfb::start(2);
+    let status = dir.join("status.json");
+    let app = common::vril()
+        .args(["teleop", "--task", "reaching", "--stride", "2", "--json"])
+        .args(["--train-steps", "20", "--eval-episodes", "2"])
+        .arg("--out")
+        .arg(&data)
+        .arg("--status-file")
+        .arg(&status)
+        .env("DISPLAY", &x.display)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting vril teleop");
+    wait_for(&status, "the first frames", 120, |s| {
+        s["frames"].as_u64() > Some(5)
+    });
+    let rect = focused_window(&x);
+    let (cx, cy) = (rect.0 + (rect.2 - 260) / 2, rect.1 + rect.3 / 2);
+    x.xdotool(&["mousemove", &cx.to_string(), &cy.to_string()]);
+
+    // L: the learner trains on the dataset in the background, and its model becomes the
+    // one P replays.
+    x.xdotool(&["key", "l"]);
+    wait_for(&status, "the training to start", 60, |s| {
+        s["learner"]["training"].is_array() || s["learner"]["model"].is_string()
+    });
+    let s = wait_for(&status, "the training to finish", 300, |s| {
+        s["learner"]["training"].is_null() && s["learner"]["model"].is_string()
+    });
+    let note = s["learner"]["note"].as_str().unwrap();
+    assert!(note.starts_with("trained 20 steps"), "{note}");
+    let model = PathBuf::from(s["learner"]["model"].as_str().unwrap());
+    assert_eq!(model, data.with_extension("model"));
+
+    // V: the evaluation table of `vril eval`, on test states, from the panel.
+    x.xdotool(&["key", "v"]);
+    let s = wait_for(&status, "the evaluation to finish", 300, |s| {
+        s["learner"]["evaluation"].is_object() && s["learner"]["evaluating"].is_null()
+    });
+    assert_eq!(s["learner"]["evaluation_complete"], true);
+    let panel = s["learner"]["evaluation"].clone();
+    assert_eq!(panel["episodes"], 2);
+    let o = common::vril()
+        .args([
+            "eval",
+            "--task",
+            "reaching",
+            "--episodes",
+            "2",
+            "--json",
+            "--model",
+        ])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cli: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(panel, cli, "the panel's table is `vril eval`'s");
+
+    // The panel with its loss curves and the table, against its snapshot (the README's).
+    let shot = dir.join("teleop_panel.png");
+    let diff = screenshot_against(&x, rect, &shot, "teleop_panel.png");
+    assert!(
+        diff < 6.0,
+        "the panel ({}) differs from its snapshot by {diff:.2} of 255",
+        shot.display()
+    );
+
+    // P replays the model just trained; T takes over from it.
+    x.xdotool(&["key", "p"]);
+    wait_for(&status, "the replay", 60, |s| {
+        s["status"]["driver"] == "policy" && s["status"]["tick"].as_u64() >= Some(3)
+    });
+    x.xdotool(&["key", "t"]);
+    let s = wait_for(&status, "the take-over", 60, |s| {
+        s["status"]["driver"] == "person"
+    });
+    assert!(s["status"]["took_over_at"].as_u64().is_some(), "{s:#}");
+
+    // Escape: the replay's recording is judged and kept, the window closes cleanly.
+    x.xdotool(&["key", "Escape"]);
+    let out = app.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "vril teleop: {}",
+        String::from_utf8_lossy(&out.stderr)
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

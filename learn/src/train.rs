@@ -714,6 +714,16 @@ impl Trainer {
     /// The trained policy, written into the model directory (`policy.json`,
     /// `weights.bpk`).
     pub fn finish(&self, datasets: &[PathBuf]) -> Result<TrainedPolicy, LearnError> {
+        self.save_policy(datasets, &self.out.clone())
+    }
+
+    /// The policy as it stands at this step, written as a model directory into `dir`
+    /// (a snapshot: training goes on).
+    pub fn save_policy(
+        &self,
+        datasets: &[PathBuf],
+        dir: &Path,
+    ) -> Result<TrainedPolicy, LearnError> {
         let meta = PolicyMeta {
             format_version: MODEL_FORMAT_VERSION,
             task: self.data.task.as_str().to_owned(),
@@ -733,7 +743,7 @@ impl Trainer {
             vril_version: env!("CARGO_PKG_VERSION").to_owned(),
         };
         let policy = TrainedPolicy::new(meta, self.network.valid(), self.device.clone());
-        policy.save(&self.out)?;
+        policy.save(dir)?;
         Ok(policy)
     }
 }

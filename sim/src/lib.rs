@@ -16,6 +16,7 @@ pub mod camera;
 pub mod control;
 pub mod controller;
 pub mod convert;
+pub mod floor;
 pub mod governor;
 pub mod kinematics;
 pub mod motion;

@@ -1043,7 +1043,14 @@ impl Robot {
 
     /// Computes and applies all joint efforts for one physics step.
     pub(crate) fn actuate(&mut self, physics: &mut PhysicsWorld) {
-        for h in self.link_bodies() {
+        // The bodies of `link_bodies`, without collecting them (this runs every step).
+        let links = self
+            .arms
+            .iter()
+            .flat_map(|a| a.joints.iter().chain(a.fingers.iter()))
+            .chain(self.head.joints.iter())
+            .map(|j| j.child);
+        for h in links {
             if let Some(b) = physics.bodies.get_mut(h) {
                 b.reset_forces(false);
                 b.reset_torques(false);

@@ -20,7 +20,9 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
 use super::input::{FreeCamera, HandTarget};
-use super::learner::{BackgroundTraining, TrainingProgress};
+use super::learner::{
+    BackgroundEvaluation, BackgroundTraining, EvaluationProgress, TrainingProgress,
+};
 use super::session::{Driver, HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
 use super::{FrameStats, TeleopReport};
 
@@ -81,6 +83,12 @@ pub struct DesktopOptions {
     /// At this frame, start the learner training on this dataset into this model
     /// directory, as the panel's button does (the benchmark's training phase).
     pub train_at_frame: Option<(u64, std::path::PathBuf, std::path::PathBuf)>,
+    /// The model directory the session replays (`--policy`): the panel evaluates it.
+    pub model: Option<std::path::PathBuf>,
+    /// The learner's training steps to start with (the panel can change them).
+    pub train_steps: Option<u64>,
+    /// Test states the panel's evaluation runs, to start with.
+    pub eval_episodes: Option<u64>,
 }
 
 struct App {
@@ -192,6 +200,12 @@ struct Desktop {
     training: Option<BackgroundTraining>,
     train_steps: u64,
     learner_note: String,
+    /// The model the session replays (given, or trained in the panel).
+    model: Option<std::path::PathBuf>,
+    evaluation: Option<BackgroundEvaluation>,
+    eval_episodes: u64,
+    /// The last finished (or stopped) evaluation's table.
+    last_eval: Option<(crate::eval::EvalSummary, bool)>,
     status_written: Option<Instant>,
     circle_centre: Option<(u64, Vector3<f64>)>,
 }
@@ -300,12 +314,16 @@ impl Desktop {
             stats: FrameStats::default(),
             last_event: None,
             started: Instant::now(),
-            options,
             show_mind: true,
             dataset,
             training: None,
-            train_steps: 400,
+            train_steps: options.train_steps.unwrap_or(400),
             learner_note: String::new(),
+            model: options.model.clone(),
+            evaluation: None,
+            eval_episodes: options.eval_episodes.unwrap_or(20),
+            options,
+            last_eval: None,
             status_written: None,
             circle_centre: None,
         })
@@ -344,9 +362,9 @@ impl Desktop {
             self.hand = Some(HandTarget::at(g.world_from_tool, g.closed));
             self.hand_episode = self.status.episode;
         }
-        // While the policy drives, the hand follows its target, so taking over starts
-        // exactly there: the gripper does not jump.
-        if self.status.driver == Driver::Policy
+        // While the policy (or a playback) drives, the hand follows its target, so
+        // taking over starts exactly there: the gripper does not jump.
+        if self.status.driver.automatic()
             && let (Some(g), Some(h)) = (&right, self.hand.as_mut())
         {
             *h = HandTarget::at(g.world_from_target, g.closed);
@@ -378,6 +396,10 @@ impl Desktop {
             progress: self.training.as_ref().map(BackgroundTraining::progress),
             steps: self.train_steps,
             note: self.learner_note.clone(),
+            model: self.model.as_ref().map(|m| m.display().to_string()),
+            evaluation: self.evaluation.as_ref().map(BackgroundEvaluation::progress),
+            eval_episodes: self.eval_episodes,
+            last_eval: self.last_eval.clone(),
         };
         let output = self.egui_ctx.run_ui(raw, |ui| {
             actions = draw_ui(ui, &task, &status, hand_closed, &learner);
@@ -538,8 +560,9 @@ impl Desktop {
         Ok(!quit)
     }
 
-    /// Starts, stops and finishes background training as the panel asked.
+    /// Starts, stops and finishes background training and evaluation as the panel asked.
     fn learn(&mut self, a: &UiActions) {
+        self.evaluate(a);
         self.train_steps = a.train_steps.unwrap_or(self.train_steps);
         if a.train
             && self
@@ -573,6 +596,7 @@ impl Desktop {
                 Ok(summary) => match super::policy_maker(&model) {
                     Ok(maker) => {
                         self.session.set_policy(maker);
+                        self.model = Some(model.clone());
                         format!(
                             "trained {} steps (validation loss {}): P replays it",
                             summary.steps,
@@ -588,15 +612,63 @@ impl Desktop {
         }
     }
 
+    /// Starts, stops and finishes the evaluation of the replayed model on test states.
+    fn evaluate(&mut self, a: &UiActions) {
+        self.eval_episodes = a.eval_episodes.unwrap_or(self.eval_episodes);
+        if a.evaluate
+            && self.evaluation.is_none()
+            && let Some(model) = &self.model
+        {
+            let started = self
+                .task
+                .parse::<vril_sim::tasks::TaskName>()
+                .map_err(anyhow::Error::from)
+                .and_then(|task| {
+                    BackgroundEvaluation::start(model.clone(), task, self.eval_episodes)
+                });
+            match started {
+                Ok(e) => {
+                    self.evaluation = Some(e);
+                    self.last_eval = None;
+                }
+                Err(e) => self.learner_note = format!("evaluation: {e:#}"),
+            }
+        }
+        if a.stop_evaluation
+            && let Some(e) = &self.evaluation
+        {
+            e.stop();
+        }
+        let done = self.evaluation.as_ref().and_then(|e| e.progress().finished);
+        if let Some(result) = done {
+            self.evaluation = None;
+            match result {
+                Ok(report) => self.last_eval = Some((report.summary, report.complete)),
+                Err(e) => self.learner_note = format!("evaluation failed: {e}"),
+            }
+        }
+    }
+
     /// The report so far.
     fn report(&self) -> TeleopReport {
-        TeleopReport::new(
+        let mut report = TeleopReport::new(
             self.task.clone(),
             self.stats.clone(),
             self.status.clone(),
             self.hand.as_ref().map(|h| h.world_from_target),
             self.scene.as_deref(),
-        )
+        );
+        let training = self.training.as_ref().map(BackgroundTraining::progress);
+        let evaluating = self.evaluation.as_ref().map(BackgroundEvaluation::progress);
+        report.learner = Some(super::LearnerStatus {
+            training: training.map(|p| [p.step, p.steps]),
+            model: self.model.as_ref().map(|m| m.display().to_string()),
+            note: self.learner_note.clone(),
+            evaluating: evaluating.map(|p| [p.results.len() as u64, p.episodes]),
+            evaluation: self.last_eval.as_ref().map(|(s, _)| s.clone()),
+            evaluation_complete: self.last_eval.as_ref().is_some_and(|(_, c)| *c),
+        });
+        report
     }
 
     fn write_status(&self) -> anyhow::Result<()> {
@@ -656,9 +728,9 @@ impl Desktop {
         }
         let episode = self.status.episode;
         let hand_moves = a.drag != egui::Vec2::ZERO || a.depth != 0.0 || a.trigger;
-        if self.status.driver == Driver::Policy {
+        if self.status.driver.automatic() {
             if hand_moves || a.take_over {
-                // Any move of the hand takes over from the policy.
+                // Any move of the hand takes over from the policy or the playback.
                 self.session.request(Request::TakeOver);
             }
             for r in &a.requests {
@@ -732,6 +804,9 @@ struct UiActions {
     train: bool,
     stop_training: bool,
     train_steps: Option<u64>,
+    evaluate: bool,
+    stop_evaluation: bool,
+    eval_episodes: Option<u64>,
     requests: Vec<Request>,
     quit: bool,
 }
@@ -745,37 +820,85 @@ struct LearnerView {
     progress: Option<TrainingProgress>,
     steps: u64,
     note: String,
+    model: Option<String>,
+    evaluation: Option<EvaluationProgress>,
+    eval_episodes: u64,
+    last_eval: Option<(crate::eval::EvalSummary, bool)>,
 }
 
-/// A loss curve (log scale) in a `size` box.
-fn loss_curve(ui: &mut egui::Ui, points: &[[f64; 2]], steps: u64, size: egui::Vec2) {
-    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
-    let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
-    let logs: Vec<(f64, f64)> = points
-        .iter()
-        .filter(|p| p[1] > 0.0)
-        .map(|p| (p[0], p[1].ln()))
-        .collect();
-    let (lo, hi) = logs.iter().fold((f64::MAX, f64::MIN), |(lo, hi), (_, l)| {
-        (lo.min(*l), hi.max(*l))
-    });
-    if logs.len() < 2 || hi <= lo {
-        return;
-    }
-    let line: Vec<egui::Pos2> = logs
-        .iter()
-        .map(|(s, l)| {
-            egui::pos2(
-                rect.left() + rect.width() * (*s / steps.max(1) as f64) as f32,
-                rect.bottom() - rect.height() * ((l - lo) / (hi - lo)) as f32,
-            )
-        })
-        .collect();
-    painter.add(egui::Shape::line(
-        line,
-        egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 170, 60)),
-    ));
+/// The success table of an evaluation, as `vril eval` prints it.
+fn eval_table(ui: &mut egui::Ui, s: &crate::eval::EvalSummary, planned: u64, complete: bool) {
+    egui::Grid::new("evaluation table")
+        .num_columns(2)
+        .striped(true)
+        .show(ui, |ui| {
+            ui.label("episodes");
+            ui.label(if complete {
+                format!("{}", s.episodes)
+            } else {
+                format!("{} of {planned}", s.episodes)
+            });
+            ui.end_row();
+            ui.label("success");
+            ui.strong(format!(
+                "{}/{} = {:.1}%",
+                s.successes,
+                s.episodes,
+                100.0 * s.success_rate
+            ));
+            ui.end_row();
+            ui.label("95% Wilson");
+            ui.label(format!(
+                "{:.1}% - {:.1}%",
+                100.0 * s.wilson_95[0],
+                100.0 * s.wilson_95[1]
+            ));
+            ui.end_row();
+            ui.label("mean length");
+            ui.label(format!("{:.1} ticks", s.mean_length_ticks));
+            ui.end_row();
+            for (mode, count) in &s.failure_modes {
+                ui.label(format!("failure: {mode}"));
+                ui.label(format!("{count}"));
+                ui.end_row();
+            }
+            if s.unexplained_failures > 0 {
+                ui.label("failure, no named mode");
+                ui.label(format!("{}", s.unexplained_failures));
+                ui.end_row();
+            }
+        });
+}
+
+/// The loss curves of a training run (egui_plot, log scale): every term of Eq. 7 per
+/// step, and the validation loss.
+fn loss_plot(ui: &mut egui::Ui, p: &TrainingProgress, height: f32) {
+    use egui_plot::{Legend, Line, Plot, PlotPoints, Points};
+    let log = |curve: &[[f64; 2]]| -> Vec<[f64; 2]> {
+        curve
+            .iter()
+            .filter(|q| q[1] > 0.0 && q[1].is_finite())
+            .map(|q| [q[0], q[1].log10()])
+            .collect()
+    };
+    Plot::new("learner losses")
+        .height(height)
+        .legend(Legend::default())
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .y_axis_formatter(|mark, _| format!("{:.2}", 10f64.powf(mark.value)))
+        .show(ui, |plot| {
+            plot.line(Line::new("total", PlotPoints::from(log(&p.train))).width(2.0));
+            for (name, curve) in &p.terms {
+                plot.line(Line::new(name.clone(), PlotPoints::from(log(curve))).width(1.0));
+            }
+            plot.points(
+                Points::new("validation", PlotPoints::from(log(&p.validation)))
+                    .radius(3.0)
+                    .color(egui::Color32::WHITE),
+            );
+        });
 }
 
 fn draw_ui(
@@ -844,7 +967,7 @@ fn draw_ui(
                 }
             });
             ui.horizontal(|ui| {
-                if status.driver == Driver::Policy {
+                if status.driver.automatic() {
                     if ui.button("Take over (T)").clicked() {
                         a.take_over = true;
                     }
@@ -854,6 +977,10 @@ fn draw_ui(
             });
             ui.label(match (status.driver, status.took_over_at) {
                 (Driver::Policy, _) => "the policy drives".to_owned(),
+                (Driver::Playback, _) => match &status.playing {
+                    Some(p) => format!("playing {} (tick {} / {})", p.file, p.tick, p.ticks),
+                    None => "playing back".to_owned(),
+                },
                 (Driver::Person, Some(t)) => format!("you took over at tick {t}"),
                 (Driver::Person, None) => "you drive".to_owned(),
             });
@@ -866,12 +993,12 @@ fn draw_ui(
                     ui.add(egui::DragValue::new(&mut steps).range(10..=100_000));
                     match &learner.progress {
                         Some(_) => {
-                            if ui.button("Stop training").clicked() {
+                            if ui.button("Stop training (L)").clicked() {
                                 a.stop_training = true;
                             }
                         }
                         None => {
-                            if ui.button("Train on the dataset").clicked() {
+                            if ui.button("Train (L)").clicked() {
                                 a.train = true;
                             }
                         }
@@ -885,13 +1012,45 @@ fn draw_ui(
                         egui::ProgressBar::new(p.step as f32 / p.steps.max(1) as f32)
                             .text(format!("step {} / {}", p.step, p.steps)),
                     );
-                    loss_curve(ui, &p.train, p.steps, egui::vec2(PANEL_WIDTH - 20.0, 70.0));
+                    loss_plot(ui, p, 120.0);
                     if let Some(v) = p.validation.last() {
                         ui.label(format!("validation loss {:.3}", v[1]));
                     }
                 }
                 if !learner.note.is_empty() {
                     ui.label(&learner.note);
+                }
+                if learner.model.is_some() {
+                    let mut episodes = learner.eval_episodes;
+                    ui.horizontal(|ui| {
+                        ui.label("test states");
+                        ui.add(egui::DragValue::new(&mut episodes).range(1..=1000));
+                        if learner.evaluation.is_some() {
+                            if ui.button("Stop (V)").clicked() {
+                                a.stop_evaluation = true;
+                            }
+                        } else if ui.button("Evaluate (V)").clicked() {
+                            a.evaluate = true;
+                        }
+                    });
+                    if episodes != learner.eval_episodes {
+                        a.eval_episodes = Some(episodes);
+                    }
+                    if let Some(p) = &learner.evaluation {
+                        ui.add(
+                            egui::ProgressBar::new(
+                                p.results.len() as f32 / p.episodes.max(1) as f32,
+                            )
+                            .text(format!(
+                                "episode {} / {}",
+                                p.results.len(),
+                                p.episodes
+                            )),
+                        );
+                        eval_table(ui, &p.summary(), p.episodes, false);
+                    } else if let Some((s, complete)) = &learner.last_eval {
+                        eval_table(ui, s, s.episodes, *complete);
+                    }
                 }
                 egui::CollapsingHeader::new(format!("dataset: {} episodes", status.episodes.len()))
                     .show(ui, |ui| {
@@ -908,6 +1067,9 @@ fn draw_ui(
                                             e.length_ticks,
                                             if e.success { "ok" } else { "failed" }
                                         ));
+                                        if ui.small_button("open").clicked() {
+                                            a.requests.push(Request::Open(e.file.clone()));
+                                        }
                                         if ui.small_button("exclude").clicked() {
                                             a.requests.push(Request::Exclude(e.file.clone()));
                                         }
@@ -928,6 +1090,7 @@ fn draw_ui(
             ui.label("W A S D Q E: fly   arrows: head");
             ui.label("Space: trigger   C (hold): clutch");
             ui.label("P: replay the policy   T or any drag: take over");
+            ui.label("L: train on the dataset / stop   V: evaluate / stop");
             ui.label("M: the policy's mind on/off (feature points magenta, predicted");
             ui.label("gripper orange / truth white, final violet, object yellow, velocity green)");
             ui.label("Esc: quit");
@@ -994,6 +1157,20 @@ fn draw_ui(
         }
         a.take_over |= i.key_pressed(Key::T);
         a.toggle_mind = i.key_pressed(Key::M);
+        if i.key_pressed(Key::L) && learner.dataset {
+            if learner.progress.is_some() {
+                a.stop_training = true;
+            } else {
+                a.train = true;
+            }
+        }
+        if i.key_pressed(Key::V) && learner.model.is_some() {
+            if learner.evaluation.is_some() {
+                a.stop_evaluation = true;
+            } else {
+                a.evaluate = true;
+            }
+        }
         let turn = |k: Key| if i.key_pressed(k) { HEAD_STEP_RAD } else { 0.0 };
         let (pan, tilt) = (
             turn(Key::ArrowLeft) - turn(Key::ArrowRight),

@@ -21,6 +21,9 @@ pub struct TrainingProgress {
     pub steps: u64,
     /// `(step, total training loss)` of every step.
     pub train: Vec<[f64; 2]>,
+    /// Every term of Eq. 7 (l2, l1, direction, gripper, each auxiliary head), by name:
+    /// `(step, loss)` of every step.
+    pub terms: Vec<(String, Vec<[f64; 2]>)>,
     /// `(step, total validation loss)` of every validation.
     pub validation: Vec<[f64; 2]>,
     /// How it ended, once it has: the summary, or why it failed.
@@ -55,6 +58,7 @@ impl BackgroundTraining {
             device: "flex".to_owned(),
             rerun: None,
             time_limit_s: None,
+            snapshots: None,
         };
         let progress = Arc::new(Mutex::new(TrainingProgress {
             steps,
@@ -71,6 +75,20 @@ impl BackgroundTraining {
                         TrainEvent::Step { step, loss } => {
                             g.step = *step;
                             g.train.push([*step as f64, loss.total]);
+                            let x = *step as f64;
+                            let named = [
+                                ("l2", loss.l2),
+                                ("l1", loss.l1),
+                                ("direction", loss.direction),
+                                ("gripper", loss.gripper),
+                            ];
+                            let aux = loss.aux.iter().map(|(n, v)| (n.as_str(), *v));
+                            for (name, v) in named.into_iter().chain(aux) {
+                                match g.terms.iter_mut().find(|(n, _)| n == name) {
+                                    Some((_, curve)) => curve.push([x, v]),
+                                    None => g.terms.push((name.to_owned(), vec![[x, v]])),
+                                }
+                            }
                         }
                         TrainEvent::Validation { step, loss } => {
                             g.validation.push([*step as f64, loss.total]);
@@ -111,6 +129,110 @@ impl BackgroundTraining {
 }
 
 impl Drop for BackgroundTraining {
+    fn drop(&mut self) {
+        self.stop();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Where a background evaluation is.
+#[derive(Clone, Debug, Default)]
+pub struct EvaluationProgress {
+    /// Episodes planned.
+    pub episodes: u64,
+    /// Every episode judged so far.
+    pub results: Vec<crate::eval::EpisodeResult>,
+    /// How it ended, once it has: the report (the table `vril eval` prints), or why it
+    /// failed.
+    pub finished: Option<Result<crate::eval::EvalReport, String>>,
+}
+
+impl EvaluationProgress {
+    /// The table of the episodes judged so far.
+    pub fn summary(&self) -> crate::eval::EvalSummary {
+        crate::eval::summarise(&self.results)
+    }
+}
+
+/// A closed-loop evaluation (`vril eval`'s, on the test split) on its own thread.
+pub struct BackgroundEvaluation {
+    progress: Arc<Mutex<EvaluationProgress>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+    /// The model evaluated.
+    pub model: PathBuf,
+}
+
+fn lock_eval(m: &Mutex<EvaluationProgress>) -> std::sync::MutexGuard<'_, EvaluationProgress> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+impl BackgroundEvaluation {
+    /// Starts evaluating the model directory `model` on `episodes` test initial states of
+    /// `task` from seed 0, one episode at a time (the window and the physics keep the
+    /// other core).
+    pub fn start(
+        model: PathBuf,
+        task: vril_sim::tasks::TaskName,
+        episodes: u64,
+    ) -> anyhow::Result<Self> {
+        let config = crate::eval::EvalConfig {
+            model: crate::eval::EvalModel::Trained(model.clone()),
+            task,
+            split: vril_sim::tasks::Split::Test,
+            first_seed: 0,
+            episodes,
+            shard: crate::eval::Shard { index: 0, count: 1 },
+            noise: true,
+            record: None,
+            rerun: None,
+            rerun_first: 0,
+            device: "flex".to_owned(),
+            jobs: 1,
+        };
+        let progress = Arc::new(Mutex::new(EvaluationProgress {
+            episodes,
+            ..EvaluationProgress::default()
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (p, s) = (Arc::clone(&progress), Arc::clone(&stop));
+        let thread = std::thread::Builder::new()
+            .name("evaluation".into())
+            .spawn(move || {
+                let mut on_result = |r: &crate::eval::EpisodeResult| {
+                    lock_eval(&p).results.push(r.clone());
+                };
+                let stopped = || s.load(Ordering::Acquire);
+                let result = crate::eval::eval_with(&config, false, &mut on_result, &stopped);
+                lock_eval(&p).finished = Some(result.map_err(|e| format!("{e:#}")));
+            })?;
+        Ok(Self {
+            progress,
+            stop,
+            thread: Some(thread),
+            model,
+        })
+    }
+
+    /// Where it is now.
+    pub fn progress(&self) -> EvaluationProgress {
+        lock_eval(&self.progress).clone()
+    }
+
+    /// Asks it to stop after the episode in progress.
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::Release);
+    }
+
+    /// Whether it has ended.
+    pub fn finished(&self) -> bool {
+        lock_eval(&self.progress).finished.is_some()
+    }
+}
+
+impl Drop for BackgroundEvaluation {
     fn drop(&mut self) {
         self.stop();
         if let Some(t) = self.thread.take() {

@@ -105,6 +105,25 @@ pub struct TeleopReport {
     pub gripper_gap_m: Option<f64>,
     /// Why the headset was not used, when `--xr` fell back to the desktop.
     pub xr_fallback: Option<String>,
+    /// The learner panel's state (the desktop window's).
+    pub learner: Option<LearnerStatus>,
+}
+
+/// Where the learner panel is.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct LearnerStatus {
+    /// A training run in progress: `[step, steps]`.
+    pub training: Option<[u64; 2]>,
+    /// The model the session replays and the panel evaluates.
+    pub model: Option<String>,
+    /// The learner's last message (a finished training run, an error).
+    pub note: String,
+    /// An evaluation in progress: `[episodes judged, planned]`.
+    pub evaluating: Option<[u64; 2]>,
+    /// The last evaluation's table.
+    pub evaluation: Option<crate::eval::EvalSummary>,
+    /// Whether it ran all its planned episodes.
+    pub evaluation_complete: bool,
 }
 
 fn xyz(p: &Isometry3<f64>) -> [f64; 3] {
@@ -148,6 +167,7 @@ impl TeleopReport {
             robot_target: right.map(|g| xyz(&g.world_from_target)),
             gripper_gap_m: right.map(|g| g.gap_m),
             xr_fallback: None,
+            learner: None,
         }
     }
 

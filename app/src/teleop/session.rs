@@ -74,6 +74,34 @@ pub enum Driver {
     Person,
     /// The policy, from observations alone.
     Policy,
+    /// A recorded episode of the dataset, replayed from its initial state through the
+    /// governor (its controls integrated tick by tick, as a policy's are).
+    Playback,
+}
+
+impl Driver {
+    /// Whether something other than the person drives (the person can take over).
+    pub fn automatic(self) -> bool {
+        self != Driver::Person
+    }
+}
+
+/// Where a playback is.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Playing {
+    /// The episode's file name in the dataset.
+    pub file: String,
+    /// Its ticks played.
+    pub tick: usize,
+    /// Its ticks.
+    pub ticks: usize,
+}
+
+/// A recorded episode being played back.
+struct Playback {
+    file: String,
+    controls: Vec<vril_sim::Control>,
+    next: usize,
 }
 
 /// A request from the person to the session.
@@ -96,6 +124,10 @@ pub enum Request {
     Exclude(String),
     /// Delete the dataset's episode (its file name).
     Delete(String),
+    /// Open the dataset's episode (its file name) in the view: its initial state, then
+    /// its recorded controls replayed tick by tick (not recorded again; the person can
+    /// take over).
+    Open(String),
     /// Turn the head by these angles (rad).
     TurnHead {
         /// Pan (about the torso's vertical).
@@ -162,6 +194,8 @@ pub struct Status {
     pub recording: bool,
     /// Who commands the gripper.
     pub driver: Driver,
+    /// The dataset episode being played back, when one is.
+    pub playing: Option<Playing>,
     /// The tick at which the person took over from the policy in this episode.
     pub took_over_at: Option<u32>,
     /// The judge is running on a finished episode.
@@ -340,6 +374,7 @@ struct Physics {
     recording: Option<(Recording, PolicyCamera)>,
     driver: Driver,
     policy: Option<Box<dyn ReplayPolicy>>,
+    playback: Option<Playback>,
     took_over_at: Option<u32>,
     kept: u32,
     last: Option<Finished>,
@@ -374,6 +409,7 @@ impl Physics {
             recording: None,
             driver: Driver::Person,
             policy: None,
+            playback: None,
             took_over_at: None,
             kept: 0,
             last: None,
@@ -459,6 +495,7 @@ impl Physics {
                     lock(&self.shared.status).error = Some(format!("deleting {file}: {e}"));
                 }
             }
+            Request::Open(file) => self.open(&file)?,
             Request::StopRecording => self.stop_recording()?,
             Request::TurnHead { pan, tilt } => {
                 let (p, t) = self.episode.world.head_angles();
@@ -496,7 +533,7 @@ impl Physics {
 
     /// The person takes over: the hand starts at the current target.
     fn take_over(&mut self) {
-        if self.driver != Driver::Policy {
+        if !self.driver.automatic() {
             return;
         }
         let robot = self.episode.world.robot();
@@ -510,16 +547,71 @@ impl Physics {
         });
         self.driver = Driver::Person;
         self.policy = None;
+        self.playback = None;
         *lock(&self.shared.mind) = None;
         self.took_over_at = Some(self.episode.ticks);
     }
 
+    /// Opens the dataset's episode `file`: its initial state, then its controls.
+    fn open(&mut self, file: &str) -> anyhow::Result<()> {
+        let fail = |this: &Self, e: String| {
+            lock(&this.shared.status).error = Some(e);
+        };
+        let Some(dataset) = self.dataset.as_ref() else {
+            fail(self, format!("no dataset to open {file} from"));
+            return Ok(());
+        };
+        let path = dataset.dir().join(file);
+        let recorded = match vril_learn::episode::read_episode(&path) {
+            Ok(r) => r,
+            Err(e) => {
+                fail(self, format!("opening {file}: {e}"));
+                return Ok(());
+            }
+        };
+        let split = match recorded.header.split.as_str() {
+            "train" => Split::Train,
+            "test" => Split::Test,
+            other => {
+                fail(self, format!("{file}: unknown split {other:?}"));
+                return Ok(());
+            }
+        };
+        if recorded.header.task != self.config.task.as_str() {
+            fail(
+                self,
+                format!(
+                    "{file} is a {} episode; this session is {}",
+                    recorded.header.task,
+                    self.config.task.as_str()
+                ),
+            );
+            return Ok(());
+        }
+        self.stop_recording()?;
+        self.seed = recorded.header.seed;
+        self.restart(split)?;
+        self.playback = Some(Playback {
+            file: file.to_owned(),
+            controls: recorded.samples.iter().map(|s| s.control).collect(),
+            next: 0,
+        });
+        self.driver = Driver::Playback;
+        Ok(())
+    }
+
     fn reset(&mut self) -> anyhow::Result<()> {
         self.seed = next_free_seed(self.dataset.as_ref(), self.config.split, self.seed + 1);
-        self.episode = Episode::new(self.config.task, self.config.split, self.seed)?;
+        self.restart(self.config.split)
+    }
+
+    /// A fresh episode from `split`'s state of `self.seed`, the person driving.
+    fn restart(&mut self, split: Split) -> anyhow::Result<()> {
+        self.episode = Episode::new(self.config.task, split, self.seed)?;
         self.episode_count += 1;
         self.driver = Driver::Person;
         self.policy = None;
+        self.playback = None;
         *lock(&self.shared.mind) = None;
         self.took_over_at = None;
         // The hand starts where the gripper is: no jump on the first tick.
@@ -595,9 +687,24 @@ impl Physics {
             None => None,
         };
         let source = match self.driver {
-            Driver::Person => Operator::Person,
+            Driver::Person | Driver::Playback => Operator::Person,
             Driver::Policy => Operator::Policy,
         };
+        if self.driver == Driver::Playback {
+            let next = self.playback.as_mut().and_then(|p| {
+                let u = p.controls.get(p.next).copied();
+                p.next += 1;
+                u
+            });
+            match next {
+                Some(u) => (target, closed) = integrate_control(&before, &u),
+                // The recording has ended: the person has the gripper where it stopped.
+                None => {
+                    self.take_over();
+                    self.took_over_at = None;
+                }
+            }
+        }
         let camera = self.episode.world.head_camera();
         if let (Some(policy), Some(o)) = (self.policy.as_mut(), observation.as_ref()) {
             match policy.act(o) {
@@ -685,6 +792,11 @@ impl Physics {
             time_limit_ticks: self.episode.info().time_limit_ticks,
             recording: self.recording.is_some(),
             driver: self.driver,
+            playing: self.playback.as_ref().map(|p| Playing {
+                file: p.file.clone(),
+                tick: p.next,
+                ticks: p.controls.len(),
+            }),
             took_over_at: self.took_over_at,
             judging,
             success_now: if self.recording.is_some() {

@@ -163,6 +163,29 @@ pub struct PolicyMeta {
     pub vril_version: String,
 }
 
+impl PolicyMeta {
+    /// The description in the model directory `dir`, checked (format, architecture).
+    pub fn read(dir: &Path) -> Result<Self, LearnError> {
+        let meta_path = dir.join(META_FILE);
+        let text =
+            std::fs::read_to_string(&meta_path).map_err(|e| LearnError::io(&meta_path, e))?;
+        let meta: PolicyMeta = serde_json::from_str(&text).map_err(|e| {
+            LearnError::format(&meta_path, format!("not a vril policy description: {e}"))
+        })?;
+        if meta.format_version != MODEL_FORMAT_VERSION {
+            return Err(LearnError::format(
+                &meta_path,
+                format!(
+                    "model format {} (this vril reads {MODEL_FORMAT_VERSION})",
+                    meta.format_version
+                ),
+            ));
+        }
+        meta.network.validate()?;
+        Ok(meta)
+    }
+}
+
 /// Writes `bytes` to `path` atomically: a temporary file beside it, synced, renamed.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
     use std::io::Write;
@@ -225,22 +248,7 @@ impl TrainedPolicy {
 
     /// Opens the model directory `dir` (`policy.json` and `weights.bpk`).
     pub fn open(dir: &Path, device: Device) -> Result<Self, LearnError> {
-        let meta_path = dir.join(META_FILE);
-        let text =
-            std::fs::read_to_string(&meta_path).map_err(|e| LearnError::io(&meta_path, e))?;
-        let meta: PolicyMeta = serde_json::from_str(&text).map_err(|e| {
-            LearnError::format(&meta_path, format!("not a vril policy description: {e}"))
-        })?;
-        if meta.format_version != MODEL_FORMAT_VERSION {
-            return Err(LearnError::format(
-                &meta_path,
-                format!(
-                    "model format {} (this vril reads {MODEL_FORMAT_VERSION})",
-                    meta.format_version
-                ),
-            ));
-        }
-        meta.network.validate()?;
+        let meta = PolicyMeta::read(dir)?;
         let network = Network::new(&meta.network, &meta.heads, 0, &device);
         let network = load_weights(network, &dir.join(WEIGHTS_FILE))?;
         Ok(Self::new(meta, network, device))

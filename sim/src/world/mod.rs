@@ -287,6 +287,32 @@ fn box_shape(half_extents: &Vector3<f64>) -> ShapeKind {
     }
 }
 
+/// rapier's step settings for `config`: its rate, solver iterations, contact softness,
+/// and rapier's defaults in metres rescaled to the length unit. The one place they are
+/// set: the robot's world and the floor it is measured against ([`crate::floor`]) share
+/// them.
+pub fn integration_parameters(config: &WorldConfig) -> Result<IntegrationParameters, SimError> {
+    if !(config.length_unit_m > 0.0 && config.length_unit_m.is_finite()) {
+        return Err(SimError::Config(format!(
+            "length_unit_m = {} must be positive",
+            config.length_unit_m
+        )));
+    }
+    let mut params = IntegrationParameters::default();
+    params.dt = 1.0 / config.physics_hz as f32;
+    params.num_solver_iterations = config.solver_iterations.max(1);
+    params.contact_softness.natural_frequency = config.contact_frequency_hz as f32;
+    params.static_contact_softness.natural_frequency = config.static_contact_frequency_hz as f32;
+    let unit = config.length_unit_m as f32;
+    params.length_unit = unit;
+    params.normalized_prediction_distance = config.prediction_distance_m as f32 / unit;
+    params.normalized_allowed_linear_error = 0.005 / unit;
+    params.normalized_max_corrective_velocity = 3.0 / unit;
+    params.normalized_max_linear_velocity = 400.0 / unit;
+    params.normalized_contact_recycle_distance = 0.05 / unit;
+    Ok(params)
+}
+
 /// Speed below which a body may fall asleep (m/s): rapier's default at its 1 m unit.
 pub const SLEEP_SPEED_M_S: f64 = 0.05;
 
@@ -303,31 +329,7 @@ impl World {
         }
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vec3::new(0.0, 0.0, -9.81);
-        physics.integration_parameters.dt = 1.0 / config.physics_hz as f32;
-        physics.integration_parameters.num_solver_iterations = config.solver_iterations.max(1);
-        physics
-            .integration_parameters
-            .contact_softness
-            .natural_frequency = config.contact_frequency_hz as f32;
-        physics
-            .integration_parameters
-            .static_contact_softness
-            .natural_frequency = config.static_contact_frequency_hz as f32;
-        if !(config.length_unit_m > 0.0 && config.length_unit_m.is_finite()) {
-            return Err(SimError::Config(format!(
-                "length_unit_m = {} must be positive",
-                config.length_unit_m
-            )));
-        }
-        // rapier's defaults, in metres, rescaled to the length unit.
-        let unit = config.length_unit_m as f32;
-        let params = &mut physics.integration_parameters;
-        params.length_unit = unit;
-        params.normalized_prediction_distance = config.prediction_distance_m as f32 / unit;
-        params.normalized_allowed_linear_error = 0.005 / unit;
-        params.normalized_max_corrective_velocity = 3.0 / unit;
-        params.normalized_max_linear_velocity = 400.0 / unit;
-        params.normalized_contact_recycle_distance = 0.05 / unit;
+        physics.integration_parameters = integration_parameters(&config)?;
         let steps_per_tick = config.physics_hz / 10;
         let robot = Robot::new(&mut physics, config.robot.clone(), steps_per_tick)?;
         let mut world = Self {

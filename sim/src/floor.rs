@@ -1,0 +1,160 @@
+//! The floor the robot's physics step is measured against (`vril bench sim`'s
+//! `rtf_bare_chain`): rapier alone, built as vril builds it (1 kHz, gravity,
+//! `enhanced-determinism`), on a bare 7-link chain beside a table with one box. The
+//! ratio of the robot's step to this one is the robot's overhead, measured in one run.
+
+use std::time::Instant;
+
+use rapier3d::prelude::{
+    ColliderBuilder, ColliderHandle, Group, InteractionGroups, InteractionTestMode, PhysicsWorld,
+    RevoluteJointBuilder, RigidBodyBuilder, Vector,
+};
+
+/// The floor the robot's step is measured against: rapier alone, with vril's rate
+/// and step settings, gravity and build, on a bare 7-link chain.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BareChain {
+    /// What it is.
+    pub name: String,
+    /// Simulated seconds run.
+    pub simulated_s: f64,
+    /// Wall seconds for them.
+    pub wall_s: f64,
+    /// Real-time factor.
+    pub rtf: f64,
+    /// Microseconds per 1 kHz step (setting the torques included).
+    pub us_per_step: f64,
+    /// Whether the chain touched the box.
+    pub touched_box: bool,
+    /// Most contact pairs with active contacts at one sampled step (every 100th).
+    pub max_active_contact_pairs: usize,
+}
+
+/// rapier alone: a 7-link multibody chain of capsules (revolute joints alternating about
+/// z, y and x, 5 kg in all, rapier's default joint settings) hanging from a fixed mount
+/// beside a table with one 4 cm box, its tip sweeping over the box. Every step sets a
+/// sinusoidal torque on each joint (equal and opposite on its two links, as the robot's
+/// actuation does) and steps the world.
+pub fn bare_chain(seconds: f64) -> BareChain {
+    let mut w = PhysicsWorld::new();
+    w.gravity = Vector::new(0.0, 0.0, -9.81);
+    // The robot world's step settings (rate, solver iterations, contact softness, unit).
+    let config = crate::WorldConfig::default();
+    if let Ok(params) = crate::world::integration_parameters(&config) {
+        w.integration_parameters = params;
+    }
+    let dt = f64::from(w.integration_parameters.dt);
+    let table = w
+        .bodies
+        .insert(RigidBodyBuilder::fixed().translation(Vector::new(0.8, 0.0, 0.35)));
+    w.colliders.insert_with_parent(
+        ColliderBuilder::cuboid(0.3, 0.5, 0.35).friction(0.7),
+        table,
+        &mut w.bodies,
+    );
+    let cube = w
+        .bodies
+        .insert(RigidBodyBuilder::dynamic().translation(Vector::new(0.56, 0.0, 0.72)));
+    let cube_collider = w.colliders.insert_with_parent(
+        ColliderBuilder::cuboid(0.02, 0.02, 0.02)
+            .density(500.0)
+            .friction(0.8),
+        cube,
+        &mut w.bodies,
+    );
+    let mount = w
+        .bodies
+        .insert(RigidBodyBuilder::fixed().translation(Vector::new(0.2, 0.0, 1.25)));
+    let axes = [
+        Vector::Z,
+        Vector::Y,
+        Vector::X,
+        Vector::Y,
+        Vector::X,
+        Vector::Y,
+        Vector::X,
+    ];
+    let link_half = 0.035_f32;
+    let mut links = Vec::new();
+    let mut parent = mount;
+    let mut z = 1.25_f32;
+    for axis in axes {
+        z -= 2.0 * link_half;
+        let body = w.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(0.2, 0.0, z))
+                .angular_damping(0.5),
+        );
+        w.colliders.insert_with_parent(
+            ColliderBuilder::capsule_z(link_half, 0.025)
+                .density(2500.0)
+                // As the robot's links: no contacts among themselves.
+                .collision_groups(InteractionGroups::new(
+                    Group::GROUP_1,
+                    Group::ALL ^ Group::GROUP_1,
+                    InteractionTestMode::And,
+                )),
+            body,
+            &mut w.bodies,
+        );
+        let joint = RevoluteJointBuilder::new(axis)
+            .local_anchor1(Vector::new(0.0, 0.0, -link_half))
+            .local_anchor2(Vector::new(0.0, 0.0, link_half))
+            .contacts_enabled(false);
+        w.multibody_joints.insert(parent, body, joint, true);
+        links.push((parent, body, axis));
+        parent = body;
+    }
+    let link_colliders: Vec<ColliderHandle> = links
+        .iter()
+        .filter_map(|l| w.bodies.get(l.1))
+        .flat_map(|b| b.colliders().iter().copied())
+        .collect();
+    let steps = (seconds / dt).round() as u64;
+    let mut touched_box = false;
+    let mut max_active = 0;
+    let start = Instant::now();
+    for k in 0..steps {
+        let t = (k as f64 * dt) as f32;
+        for (i, &(parent, child, axis)) in links.iter().enumerate() {
+            let tau = 0.6 * (1.3 * t + i as f32).sin();
+            let axis_world = match w.bodies.get(child) {
+                Some(b) => b.position().rotation * axis,
+                None => continue,
+            };
+            for (h, sign) in [(child, 1.0f32), (parent, -1.0)] {
+                if let Some(b) = w.bodies.get_mut(h) {
+                    b.reset_torques(false);
+                    if b.is_dynamic() {
+                        b.add_torque(axis_world * (sign * tau), true);
+                    }
+                }
+            }
+        }
+        w.step();
+        if k % 100 == 0 {
+            max_active = max_active.max(
+                w.narrow_phase
+                    .contact_pairs()
+                    .filter(|p| p.has_any_active_contact())
+                    .count(),
+            );
+            touched_box |= w.narrow_phase.contact_pairs_with(cube_collider).any(|p| {
+                p.has_any_active_contact()
+                    && (link_colliders.contains(&p.collider1)
+                        || link_colliders.contains(&p.collider2))
+            });
+        }
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let simulated_s = steps as f64 * dt;
+    BareChain {
+        name: "rapier alone: bare 7-link chain + table + 1 box".into(),
+        simulated_s,
+        wall_s,
+        rtf: simulated_s / wall_s,
+        us_per_step: wall_s * 1e6 / steps.max(1) as f64,
+        touched_box,
+        max_active_contact_pairs: max_active,
+    }
+}
