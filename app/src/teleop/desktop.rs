@@ -198,6 +198,8 @@ struct Desktop {
     /// The dataset episodes are recorded into (the learner trains on it).
     dataset: Option<std::path::PathBuf>,
     training: Option<BackgroundTraining>,
+    /// The last finished training run's curves (the panel keeps showing them).
+    last_training: Option<TrainingProgress>,
     train_steps: u64,
     learner_note: String,
     /// The model the session replays (given, or trained in the panel).
@@ -317,6 +319,7 @@ impl Desktop {
             show_mind: true,
             dataset,
             training: None,
+            last_training: None,
             train_steps: options.train_steps.unwrap_or(400),
             learner_note: String::new(),
             model: options.model.clone(),
@@ -394,6 +397,7 @@ impl Desktop {
         let learner = LearnerView {
             dataset: self.dataset.is_some(),
             progress: self.training.as_ref().map(BackgroundTraining::progress),
+            last_training: self.last_training.clone(),
             steps: self.train_steps,
             note: self.learner_note.clone(),
             model: self.model.as_ref().map(|m| m.display().to_string()),
@@ -586,12 +590,13 @@ impl Desktop {
         {
             t.stop();
         }
-        let done = self
-            .training
-            .as_ref()
-            .and_then(|t| t.progress().finished.map(|f| (f, t.model.clone())));
-        if let Some((result, model)) = done {
+        let done = self.training.as_ref().and_then(|t| {
+            let p = t.progress();
+            p.finished.clone().map(|f| (f, t.model.clone(), p))
+        });
+        if let Some((result, model, progress)) = done {
             self.training = None;
+            self.last_training = Some(progress);
             self.learner_note = match result {
                 Ok(summary) => match super::policy_maker(&model) {
                     Ok(maker) => {
@@ -818,6 +823,7 @@ const FLY_STEP_M: f64 = 0.01;
 struct LearnerView {
     dataset: bool,
     progress: Option<TrainingProgress>,
+    last_training: Option<TrainingProgress>,
     steps: u64,
     note: String,
     model: Option<String>,
@@ -826,48 +832,32 @@ struct LearnerView {
     last_eval: Option<(crate::eval::EvalSummary, bool)>,
 }
 
-/// The success table of an evaluation, as `vril eval` prints it.
+/// The success table of an evaluation, as `vril eval` prints it (wrapped lines: the
+/// panel is narrow).
 fn eval_table(ui: &mut egui::Ui, s: &crate::eval::EvalSummary, planned: u64, complete: bool) {
-    egui::Grid::new("evaluation table")
-        .num_columns(2)
-        .striped(true)
-        .show(ui, |ui| {
-            ui.label("episodes");
-            ui.label(if complete {
-                format!("{}", s.episodes)
-            } else {
-                format!("{} of {planned}", s.episodes)
-            });
-            ui.end_row();
-            ui.label("success");
-            ui.strong(format!(
-                "{}/{} = {:.1}%",
-                s.successes,
-                s.episodes,
-                100.0 * s.success_rate
-            ));
-            ui.end_row();
-            ui.label("95% Wilson");
-            ui.label(format!(
-                "{:.1}% - {:.1}%",
-                100.0 * s.wilson_95[0],
-                100.0 * s.wilson_95[1]
-            ));
-            ui.end_row();
-            ui.label("mean length");
-            ui.label(format!("{:.1} ticks", s.mean_length_ticks));
-            ui.end_row();
-            for (mode, count) in &s.failure_modes {
-                ui.label(format!("failure: {mode}"));
-                ui.label(format!("{count}"));
-                ui.end_row();
-            }
-            if s.unexplained_failures > 0 {
-                ui.label("failure, no named mode");
-                ui.label(format!("{}", s.unexplained_failures));
-                ui.end_row();
-            }
-        });
+    ui.label(if complete {
+        format!("{} test episodes", s.episodes)
+    } else {
+        format!("{} of {planned} test episodes", s.episodes)
+    });
+    ui.strong(format!(
+        "success {}/{} = {:.1}%, 95% Wilson {:.1}-{:.1}%",
+        s.successes,
+        s.episodes,
+        100.0 * s.success_rate,
+        100.0 * s.wilson_95[0],
+        100.0 * s.wilson_95[1]
+    ));
+    ui.label(format!("mean length {:.1} ticks", s.mean_length_ticks));
+    for (mode, count) in &s.failure_modes {
+        ui.label(format!("failure: {mode}: {count}"));
+    }
+    if s.unexplained_failures > 0 {
+        ui.label(format!(
+            "failure without a named mode: {}",
+            s.unexplained_failures
+        ));
+    }
 }
 
 /// The loss curves of a training run (egui_plot, log scale): every term of Eq. 7 per
@@ -883,11 +873,23 @@ fn loss_plot(ui: &mut egui::Ui, p: &TrainingProgress, height: f32) {
     };
     Plot::new("learner losses")
         .height(height)
-        .legend(Legend::default())
+        .legend(
+            Legend::default()
+                .text_style(egui::TextStyle::Small)
+                .background_alpha(0.5)
+                .follow_insertion_order(true),
+        )
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
-        .y_axis_formatter(|mark, _| format!("{:.2}", 10f64.powf(mark.value)))
+        .y_axis_formatter(|mark, _| {
+            let v = 10f64.powf(mark.value);
+            if (0.01..100.0).contains(&v) {
+                format!("{v:.2}")
+            } else {
+                format!("{v:.0e}")
+            }
+        })
         .show(ui, |plot| {
             plot.line(Line::new("total", PlotPoints::from(log(&p.train))).width(2.0));
             for (name, curve) in &p.terms {
@@ -1012,7 +1014,9 @@ fn draw_ui(
                         egui::ProgressBar::new(p.step as f32 / p.steps.max(1) as f32)
                             .text(format!("step {} / {}", p.step, p.steps)),
                     );
-                    loss_plot(ui, p, 120.0);
+                }
+                if let Some(p) = learner.progress.as_ref().or(learner.last_training.as_ref()) {
+                    loss_plot(ui, p, 170.0);
                     if let Some(v) = p.validation.last() {
                         ui.label(format!("validation loss {:.3}", v[1]));
                     }
