@@ -722,9 +722,8 @@ fn main() -> anyhow::Result<()> {
             let only = task
                 .map(|t| t.parse::<vril_sim::tasks::TaskName>())
                 .transpose()?;
-            let result =
-                vril::bench::tasks(episodes, only, default_jobs(jobs)?, !json)
-                    .context("running the tasks benchmark")?;
+            let result = vril::bench::tasks(episodes, only, default_jobs(jobs)?, !json)
+                .context("running the tasks benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
         Command::Bench {

@@ -333,7 +333,11 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     }
     let mut candidates = Vec::new();
     for step in snapshots.steps(trained.steps) {
-        if snapshots.at(step).join(vril_learn::policy::META_FILE).exists() {
+        if snapshots
+            .at(step)
+            .join(vril_learn::policy::META_FILE)
+            .exists()
+        {
             candidates.push(score_snapshot(config, &snapshots, step, progress)?);
         } else if progress {
             eprintln!("choosing: no snapshot of step {step} (an earlier run's settings)");

@@ -127,7 +127,15 @@ fn opening_a_recorded_episode_plays_it_back_from_its_initial_state_without_recor
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
     let dir = common::temp_dir("takeover", "open");
     let o = common::vril()
-        .args(["demo", "--task", "reaching", "--episodes", "1", "--json", "--out"])
+        .args([
+            "demo",
+            "--task",
+            "reaching",
+            "--episodes",
+            "1",
+            "--json",
+            "--out",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
@@ -154,11 +162,15 @@ fn opening_a_recorded_episode_plays_it_back_from_its_initial_state_without_recor
     )
     .unwrap();
     session.request(Request::Open(name.clone()));
-    let s = common::wait_for_status(&session, "the playback", |s| {
-        s.driver == Driver::Playback
-    });
-    assert_eq!(s.seed, recorded.header.seed, "the episode's own initial state");
-    assert_eq!(s.playing.as_ref().map(|p| p.file.as_str()), Some(name.as_str()));
+    let s = common::wait_for_status(&session, "the playback", |s| s.driver == Driver::Playback);
+    assert_eq!(
+        s.seed, recorded.header.seed,
+        "the episode's own initial state"
+    );
+    assert_eq!(
+        s.playing.as_ref().map(|p| p.file.as_str()),
+        Some(name.as_str())
+    );
     let s = common::wait_for_status(&session, "the playback's end", |s| {
         s.driver == Driver::Person && s.playing.is_none()
     });
@@ -182,6 +194,10 @@ fn opening_a_recorded_episode_plays_it_back_from_its_initial_state_without_recor
     assert!(status.error.is_none(), "{status:?}");
     assert_eq!(status.kept, 0);
     let (dataset, _) = vril_learn::dataset::Dataset::open(&dir, "reaching").unwrap();
-    assert_eq!(dataset.manifest().episodes.len(), 1, "nothing new in the dataset");
+    assert_eq!(
+        dataset.manifest().episodes.len(),
+        1,
+        "nothing new in the dataset"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
