@@ -379,35 +379,36 @@ fn scripted_in_parallel(
     jobs: usize,
 ) -> Result<Vec<(bool, usize)>, vril_sim::SimError> {
     let jobs = jobs.max(1);
-    let shares: Vec<Result<Vec<(usize, bool, usize)>, vril_sim::SimError>> =
-        std::thread::scope(|s| {
-            let handles: Vec<_> = (0..jobs)
-                .map(|j| {
-                    s.spawn(move || {
-                        let mut out = Vec::new();
-                        for (i, &seed) in seeds.iter().enumerate().skip(j).step_by(jobs) {
-                            let (_, demo) = vril_sim::operator::demonstrate(
-                                task,
-                                vril_sim::tasks::Split::Train,
-                                seed,
-                            )?;
-                            out.push((i, demo.outcome.success, demo.commands.len()));
-                        }
-                        Ok(out)
-                    })
+    /// One thread's `(index, success, ticks)` of its seeds.
+    type Share = Result<Vec<(usize, bool, usize)>, vril_sim::SimError>;
+    let shares: Vec<Share> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..jobs)
+            .map(|j| {
+                s.spawn(move || {
+                    let mut out = Vec::new();
+                    for (i, &seed) in seeds.iter().enumerate().skip(j).step_by(jobs) {
+                        let (_, demo) = vril_sim::operator::demonstrate(
+                            task,
+                            vril_sim::tasks::Split::Train,
+                            seed,
+                        )?;
+                        out.push((i, demo.outcome.success, demo.commands.len()));
+                    }
+                    Ok(out)
                 })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join().unwrap_or_else(|_| {
-                        Err(vril_sim::SimError::Config(
-                            "a benchmark thread panicked".into(),
-                        ))
-                    })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(vril_sim::SimError::Config(
+                        "a benchmark thread panicked".into(),
+                    ))
                 })
-                .collect()
-        });
+            })
+            .collect()
+    });
     let mut all = Vec::new();
     for share in shares {
         all.extend(share?);

@@ -298,9 +298,11 @@ pub fn integration_parameters(config: &WorldConfig) -> Result<IntegrationParamet
             config.length_unit_m
         )));
     }
-    let mut params = IntegrationParameters::default();
-    params.dt = 1.0 / config.physics_hz as f32;
-    params.num_solver_iterations = config.solver_iterations.max(1);
+    let mut params = IntegrationParameters {
+        dt: 1.0 / config.physics_hz as f32,
+        num_solver_iterations: config.solver_iterations.max(1),
+        ..IntegrationParameters::default()
+    };
     params.contact_softness.natural_frequency = config.contact_frequency_hz as f32;
     params.static_contact_softness.natural_frequency = config.static_contact_frequency_hz as f32;
     let unit = config.length_unit_m as f32;
