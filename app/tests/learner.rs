@@ -27,13 +27,7 @@ fn wait(t: &BackgroundTraining) -> vril::teleop::learner::TrainingProgress {
 fn background_training_reports_its_losses_and_leaves_a_model_to_replay() {
     let dir = common::temp_dir("learner", "train");
     let data = dir.join("data");
-    let o = common::vril()
-        .args(["demo", "--task", "reaching", "--episodes", "6", "--json"])
-        .arg("--out")
-        .arg(&data)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::record_demos("reaching", 6, &data);
 
     let t = BackgroundTraining::start(data.clone(), dir.join("model"), 30).unwrap();
     let p = wait(&t);
@@ -62,21 +56,7 @@ fn background_training_reports_its_losses_and_leaves_a_model_to_replay() {
         "every episode was reported as judged"
     );
     assert_eq!(p.summary(), report.summary);
-    let o = common::vril()
-        .args([
-            "eval",
-            "--task",
-            "reaching",
-            "--episodes",
-            "2",
-            "--json",
-            "--model",
-        ])
-        .arg(&t.model)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cli: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cli = common::eval_summary(&t.model, "reaching", 2);
     assert_eq!(cli, serde_json::to_value(&report.summary).unwrap());
     // Stopped at once, it ends with the episodes judged so far, marked incomplete.
     let stopped = BackgroundEvaluation::start(t.model.clone(), TaskName::Reaching, 50).unwrap();

@@ -126,20 +126,7 @@ fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_
 fn opening_a_recorded_episode_plays_it_back_from_its_initial_state_without_recording_it() {
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
     let dir = common::temp_dir("takeover", "open");
-    let o = common::vril()
-        .args([
-            "demo",
-            "--task",
-            "reaching",
-            "--episodes",
-            "1",
-            "--json",
-            "--out",
-        ])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::record_demos("reaching", 1, &dir);
     let (dataset, _) = vril_learn::dataset::Dataset::open(&dir, "reaching").unwrap();
     let name = dataset.manifest().episodes[0].file.clone();
     let recorded = vril_learn::episode::read_episode(&dir.join(&name)).unwrap();

@@ -296,20 +296,7 @@ fn the_panel_trains_evaluates_replays_and_hands_over_through_the_window() {
     let dir = common::temp_dir("teleop", "panel");
     std::fs::create_dir_all(&dir).unwrap();
     let data = dir.join("data");
-    let o = common::vril()
-        .args([
-            "demo",
-            "--task",
-            "reaching",
-            "--episodes",
-            "6",
-            "--json",
-            "--out",
-        ])
-        .arg(&data)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::record_demos("reaching", 6, &data);
 
     let x = Xvfb::start(2);
     let status = dir.join("status.json");
@@ -354,21 +341,7 @@ fn the_panel_trains_evaluates_replays_and_hands_over_through_the_window() {
     assert_eq!(s["learner"]["evaluation_complete"], true);
     let panel = s["learner"]["evaluation"].clone();
     assert_eq!(panel["episodes"], 2);
-    let o = common::vril()
-        .args([
-            "eval",
-            "--task",
-            "reaching",
-            "--episodes",
-            "2",
-            "--json",
-            "--model",
-        ])
-        .arg(&model)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cli: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cli = common::eval_summary(&model, "reaching", 2);
     assert_eq!(panel, cli, "the panel's table is `vril eval`'s");
 
     // The panel with its loss curves and the table, against its snapshot (the README's).

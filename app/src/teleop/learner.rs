@@ -1,7 +1,8 @@
 //! The learner's work off the UI thread: training a dataset's demonstrations into a model
 //! while the window and the physics go on, with every loss for the panel's curves, and
-//! stoppable at any moment (the checkpoint it leaves resumes). The panel replays the
-//! finished model (`Request::SetPolicy`).
+//! stoppable at any moment (the checkpoint it leaves resumes); and the closed-loop
+//! evaluation of a model on test states, episode by episode (`vril eval`'s table). The
+//! panel replays the finished model (`Session::set_policy`).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -30,17 +31,61 @@ pub struct TrainingProgress {
     pub finished: Option<Result<TrainSummary, String>>,
 }
 
-/// A training run on its own thread.
-pub struct BackgroundTraining {
-    progress: Arc<Mutex<TrainingProgress>>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
-    /// The model directory it writes.
-    pub model: PathBuf,
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-fn lock(m: &Mutex<TrainingProgress>) -> std::sync::MutexGuard<'_, TrainingProgress> {
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+/// Work on a thread of its own that reports into a shared `P` and ends early when asked;
+/// dropping it asks and waits.
+struct Worker<P> {
+    progress: Arc<Mutex<P>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl<P: Clone + Send + 'static> Worker<P> {
+    /// Runs `work(progress, stopped)` on a thread named `name`.
+    fn start(
+        name: &str,
+        initial: P,
+        work: impl FnOnce(&Mutex<P>, &dyn Fn() -> bool) + Send + 'static,
+    ) -> anyhow::Result<Self> {
+        let progress = Arc::new(Mutex::new(initial));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (p, s) = (Arc::clone(&progress), Arc::clone(&stop));
+        let thread = std::thread::Builder::new()
+            .name(name.into())
+            .spawn(move || work(&p, &|| s.load(Ordering::Acquire)))?;
+        Ok(Self {
+            progress,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    fn progress(&self) -> P {
+        lock(&self.progress).clone()
+    }
+
+    fn stop(&self) {
+        self.stop.store(true, Ordering::Release);
+    }
+}
+
+impl<P> Drop for Worker<P> {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A training run on its own thread.
+pub struct BackgroundTraining {
+    worker: Worker<TrainingProgress>,
+    /// The model directory it writes.
+    pub model: PathBuf,
 }
 
 impl BackgroundTraining {
@@ -60,80 +105,61 @@ impl BackgroundTraining {
             time_limit_s: None,
             snapshots: None,
         };
-        let progress = Arc::new(Mutex::new(TrainingProgress {
+        let initial = TrainingProgress {
             steps,
             ..TrainingProgress::default()
-        }));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (p, s) = (Arc::clone(&progress), Arc::clone(&stop));
-        let thread = std::thread::Builder::new()
-            .name("training".into())
-            .spawn(move || {
-                let mut on_event = |e: &TrainEvent| {
-                    let mut g = lock(&p);
-                    match e {
-                        TrainEvent::Step { step, loss } => {
-                            g.step = *step;
-                            g.train.push([*step as f64, loss.total]);
-                            let x = *step as f64;
-                            let named = [
-                                ("l2", loss.l2),
-                                ("l1", loss.l1),
-                                ("direction", loss.direction),
-                                ("gripper", loss.gripper),
-                            ];
-                            let aux = loss.aux.iter().map(|(n, v)| (n.as_str(), *v));
-                            for (name, v) in named.into_iter().chain(aux) {
-                                match g.terms.iter_mut().find(|(n, _)| n == name) {
-                                    Some((_, curve)) => curve.push([x, v]),
-                                    None => g.terms.push((name.to_owned(), vec![[x, v]])),
-                                }
+        };
+        let worker = Worker::start("training", initial, move |p, stopped| {
+            let mut on_event = |e: &TrainEvent| {
+                let mut g = lock(p);
+                match e {
+                    TrainEvent::Step { step, loss } => {
+                        g.step = *step;
+                        g.train.push([*step as f64, loss.total]);
+                        let x = *step as f64;
+                        let named = [
+                            ("l2", loss.l2),
+                            ("l1", loss.l1),
+                            ("direction", loss.direction),
+                            ("gripper", loss.gripper),
+                        ];
+                        let aux = loss.aux.iter().map(|(n, v)| (n.as_str(), *v));
+                        for (name, v) in named.into_iter().chain(aux) {
+                            match g.terms.iter_mut().find(|(n, _)| n == name) {
+                                Some((_, curve)) => curve.push([x, v]),
+                                None => g.terms.push((name.to_owned(), vec![[x, v]])),
                             }
                         }
-                        TrainEvent::Validation { step, loss } => {
-                            g.validation.push([*step as f64, loss.total]);
-                        }
-                        TrainEvent::Checkpoint { .. } => {}
                     }
-                };
-                let stopped = || s.load(Ordering::Acquire);
-                let result = train_with(&args, false, &mut on_event, &stopped);
-                lock(&p).finished = Some(
-                    result
-                        .map(|(summary, _)| summary)
-                        .map_err(|e| format!("{e:#}")),
-                );
-            })?;
-        Ok(Self {
-            progress,
-            stop,
-            thread: Some(thread),
-            model,
-        })
+                    TrainEvent::Validation { step, loss } => {
+                        g.validation.push([*step as f64, loss.total]);
+                    }
+                    TrainEvent::Checkpoint { .. } => {}
+                }
+            };
+            let result = train_with(&args, false, &mut on_event, stopped);
+            lock(p).finished = Some(
+                result
+                    .map(|(summary, _)| summary)
+                    .map_err(|e| format!("{e:#}")),
+            );
+        })?;
+        Ok(Self { worker, model })
     }
 
     /// Where it is now.
     pub fn progress(&self) -> TrainingProgress {
-        lock(&self.progress).clone()
+        self.worker.progress()
     }
 
     /// Asks it to stop at the next step (it checkpoints and finishes the model).
     pub fn stop(&self) {
-        self.stop.store(true, Ordering::Release);
+        self.worker.stop();
     }
 
     /// Whether it has ended.
     pub fn finished(&self) -> bool {
-        lock(&self.progress).finished.is_some()
-    }
-}
-
-impl Drop for BackgroundTraining {
-    fn drop(&mut self) {
-        self.stop();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        lock(&self.worker.progress).finished.is_some()
     }
 }
 
@@ -158,15 +184,9 @@ impl EvaluationProgress {
 
 /// A closed-loop evaluation (`vril eval`'s, on the test split) on its own thread.
 pub struct BackgroundEvaluation {
-    progress: Arc<Mutex<EvaluationProgress>>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    worker: Worker<EvaluationProgress>,
     /// The model evaluated.
     pub model: PathBuf,
-}
-
-fn lock_eval(m: &Mutex<EvaluationProgress>) -> std::sync::MutexGuard<'_, EvaluationProgress> {
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 impl BackgroundEvaluation {
@@ -192,51 +212,30 @@ impl BackgroundEvaluation {
             device: "flex".to_owned(),
             jobs: 1,
         };
-        let progress = Arc::new(Mutex::new(EvaluationProgress {
+        let initial = EvaluationProgress {
             episodes,
             ..EvaluationProgress::default()
-        }));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (p, s) = (Arc::clone(&progress), Arc::clone(&stop));
-        let thread = std::thread::Builder::new()
-            .name("evaluation".into())
-            .spawn(move || {
-                let mut on_result = |r: &crate::eval::EpisodeResult| {
-                    lock_eval(&p).results.push(r.clone());
-                };
-                let stopped = || s.load(Ordering::Acquire);
-                let result = crate::eval::eval_with(&config, false, &mut on_result, &stopped);
-                lock_eval(&p).finished = Some(result.map_err(|e| format!("{e:#}")));
-            })?;
-        Ok(Self {
-            progress,
-            stop,
-            thread: Some(thread),
-            model,
-        })
+        };
+        let worker = Worker::start("evaluation", initial, move |p, stopped| {
+            let mut on_result = |r: &crate::eval::EpisodeResult| lock(p).results.push(r.clone());
+            let result = crate::eval::eval_with(&config, false, &mut on_result, stopped);
+            lock(p).finished = Some(result.map_err(|e| format!("{e:#}")));
+        })?;
+        Ok(Self { worker, model })
     }
 
     /// Where it is now.
     pub fn progress(&self) -> EvaluationProgress {
-        lock_eval(&self.progress).clone()
+        self.worker.progress()
     }
 
     /// Asks it to stop after the episode in progress.
     pub fn stop(&self) {
-        self.stop.store(true, Ordering::Release);
+        self.worker.stop();
     }
 
     /// Whether it has ended.
     pub fn finished(&self) -> bool {
-        lock_eval(&self.progress).finished.is_some()
-    }
-}
-
-impl Drop for BackgroundEvaluation {
-    fn drop(&mut self) {
-        self.stop();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        lock(&self.worker.progress).finished.is_some()
     }
 }

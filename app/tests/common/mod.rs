@@ -97,3 +97,38 @@ pub fn wait_for_status(
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+/// Records `episodes` scripted demonstrations of `task` into the dataset `out` (`vril
+/// demo`), failing the test with its error otherwise.
+pub fn record_demos(task: &str, episodes: u32, out: &Path) {
+    let o = vril()
+        .args(["demo", "--task", task, "--json", "--episodes"])
+        .arg(episodes.to_string())
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("running vril demo");
+    assert!(
+        o.status.success(),
+        "vril demo: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// `vril eval --json` of the model directory `model` on the first `episodes` test states
+/// of `task`: the summary it prints.
+pub fn eval_summary(model: &Path, task: &str, episodes: u32) -> serde_json::Value {
+    let o = vril()
+        .args(["eval", "--task", task, "--json", "--episodes"])
+        .arg(episodes.to_string())
+        .arg("--model")
+        .arg(model)
+        .output()
+        .expect("running vril eval");
+    assert!(
+        o.status.success(),
+        "vril eval: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("vril eval's JSON summary")
+}
