@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use serde::Serialize;
 use vril_sim::rapier3d::prelude::ColliderHandle;
 use vril_sim::{Arm, ObjectId, StepProfile, World, WorldConfig};
@@ -84,21 +84,6 @@ pub struct SimBench {
     pub machine: Machine,
 }
 
-/// Where the operator points at tick `k`: a sweep over the table with the closed gripper
-/// pointing down, its fingertips 1.5 cm above the top, through the boxes (3 to 5 cm tall).
-/// It starts in front of them (x = 0.47 m) and ploughs through their first rows.
-fn sweep_target(k: u64, top: f64) -> Isometry3<f64> {
-    let s = k as f64 * 0.1;
-    Isometry3::from_parts(
-        Translation3::new(
-            0.56 - 0.09 * (0.9 * s).cos(),
-            -0.25 + 0.16 * (0.6 * s).sin(),
-            top + 0.03,
-        ),
-        UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.3 * (0.5 * s).sin()),
-    )
-}
-
 /// `count` boxes, 3 to 5 cm, one layer on a 6 cm grid from 0.52 m over the table in
 /// front of the right arm (10 columns; the sweep crosses the first rows).
 fn place_boxes(world: &mut World, count: usize) -> Vec<ObjectId> {
@@ -146,14 +131,7 @@ fn run_scene(
     }
     let top = world.table_height();
     let loose = if objects == 1 {
-        vec![world.add_box(
-            "cube",
-            Vector3::repeat(0.02),
-            &Isometry3::translation(0.7, 0.1, top + 0.02),
-            0.1,
-            0.8,
-            [0.9, 0.2, 0.2, 1.0],
-        )]
+        vec![vril_sim::floor::add_cube(&mut world)]
     } else {
         place_boxes(&mut world, objects)
     };
@@ -184,7 +162,7 @@ fn run_scene(
     let cpu_before = crate::machine::thread_cpu_ticks();
     let run_start = Instant::now();
     for k in 0..ticks {
-        let target = sweep_target(k, top);
+        let target = vril_sim::floor::sweep_target(k, top);
         world.robot_mut().set_target(Arm::Right, &target, true)?;
         let start = Instant::now();
         for _ in 0..world.robot().steps_per_tick() {

@@ -29,6 +29,18 @@ impl Policy for Forward {
     }
 }
 
+/// The right gripper in the session's latest scene.
+fn right_gripper(session: &Session) -> vril_sim::scene::GripperOverlay {
+    let (scene, _) = session.scene();
+    scene
+        .expect("a scene")
+        .grippers
+        .iter()
+        .find(|g| g.arm == vril_sim::Arm::Right)
+        .cloned()
+        .expect("the right gripper")
+}
+
 #[test]
 fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_ticks() {
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();
@@ -58,14 +70,7 @@ fn taking_over_a_replay_continues_from_the_current_target_and_flags_the_persons_
     let took_over_at = s.took_over_at.expect("the hand-over tick");
     assert!(took_over_at >= 10, "{s:?}");
     // The person now moves the target 3 cm up, from where the policy left it.
-    let (scene, _) = session.scene();
-    let right = scene
-        .unwrap()
-        .grippers
-        .iter()
-        .find(|g| g.arm == vril_sim::Arm::Right)
-        .cloned()
-        .unwrap();
+    let right = right_gripper(&session);
     let up = Translation3::new(0.0, 0.0, 0.03) * right.world_from_target;
     session.set_hand(s.episode, &up, false);
     common::wait_for_status(&session, "ten of the person's ticks", |s| {
@@ -163,14 +168,7 @@ fn opening_a_recorded_episode_plays_it_back_from_its_initial_state_without_recor
     });
     assert!(s.took_over_at.is_none(), "nobody took over: {s:?}");
     assert!(!s.recording, "a playback is not recorded again");
-    let (scene, _) = session.scene();
-    let right = scene
-        .unwrap()
-        .grippers
-        .iter()
-        .find(|g| g.arm == vril_sim::Arm::Right)
-        .cloned()
-        .unwrap();
+    let right = right_gripper(&session);
     let gap = (right.world_from_target.translation.vector - end.translation.vector).norm();
     assert!(
         gap < 1e-3,

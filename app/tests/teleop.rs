@@ -125,20 +125,7 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     std::fs::create_dir_all(&dir).unwrap();
     let status = dir.join("status.json");
     let data = dir.join("data");
-    let app = common::vril()
-        .args(["teleop", "--task", "reaching", "--stride", "2", "--json"])
-        .arg("--out")
-        .arg(&data)
-        .arg("--status-file")
-        .arg(&status)
-        .env("DISPLAY", &x.display)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starting vril teleop");
-    wait_for(&status, "the first frames", 120, |s| {
-        s["frames"].as_u64() > Some(5)
-    });
+    let app = start_teleop(&x, &data, &status, &[]);
     let (wx, wy, ww, wh) = focused_window(&x);
     assert_eq!((ww, wh), (1280, 720), "the window's size");
     // The pointer over the 3-D view (left of the 260-point panel).
@@ -241,6 +228,27 @@ fn a_person_drags_the_target_closes_the_gripper_and_records_an_episode_through_t
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `vril teleop --task reaching --stride 2 --json` (and `extra`) on the X server `x`,
+/// recording into `data` and reporting into `status`, once it has drawn a few frames.
+fn start_teleop(x: &Xvfb, data: &Path, status: &Path, extra: &[&str]) -> Child {
+    let app = common::vril()
+        .args(["teleop", "--task", "reaching", "--stride", "2", "--json"])
+        .args(extra)
+        .arg("--out")
+        .arg(data)
+        .arg("--status-file")
+        .arg(status)
+        .env("DISPLAY", &x.display)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting vril teleop");
+    wait_for(status, "the first frames", 120, |s| {
+        s["frames"].as_u64() > Some(5)
+    });
+    app
+}
+
 /// The window's screen rectangle `(x, y, width, height)`, focused (no window manager
 /// gives it focus: the test does, as a person's click would).
 fn focused_window(x: &Xvfb) -> (i64, i64, i64, i64) {
@@ -300,21 +308,12 @@ fn the_panel_trains_evaluates_replays_and_hands_over_through_the_window() {
 
     let x = Xvfb::start(2);
     let status = dir.join("status.json");
-    let app = common::vril()
-        .args(["teleop", "--task", "reaching", "--stride", "2", "--json"])
-        .args(["--train-steps", "20", "--eval-episodes", "2"])
-        .arg("--out")
-        .arg(&data)
-        .arg("--status-file")
-        .arg(&status)
-        .env("DISPLAY", &x.display)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starting vril teleop");
-    wait_for(&status, "the first frames", 120, |s| {
-        s["frames"].as_u64() > Some(5)
-    });
+    let app = start_teleop(
+        &x,
+        &data,
+        &status,
+        &["--train-steps", "20", "--eval-episodes", "2"],
+    );
     let rect = focused_window(&x);
     let (cx, cy) = (rect.0 + (rect.2 - 260) / 2, rect.1 + rect.3 / 2);
     x.xdotool(&["mousemove", &cx.to_string(), &cy.to_string()]);

@@ -2,8 +2,6 @@
 //! gripper sweeping over the table, both arms active), for profilers:
 //! `cargo run -p vril-sim --example profile_scene -- [seconds] [left-arm-parked|bare-chain]`, then
 //! `perf record --call-graph dwarf` on the binary.
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-
 fn main() -> Result<(), vril_sim::SimError> {
     let mut args = std::env::args().skip(1);
     let seconds: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(20.0);
@@ -30,30 +28,11 @@ fn main() -> Result<(), vril_sim::SimError> {
     w2.step();
     let second_s = built.elapsed().as_secs_f64();
     let top = w.table_height();
-    w.add_box(
-        "cube",
-        Vector3::repeat(0.02),
-        &Isometry3::translation(0.7, 0.1, top + 0.02),
-        0.1,
-        0.8,
-        [0.9, 0.2, 0.2, 1.0],
-    );
+    vril_sim::floor::add_cube(&mut w);
     let ticks = (seconds * 10.0).round() as u64;
     let t = std::time::Instant::now();
     for k in 0..ticks {
-        let s = k as f64 * 0.1;
-        let target = Isometry3::from_parts(
-            Translation3::new(
-                0.56 - 0.09 * (0.9 * s).cos(),
-                -0.25 + 0.16 * (0.6 * s).sin(),
-                top + 0.03,
-            ),
-            UnitQuaternion::from_euler_angles(
-                0.0,
-                std::f64::consts::FRAC_PI_2,
-                0.3 * (0.5 * s).sin(),
-            ),
-        );
+        let target = vril_sim::floor::sweep_target(k, top);
         w.robot_mut()
             .set_target(vril_sim::Arm::Right, &target, true)?;
         w.step();

@@ -2,8 +2,12 @@
 //! `rtf_bare_chain`): rapier alone, built as vril builds it (1 kHz, gravity,
 //! `enhanced-determinism`), on a bare 7-link chain beside a table with one box. The
 //! ratio of the robot's step to this one is the robot's overhead, measured in one run.
+//! Also the robot scene's parts the benchmark and `examples/profile_scene` share: its
+//! one cube and the sweep the right gripper follows.
 
 use std::time::Instant;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use rapier3d::prelude::{
     ColliderBuilder, ColliderHandle, Group, InteractionGroups, InteractionTestMode, PhysicsWorld,
@@ -157,4 +161,33 @@ pub fn bare_chain(seconds: f64) -> BareChain {
         touched_box,
         max_active_contact_pairs: max_active,
     }
+}
+
+/// Where the operator points at tick `k`: a sweep over the table with the closed gripper
+/// pointing down, its fingertips 1.5 cm above the top, through the boxes (3 to 5 cm tall).
+/// It starts in front of them (x = 0.47 m) and ploughs through their first rows.
+pub fn sweep_target(k: u64, top: f64) -> Isometry3<f64> {
+    let s = k as f64 * 0.1;
+    Isometry3::from_parts(
+        Translation3::new(
+            0.56 - 0.09 * (0.9 * s).cos(),
+            -0.25 + 0.16 * (0.6 * s).sin(),
+            top + 0.03,
+        ),
+        UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.3 * (0.5 * s).sin()),
+    )
+}
+
+/// The benchmark's one loose object: a 4 cm, 100 g cube on the table in reach of the
+/// right arm.
+pub fn add_cube(world: &mut crate::World) -> crate::ObjectId {
+    let top = world.table_height();
+    world.add_box(
+        "cube",
+        Vector3::repeat(0.02),
+        &Isometry3::translation(0.7, 0.1, top + 0.02),
+        0.1,
+        0.8,
+        [0.9, 0.2, 0.2, 1.0],
+    )
 }

@@ -549,7 +549,7 @@ impl Desktop {
             )?);
         }
         if let Some(t) = &self.training {
-            self.stats.training_steps = t.progress().step;
+            self.stats.training_steps = t.steps()[0];
         }
         let took = frame_start.elapsed();
         self.stats.record(
@@ -590,10 +590,15 @@ impl Desktop {
         {
             t.stop();
         }
-        let done = self.training.as_ref().and_then(|t| {
-            let p = t.progress();
-            p.finished.clone().map(|f| (f, t.model.clone(), p))
-        });
+        // The curves are copied only once the run has ended.
+        let done = self
+            .training
+            .as_ref()
+            .filter(|t| t.finished())
+            .and_then(|t| {
+                let p = t.progress();
+                p.finished.clone().map(|f| (f, t.model.clone(), p))
+            });
         if let Some((result, model, progress)) = done {
             self.training = None;
             self.last_training = Some(progress);
@@ -663,13 +668,13 @@ impl Desktop {
             self.hand.as_ref().map(|h| h.world_from_target),
             self.scene.as_deref(),
         );
-        let training = self.training.as_ref().map(BackgroundTraining::progress);
-        let evaluating = self.evaluation.as_ref().map(BackgroundEvaluation::progress);
+        let training = self.training.as_ref().map(BackgroundTraining::steps);
+        let evaluating = self.evaluation.as_ref().map(BackgroundEvaluation::judged);
         report.learner = Some(super::LearnerStatus {
-            training: training.map(|p| [p.step, p.steps]),
+            training,
             model: self.model.as_ref().map(|m| m.display().to_string()),
             note: self.learner_note.clone(),
-            evaluating: evaluating.map(|p| [p.results.len() as u64, p.episodes]),
+            evaluating,
             evaluation: self.last_eval.as_ref().map(|(s, _)| s.clone()),
             evaluation_complete: self.last_eval.as_ref().is_some_and(|(_, c)| *c),
         });

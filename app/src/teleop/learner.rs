@@ -67,6 +67,11 @@ impl<P: Clone + Send + 'static> Worker<P> {
         lock(&self.progress).clone()
     }
 
+    /// `f` of the progress, without copying it (the window asks every frame).
+    fn with<R>(&self, f: impl FnOnce(&P) -> R) -> R {
+        f(&lock(&self.progress))
+    }
+
     fn stop(&self) {
         self.stop.store(true, Ordering::Release);
     }
@@ -159,7 +164,12 @@ impl BackgroundTraining {
 
     /// Whether it has ended.
     pub fn finished(&self) -> bool {
-        lock(&self.worker.progress).finished.is_some()
+        self.worker.with(|p| p.finished.is_some())
+    }
+
+    /// `[steps done, steps wanted]`, without copying the curves.
+    pub fn steps(&self) -> [u64; 2] {
+        self.worker.with(|p| [p.step, p.steps])
     }
 }
 
@@ -236,6 +246,11 @@ impl BackgroundEvaluation {
 
     /// Whether it has ended.
     pub fn finished(&self) -> bool {
-        lock(&self.worker.progress).finished.is_some()
+        self.worker.with(|p| p.finished.is_some())
+    }
+
+    /// `[episodes judged, planned]`.
+    pub fn judged(&self) -> [u64; 2] {
+        self.worker.with(|p| [p.results.len() as u64, p.episodes])
     }
 }
