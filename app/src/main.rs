@@ -140,6 +140,14 @@ enum Command {
         /// Seeds the weights, the validation split and the batches.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// The policy is an exponential moving average of the trained weights with this
+        /// decay per step (0: the trained weights themselves).
+        #[arg(long, default_value_t = 0.0)]
+        ema_decay: f64,
+        /// Standard deviation (m) of noise on the training batches' gripper-point
+        /// history (0: none).
+        #[arg(long, default_value_t = 0.0)]
+        history_noise: f64,
         /// The first RGB layer's start: gabor (the default, a stand-in for ImageNet
         /// filters) or uniform.
         #[arg(long)]
@@ -216,7 +224,7 @@ enum Command {
         #[arg(long, default_value_t = 200)]
         demos: u64,
         /// Training steps.
-        #[arg(long, default_value_t = 1600)]
+        #[arg(long, default_value_t = vril::quickstart::DEFAULT_STEPS)]
         steps: u64,
         /// A snapshot of the policy every this many steps (and at the end) is a
         /// candidate; the one that does best on held-out train-split states is kept.
@@ -229,6 +237,14 @@ enum Command {
         /// Test episodes.
         #[arg(long, default_value_t = 50)]
         episodes: u64,
+        /// The policy is an exponential moving average of the trained weights with this
+        /// decay per step (0: the trained weights themselves).
+        #[arg(long, default_value_t = vril::quickstart::DEFAULT_EMA_DECAY)]
+        ema_decay: f64,
+        /// Standard deviation (m) of noise on the training batches' gripper-point
+        /// history (0: none).
+        #[arg(long, default_value_t = vril::quickstart::DEFAULT_HISTORY_NOISE_M)]
+        history_noise: f64,
         /// Episodes run at once (default: the number of cores).
         #[arg(long)]
         jobs: Option<usize>,
@@ -525,6 +541,8 @@ fn main() -> anyhow::Result<()> {
             batch,
             weight_decay,
             seed,
+            ema_decay,
+            history_noise,
             first_layer,
             every,
             device,
@@ -543,6 +561,12 @@ fn main() -> anyhow::Result<()> {
             if every == 0 {
                 anyhow::bail!("--every must be at least 1");
             }
+            if !(0.0..1.0).contains(&ema_decay) {
+                anyhow::bail!("--ema-decay must be in [0, 1), got {ema_decay}");
+            }
+            if !(0.0..1.0).contains(&history_noise) {
+                anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
+            }
             let mut train_config = vril_learn::train::TrainConfig::new(
                 vril::train_cli::network_config(&config, first_layer.as_deref())?,
             );
@@ -550,6 +574,8 @@ fn main() -> anyhow::Result<()> {
             train_config.batch = batch;
             train_config.weight_decay = weight_decay;
             train_config.seed = seed;
+            train_config.ema_decay = ema_decay;
+            train_config.history_noise_m = history_noise;
             train_config.validate_every = every;
             train_config.checkpoint_every = every;
             let args = vril::train_cli::TrainArgs {
@@ -647,6 +673,8 @@ fn main() -> anyhow::Result<()> {
             select_every,
             select_episodes,
             episodes,
+            ema_decay,
+            history_noise,
             jobs,
             json,
         } => {
@@ -661,7 +689,15 @@ fn main() -> anyhow::Result<()> {
             if !(1..=100_000).contains(&episodes) {
                 anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
             }
+            if !(0.0..1.0).contains(&ema_decay) {
+                anyhow::bail!("--ema-decay must be in [0, 1), got {ema_decay}");
+            }
             let mut config = vril::quickstart::QuickstartConfig::new(out, default_jobs(jobs)?);
+            config.ema_decay = ema_decay;
+            if !(0.0..1.0).contains(&history_noise) {
+                anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
+            }
+            config.history_noise_m = history_noise;
             config.demos = demos;
             config.steps = steps;
             config.select_every = select_every;

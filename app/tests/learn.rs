@@ -40,18 +40,27 @@ fn demos(out: &Path, episodes: u64) {
 }
 
 fn train(data: &Path, out: &Path, steps: u64, every: u64) -> serde_json::Value {
-    json_of(&[
+    train_with(data, out, steps, every, &[])
+}
+
+fn train_with(
+    data: &Path,
+    out: &Path,
+    steps: u64,
+    every: u64,
+    extra: &[&str],
+) -> serde_json::Value {
+    let mut args = vec![
         "train",
         "--data",
         data.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
-        "--steps",
-        &steps.to_string(),
-        "--every",
-        &every.to_string(),
-        "--json",
-    ])
+    ];
+    let (steps, every) = (steps.to_string(), every.to_string());
+    args.extend_from_slice(&["--steps", &steps, "--every", &every, "--json"]);
+    args.extend_from_slice(extra);
+    json_of(&args)
 }
 
 fn eval(model: &str, episodes: u64, extra: &[&str]) -> serde_json::Value {
@@ -105,39 +114,60 @@ fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
     let data = dir.join("demos");
     demos(&data, 3);
     let steps = 24;
-    // Uninterrupted, twice: the same seed gives the same bytes.
-    let a = dir.join("a");
-    let b = dir.join("b");
-    train(&data, &a, steps, 4);
-    train(&data, &b, steps, 4);
     let weights = |m: &Path| std::fs::read(m.join("weights.bpk")).unwrap();
-    assert_eq!(weights(&a), weights(&b), "same seed, different weights");
-    // Killed once a checkpoint is committed, then the same command again.
-    let c = dir.join("c");
-    let mut child = vril()
-        .args([
-            "train",
-            "--data",
-            data.to_str().unwrap(),
-            "--out",
-            c.to_str().unwrap(),
-        ])
-        .args(["--steps", &steps.to_string(), "--every", "4", "--json"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    while !c.join("checkpoint.json").exists() {
-        if child.try_wait().unwrap().is_some() {
-            break;
+    // With the trained weights as the policy, and with their moving average (whose
+    // state the checkpoint must carry too) and noisy gripper histories (drawn per step).
+    let mut policies = Vec::new();
+    let regularised = ["--ema-decay", "0.9", "--history-noise", "0.01"];
+    for (name, extra) in [("plain", &[][..]), ("regularised", &regularised[..])] {
+        // Uninterrupted, twice: the same seed gives the same bytes.
+        let a = dir.join(format!("{name}-a"));
+        let b = dir.join(format!("{name}-b"));
+        train_with(&data, &a, steps, 4, extra);
+        train_with(&data, &b, steps, 4, extra);
+        assert_eq!(
+            weights(&a),
+            weights(&b),
+            "{name}: same seed, different weights"
+        );
+        // Killed once a checkpoint is committed, then the same command again.
+        let c = dir.join(format!("{name}-c"));
+        let mut child = vril()
+            .args([
+                "train",
+                "--data",
+                data.to_str().unwrap(),
+                "--out",
+                c.to_str().unwrap(),
+            ])
+            .args(["--steps", &steps.to_string(), "--every", "4", "--json"])
+            .args(extra)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        while !c.join("checkpoint.json").exists() {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        std::thread::sleep(std::time::Duration::from_millis(20));
+        let _ = child.kill();
+        child.wait().unwrap();
+        let resumed = train_with(&data, &c, steps, 4, extra);
+        assert_eq!(resumed["steps"].as_u64().unwrap(), steps);
+        assert_eq!(
+            weights(&a),
+            weights(&c),
+            "{name}: the resumed run's weights differ"
+        );
+        policies.push(weights(&a));
     }
-    let _ = child.kill();
-    child.wait().unwrap();
-    let resumed = train(&data, &c, steps, 4);
-    assert_eq!(resumed["steps"].as_u64().unwrap(), steps);
-    assert_eq!(weights(&a), weights(&c), "the resumed run's weights differ");
+    assert_ne!(
+        policies[0], policies[1],
+        "the regularised run's policy is the plain one"
+    );
+    let c = dir.join("plain-c");
     // A checkpoint of another run is refused, naming the directory.
     let err = failure(
         vril()

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::module::Module;
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Bytes, Device, Tensor, TensorData};
@@ -49,6 +49,19 @@ pub struct TrainConfig {
     pub validate_every: u64,
     /// Checkpoint every this many steps (and at the end).
     pub checkpoint_every: u64,
+    /// The policy's weights are an exponential moving average of the trained weights
+    /// with this decay per step (0: the trained weights themselves). The average starts
+    /// short (`min(decay, (1 + t) / (10 + t))` at step `t`), so early snapshots are not
+    /// dragged towards the initial weights.
+    #[serde(default)]
+    pub ema_decay: f64,
+    /// Standard deviation (m) of the Gaussian noise added to every coordinate of the
+    /// training batches' gripper-point history `p_{t-4:t}` (0: none). It keeps the
+    /// control head from reading its next velocity off the last ones alone (the
+    /// demonstrations slow to a stop at every waypoint, and a policy that copies its own
+    /// slowing stops short); validation batches are never perturbed.
+    #[serde(default)]
+    pub history_noise_m: f64,
 }
 
 impl TrainConfig {
@@ -66,6 +79,8 @@ impl TrainConfig {
             validation_fraction: 0.1,
             validate_every: 250,
             checkpoint_every: 250,
+            ema_decay: 0.0,
+            history_noise_m: 0.0,
         }
     }
 
@@ -80,6 +95,12 @@ impl TrainConfig {
         }
         if !(0.0..1.0).contains(&self.validation_fraction) {
             return bad("the validation fraction must be in [0, 1)");
+        }
+        if !(self.history_noise_m >= 0.0 && self.history_noise_m < 1.0) {
+            return bad("the history noise must be in [0, 1) m");
+        }
+        if !(0.0..1.0).contains(&self.ema_decay) {
+            return bad("the weight average's decay must be in [0, 1)");
         }
         if self.validate_every == 0 || self.checkpoint_every == 0 {
             return bad("validate and checkpoint intervals must be at least 1 step");
@@ -329,6 +350,17 @@ impl TrainingData {
     /// The network's inputs, the demonstrated controls and `(label_mm, mask)` per head for
     /// the examples `indices`.
     pub fn batch(&self, indices: &[usize], device: &Device) -> Batch {
+        self.batch_perturbed(indices, device, None)
+    }
+
+    /// [`Self::batch`] with Gaussian noise of standard deviation `noise.1` (m), drawn
+    /// from `noise.0`, on every coordinate of the gripper-point histories.
+    pub fn batch_perturbed(
+        &self,
+        indices: &[usize],
+        device: &Device,
+        mut noise: Option<(&mut Pcg64Mcg, f64)>,
+    ) -> Batch {
         let n = indices.len();
         let first = &self.examples[indices[0]].frame;
         let (w, h) = (first.width, first.height);
@@ -344,7 +376,13 @@ impl TrainingData {
             let e = &self.examples[i];
             e.frame
                 .push_normalised(&self.normalizer, &mut rgb, &mut depth);
-            points.extend(self.normalizer.points(&e.points.map(f64::from)));
+            let mut history = e.points.map(f64::from);
+            if let Some((rng, sigma)) = noise.as_mut() {
+                for p in &mut history {
+                    *p += *sigma * standard_normal(rng);
+                }
+            }
+            points.extend(self.normalizer.points(&history));
             let mut c = e.control;
             c[6] = if c[6] >= 0.5 { 1.0 } else { 0.0 };
             control.extend(c);
@@ -490,6 +528,41 @@ struct CheckpointState {
 
 const CHECKPOINT_STATE: &str = "checkpoint.json";
 const OPTIMIZER_FILE: &str = "optimizer.bin";
+const AVERAGE_FILE: &str = "average.bpk";
+
+/// Collects a network's float parameters, flattened, in visiting order.
+struct Collect(Vec<Tensor<1>>);
+
+impl ModuleVisitor for Collect {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let t = param.val();
+        let n = t.shape().num_elements();
+        self.0.push(t.reshape([n]));
+    }
+}
+
+/// Moves each parameter of the average towards the trained one (same visiting order:
+/// the same `Network` type).
+struct Blend {
+    trained: std::vec::IntoIter<Tensor<1>>,
+    decay: f64,
+}
+
+impl ModuleMapper for Blend {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        // The same `Network` type visits its parameters in the same order, so there is
+        // always one; without one the average keeps its value.
+        let Some(trained) = self.trained.next() else {
+            return param;
+        };
+        let decay = self.decay;
+        param.map(|avg| {
+            let shape = avg.shape();
+            avg.mul_scalar(decay)
+                .add(trained.reshape(shape).mul_scalar(1.0 - decay))
+        })
+    }
+}
 
 /// A training run writing into a model directory.
 pub struct Trainer {
@@ -498,6 +571,8 @@ pub struct Trainer {
     out: PathBuf,
     device: Device,
     network: Network,
+    /// The weight average (`config.ema_decay > 0`), on the inference device.
+    average: Option<Network>,
     optimizer: ModuleOptimizer,
     step: u64,
     validation_loss: Option<f64>,
@@ -510,6 +585,21 @@ fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
         .with_epsilon(config.adam_epsilon)
         .with_weight_decay(decay)
         .init()
+}
+
+/// A standard normal draw (Box-Muller; one of the pair).
+fn standard_normal(rng: &mut Pcg64Mcg) -> f64 {
+    let u1: f64 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The generator of step `step`'s perturbations: its own stream from `(seed, step)`,
+/// apart from the batch's.
+fn noise_rng(seed: u64, step: u64) -> Pcg64Mcg {
+    Pcg64Mcg::seed_from_u64(
+        seed.wrapping_mul(0xA076_1D64_78BD_642F) ^ step.wrapping_mul(0xE703_7ED1_A0B4_28DB) ^ 1,
+    )
 }
 
 /// The batch of step `step`: its own generator from `(seed, step)`, so a resumed run
@@ -550,6 +640,7 @@ impl Trainer {
         let train_device = device.clone().autodiff();
         let mut network = Network::new(&config.network, &data.heads, config.seed, &train_device);
         let mut optim = optimizer(&config);
+        let mut average = (config.ema_decay > 0.0).then(|| network.valid());
         let mut step = 0;
         let mut validation_loss = None;
         let state_path = out.join(CHECKPOINT_STATE);
@@ -572,6 +663,9 @@ impl Trainer {
             optim = optim
                 .from_bytes(Bytes::from_bytes_vec(bytes))
                 .map_err(|e| LearnError::format(&opt_path, format!("optimizer state: {e}")))?;
+            if let Some(avg) = average.take() {
+                average = Some(load_weights(avg, &dir.join(AVERAGE_FILE))?);
+            }
             step = state.step;
             validation_loss = state.validation_loss;
         }
@@ -582,6 +676,7 @@ impl Trainer {
                 out: out.to_path_buf(),
                 device,
                 network,
+                average,
                 optimizer: optim,
                 step,
                 validation_loss,
@@ -615,20 +710,42 @@ impl Trainer {
             &self.data.train,
             self.config.batch,
         );
-        let batch = self.data.batch(&idx, &train_device);
+        let sigma = self.config.history_noise_m;
+        let mut rng = noise_rng(self.config.seed, self.step);
+        let noise = (sigma > 0.0).then_some((&mut rng, sigma));
+        let batch = self.data.batch_perturbed(&idx, &train_device, noise);
         let (loss, report) = batch_loss(&self.network, &self.data.heads, &self.config.loss, batch);
         let grads = GradientsParams::from_grads(loss.backward(), &self.network);
         self.network = self
             .optimizer
             .step(self.config.learning_rate, self.network.clone(), grads);
+        if let Some(avg) = self.average.take() {
+            let mut trained = Collect(Vec::new());
+            self.network.valid().visit(&mut trained);
+            let t = self.step as f64;
+            let decay = self.config.ema_decay.min((1.0 + t) / (10.0 + t));
+            self.average = Some(avg.map(&mut Blend {
+                trained: trained.0.into_iter(),
+                decay,
+            }));
+        }
         self.step += 1;
         report
+    }
+
+    /// The policy's network as it stands: the weight average when there is one, else
+    /// the trained weights (inference device).
+    fn policy_network(&self) -> Network {
+        match &self.average {
+            Some(avg) => avg.clone(),
+            None => self.network.valid(),
+        }
     }
 
     /// The mean loss over the validation episodes (None without any).
     pub fn validate(&mut self) -> Option<LossReport> {
         let report = evaluate_loss(
-            &self.network.valid(),
+            &self.policy_network(),
             &self.data,
             &self.data.validation,
             &self.config.loss,
@@ -654,6 +771,9 @@ impl Trainer {
             .into_bytes()
             .map_err(|e| LearnError::format(&opt_path, format!("encoding: {e}")))?;
         write_atomically(&opt_path, &bytes)?;
+        if let Some(avg) = &self.average {
+            save_weights(avg, &dir.join(AVERAGE_FILE))?;
+        }
         let state = CheckpointState {
             step: self.step,
             dir: name.clone(),
@@ -742,7 +862,7 @@ impl Trainer {
             validation_loss: self.validation_loss,
             vril_version: env!("CARGO_PKG_VERSION").to_owned(),
         };
-        let policy = TrainedPolicy::new(meta, self.network.valid(), self.device.clone());
+        let policy = TrainedPolicy::new(meta, self.policy_network(), self.device.clone());
         policy.save(dir)?;
         Ok(policy)
     }
