@@ -39,6 +39,19 @@ fn demos(out: &Path, episodes: u64) {
     ]);
 }
 
+/// `vril train --data DATA --out OUT`, for more arguments.
+fn train_command(data: &Path, out: &Path) -> std::process::Command {
+    let mut command = vril();
+    command.args([
+        "train",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    command
+}
+
 fn train(data: &Path, out: &Path, steps: u64, every: u64) -> serde_json::Value {
     train_with(data, out, steps, every, &[])
 }
@@ -132,14 +145,7 @@ fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
         );
         // Killed once a checkpoint is committed, then the same command again.
         let c = dir.join(format!("{name}-c"));
-        let mut child = vril()
-            .args([
-                "train",
-                "--data",
-                data.to_str().unwrap(),
-                "--out",
-                c.to_str().unwrap(),
-            ])
+        let mut child = train_command(&data, &c)
             .args(["--steps", &steps.to_string(), "--every", "4", "--json"])
             .args(extra)
             .stdout(std::process::Stdio::null())
@@ -169,17 +175,8 @@ fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
     );
     let c = dir.join("plain-c");
     // A checkpoint of another run is refused, naming the directory.
-    let err = failure(
-        vril()
-            .args([
-                "train",
-                "--data",
-                data.to_str().unwrap(),
-                "--out",
-                c.to_str().unwrap(),
-            ])
-            .args(["--steps", "30", "--every", "4", "--seed", "9"]),
-    );
+    let err =
+        failure(train_command(&data, &c).args(["--steps", "30", "--every", "4", "--seed", "9"]));
     assert!(
         err.contains("another training run") && err.contains("/c"),
         "{err}"
