@@ -13,10 +13,13 @@
 //!
 //! Why noise on the gripper-point history: the scripted hand stops at every waypoint
 //! (each move is its own minimum-jerk segment), and a network that reads its next
-//! velocity off its last ones copies its own slowing: its rollouts stopped halfway down
-//! the descent to the pre-grasp and crept (measured: every failure of an averaged-weights
-//! run, 23 of 23, ended 3-4 cm high and short). With 1 cm of noise on the history in
-//! training the control head has to look at the bottle.
+//! velocity off its last ones copies its own slowing: without noise its rollouts stopped
+//! halfway down the descent to the pre-grasp and crept (with averaged weights, 23 of 23
+//! failures ended 3-4 cm high and short) or, at other snapshots, overshot into the
+//! bottle. With 2 cm of noise on every coordinate of the history in training, most
+//! late snapshots succeed (measured on reaching: 46, 42 and 46 of 50 test episodes at
+//! steps 1200, 1800 and 2000; with 1 cm only one snapshot in ten did, 47 of 50, its
+//! neighbours 0 and 16; without noise none reached 80 %).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -65,7 +68,7 @@ pub struct QuickstartConfig {
 
 /// The quickstart's noise on the gripper-point history (see
 /// `TrainConfig::history_noise_m`).
-pub const DEFAULT_HISTORY_NOISE_M: f64 = 0.01;
+pub const DEFAULT_HISTORY_NOISE_M: f64 = 0.02;
 
 /// The quickstart's weight average (see `TrainConfig::ema_decay`): none. Measured on
 /// reaching with a decay of 0.995, the averaged snapshots scored more evenly on the
@@ -78,7 +81,7 @@ pub const DEFAULT_STEPS: u64 = 2000;
 
 impl QuickstartConfig {
     /// The defaults: 200 demonstrations (the paper's number for reaching), 2000 steps of
-    /// `small` with 1 cm of noise on the gripper-point history, 50 test episodes.
+    /// `small` with 2 cm of noise on the gripper-point history, 50 test episodes.
     pub fn new(out: PathBuf, jobs: usize) -> Self {
         Self {
             out,
