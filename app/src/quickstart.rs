@@ -19,7 +19,8 @@
 //! bottle. With 2 cm of noise on every coordinate of the history in training, most
 //! late snapshots succeed (measured on reaching: 46, 42 and 46 of 50 test episodes at
 //! steps 1200, 1800 and 2000; with 1 cm only one snapshot in ten did, 47 of 50, its
-//! neighbours 0 and 16; without noise none reached 80 %).
+//! neighbours 0 and 16; without noise none reached 80 %). One seed: with seed 1 the
+//! same recipe's last step got 7 of 50.
 
 use std::path::PathBuf;
 use std::time::Instant;
