@@ -245,6 +245,10 @@ enum Command {
         /// history (0: none).
         #[arg(long, default_value_t = vril::quickstart::DEFAULT_HISTORY_NOISE_M)]
         history_noise: f64,
+        /// Seeds the network's initial weights, its batches, the history noise and the
+        /// validation split (the demonstrations are always seeds 0 on).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         /// Episodes run at once (default: the number of cores).
         #[arg(long)]
         jobs: Option<usize>,
@@ -675,6 +679,7 @@ fn main() -> anyhow::Result<()> {
             episodes,
             ema_decay,
             history_noise,
+            seed,
             jobs,
             json,
         } => {
@@ -698,6 +703,7 @@ fn main() -> anyhow::Result<()> {
                 anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
             }
             config.history_noise_m = history_noise;
+            config.seed = seed;
             config.demos = demos;
             config.steps = steps;
             config.select_every = select_every;
