@@ -148,6 +148,9 @@ enum Command {
         /// history (0: none).
         #[arg(long, default_value_t = 0.0)]
         history_noise: f64,
+        /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
+        #[arg(long)]
+        history_noise_past_only: bool,
         /// The first RGB layer's start: gabor (the default, a stand-in for ImageNet
         /// filters) or uniform.
         #[arg(long)]
@@ -245,6 +248,9 @@ enum Command {
         /// history (0: none).
         #[arg(long, default_value_t = vril::quickstart::DEFAULT_HISTORY_NOISE_M)]
         history_noise: f64,
+        /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
+        #[arg(long)]
+        history_noise_past_only: bool,
         /// Seeds the network's initial weights, its batches, the history noise and the
         /// validation split (the demonstrations are always seeds 0 on).
         #[arg(long, default_value_t = 0)]
@@ -547,6 +553,7 @@ fn main() -> anyhow::Result<()> {
             seed,
             ema_decay,
             history_noise,
+            history_noise_past_only,
             first_layer,
             every,
             device,
@@ -580,6 +587,7 @@ fn main() -> anyhow::Result<()> {
             train_config.seed = seed;
             train_config.ema_decay = ema_decay;
             train_config.history_noise_m = history_noise;
+            train_config.history_noise_past_only = history_noise_past_only;
             train_config.validate_every = every;
             train_config.checkpoint_every = every;
             let args = vril::train_cli::TrainArgs {
@@ -679,6 +687,7 @@ fn main() -> anyhow::Result<()> {
             episodes,
             ema_decay,
             history_noise,
+            history_noise_past_only,
             seed,
             jobs,
             json,
@@ -703,6 +712,7 @@ fn main() -> anyhow::Result<()> {
                 anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
             }
             config.history_noise_m = history_noise;
+            config.history_noise_past_only = history_noise_past_only;
             config.seed = seed;
             config.demos = demos;
             config.steps = steps;

@@ -14,13 +14,12 @@
 //! Why noise on the gripper-point history: the scripted hand stops at every waypoint
 //! (each move is its own minimum-jerk segment), and a network that reads its next
 //! velocity off its last ones copies its own slowing: without noise its rollouts stopped
-//! halfway down the descent to the pre-grasp and crept (with averaged weights, 23 of 23
-//! failures ended 3-4 cm high and short) or, at other snapshots, overshot into the
-//! bottle. With 2 cm of noise on every coordinate of the history in training, most
-//! late snapshots succeed (measured on reaching: 46, 42 and 46 of 50 test episodes at
-//! steps 1200, 1800 and 2000; with 1 cm only one snapshot in ten did, 47 of 50, its
-//! neighbours 0 and 16; without noise none reached 80 %). One seed: with seed 1 the
-//! same recipe's last step got 7 of 50.
+//! halfway down the descent to the pre-grasp and crept, or, at other snapshots,
+//! overshot into the bottle. With 2 cm of noise on every coordinate of the history in
+//! training, the chosen snapshots of three training seeds on the same demonstrations got
+//! 42, 12 and 49 of 50 test episodes (seeds 0, 1, 2; mean 69 %): the choice among
+//! snapshots does not make up for a bad seed. Sparing the current points `p_t`
+//! (`--history-noise-past-only`) got 36, 25 and 42: the same mean.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -65,6 +64,8 @@ pub struct QuickstartConfig {
     pub ema_decay: f64,
     /// Noise (m) on the training batches' gripper-point histories.
     pub history_noise_m: f64,
+    /// The history noise spares the current points `p_t`.
+    pub history_noise_past_only: bool,
 }
 
 /// The quickstart's noise on the gripper-point history (see
@@ -97,6 +98,7 @@ impl QuickstartConfig {
             seed: 0,
             ema_decay: DEFAULT_EMA_DECAY,
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
+            history_noise_past_only: false,
         }
     }
 }
@@ -332,6 +334,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     train.seed = config.seed;
     train.ema_decay = config.ema_decay;
     train.history_noise_m = config.history_noise_m;
+    train.history_noise_past_only = config.history_noise_past_only;
     train.validate_every = 200;
     train.checkpoint_every = 200;
     let snapshots = Snapshots {
