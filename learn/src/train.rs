@@ -13,9 +13,6 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 use vril_sim::observation::GRIPPER_HISTORY_LEN;
-
-/// Numbers per tick in the gripper-point history: three points, x, y, z each.
-const POINTS_PER_TICK: usize = 9;
 use vril_sim::tasks::TaskName;
 
 use crate::LearnError;
@@ -26,6 +23,10 @@ use crate::policy::{
     Network, NetworkConfig, Normalizer, PolicyMeta, TrainedPolicy, load_weights, loss,
     save_weights, write_atomically,
 };
+
+/// Numbers per tick in the gripper-point history (three points, x, y, z each): `p_t`
+/// is the first this many.
+const POINTS_PER_TICK: usize = GRIPPER_HISTORY_LEN / vril_sim::robot::POINT_HISTORY;
 
 /// How a policy is trained.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -389,7 +390,6 @@ impl TrainingData {
                 .push_normalised(&self.normalizer, &mut rgb, &mut depth);
             let mut history = e.points.map(f64::from);
             if let Some((rng, sigma, past_only)) = noise.as_mut() {
-                // p_t is the newest 9 numbers.
                 let skip = if *past_only { POINTS_PER_TICK } else { 0 };
                 for p in history.iter_mut().skip(skip) {
                     *p += *sigma * standard_normal(rng);
