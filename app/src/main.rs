@@ -155,6 +155,10 @@ enum Command {
         /// filters) or uniform.
         #[arg(long)]
         first_layer: Option<String>,
+        /// The other convolutions' start: he or uniform (the paper's). Default: the
+        /// config's (small: he, paper: uniform).
+        #[arg(long)]
+        conv_init: Option<String>,
         /// Validate and checkpoint every this many steps.
         #[arg(long, default_value_t = 250)]
         every: u64,
@@ -233,6 +237,10 @@ enum Command {
         /// candidate; the one that does best on held-out train-split states is kept.
         #[arg(long, default_value_t = 200)]
         select_every: u64,
+        /// Only the snapshots from this step on are candidates (and the last step's
+        /// always). Default: half of --steps.
+        #[arg(long)]
+        select_from: Option<u64>,
         /// Closed-loop episodes per candidate (train-split states no demonstration
         /// started from).
         #[arg(long, default_value_t = 20)]
@@ -251,6 +259,10 @@ enum Command {
         /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
         #[arg(long)]
         history_noise_past_only: bool,
+        /// The convolutions after the first RGB layer start in He's range (he, the
+        /// default) or uniform in [-0.01, 0.01] (uniform, the paper's).
+        #[arg(long)]
+        conv_init: Option<String>,
         /// Seeds the network's initial weights, its batches, the history noise and the
         /// validation split (the demonstrations are always seeds 0 on).
         #[arg(long, default_value_t = 0)]
@@ -555,6 +567,7 @@ fn main() -> anyhow::Result<()> {
             history_noise,
             history_noise_past_only,
             first_layer,
+            conv_init,
             every,
             device,
             rerun,
@@ -578,9 +591,12 @@ fn main() -> anyhow::Result<()> {
             if !(0.0..1.0).contains(&history_noise) {
                 anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
             }
-            let mut train_config = vril_learn::train::TrainConfig::new(
-                vril::train_cli::network_config(&config, first_layer.as_deref())?,
-            );
+            let mut train_config =
+                vril_learn::train::TrainConfig::new(vril::train_cli::network_config(
+                    &config,
+                    first_layer.as_deref(),
+                    conv_init.as_deref(),
+                )?);
             train_config.steps = steps;
             train_config.batch = batch;
             train_config.weight_decay = weight_decay;
@@ -683,11 +699,13 @@ fn main() -> anyhow::Result<()> {
             demos,
             steps,
             select_every,
+            select_from,
             select_episodes,
             episodes,
             ema_decay,
             history_noise,
             history_noise_past_only,
+            conv_init,
             seed,
             jobs,
             json,
@@ -713,10 +731,15 @@ fn main() -> anyhow::Result<()> {
             }
             config.history_noise_m = history_noise;
             config.history_noise_past_only = history_noise_past_only;
+            if let Some(start) = conv_init {
+                config.conv_init =
+                    Some(vril::train_cli::network_config("small", None, Some(&start))?.conv_init);
+            }
             config.seed = seed;
             config.demos = demos;
             config.steps = steps;
             config.select_every = select_every;
+            config.select_from = select_from;
             config.select_episodes = select_episodes;
             config.eval_episodes = episodes;
             let summary = vril::quickstart::quickstart(&config, !json)?;

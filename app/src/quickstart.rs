@@ -15,11 +15,21 @@
 //! (each move is its own minimum-jerk segment), and a network that reads its next
 //! velocity off its last ones copies its own slowing: without noise its rollouts stopped
 //! halfway down the descent to the pre-grasp and crept, or, at other snapshots,
-//! overshot into the bottle. With 2 cm of noise on every coordinate of the history in
-//! training, the chosen snapshots of three training seeds on the same demonstrations got
-//! 42, 12 and 49 of 50 test episodes (seeds 0, 1, 2; mean 69 %): the choice among
-//! snapshots does not make up for a bad seed. Sparing the current points `p_t`
-//! (`--history-noise-past-only`) got 36, 25 and 42: the same mean.
+//! overshot into the bottle. Training uses 2 cm of noise on every coordinate of the
+//! history (`--history-noise-past-only` spares the current points `p_t`: measured, the
+//! same mean over three seeds).
+//!
+//! Why `small` starts its later convolutions in He's range: with the paper's uniform
+//! [-0.01, 0.01] start, the chosen snapshots of three training seeds on the same
+//! demonstrations got 42, 12 and 49 of 50 test episodes (mean 69 %): whether the feature
+//! points learnt to find the bottle within the 2000 steps was a lottery of the seed
+//! (the `p_T` head's validation error at step 2000: 1699 mm^2 for seed 1, 184 for seed
+//! 2). With He's start the same seeds got 43, 47 and 33 (mean 82 %; seed 1's `p_T`
+//! error 271). `--conv-init uniform` gives the old start back.
+//!
+//! Why only the second half's snapshots are scored: in each of the 14 quickstart runs
+//! on record (seven recipes, 2000 steps), the snapshot chosen was from step 1400 on,
+//! and scoring the four before step 1000 took about 1.4 of the 20 minutes.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -50,6 +60,9 @@ pub struct QuickstartConfig {
     pub steps: u64,
     /// A snapshot of the policy every this many steps (and at the end) is a candidate.
     pub select_every: u64,
+    /// Only the snapshots from this step on are scored (and the last step's always);
+    /// `None`: from half the steps on.
+    pub select_from: Option<u64>,
     /// Closed-loop episodes per candidate, on train-split states no demonstration used.
     pub select_episodes: u64,
     /// Test episodes evaluated.
@@ -66,6 +79,8 @@ pub struct QuickstartConfig {
     pub history_noise_m: f64,
     /// The history noise spares the current points `p_t`.
     pub history_noise_past_only: bool,
+    /// How the convolutions after the first RGB layer start (`None`: `small`'s, He's).
+    pub conv_init: Option<vril_learn::policy::ConvInit>,
 }
 
 /// The quickstart's noise on the gripper-point history (see
@@ -91,6 +106,7 @@ impl QuickstartConfig {
             demos: 200,
             steps: DEFAULT_STEPS,
             select_every: 200,
+            select_from: None,
             select_episodes: 20,
             eval_episodes: 50,
             rrd_rollouts: 3,
@@ -99,6 +115,7 @@ impl QuickstartConfig {
             ema_decay: DEFAULT_EMA_DECAY,
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
             history_noise_past_only: false,
+            conv_init: None,
         }
     }
 }
@@ -298,11 +315,12 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     let rrd = config.out.join("quickstart.rrd");
     if progress {
         eprintln!(
-            "vril quickstart: {} scripted {} demonstrations, {} steps of the small network (a snapshot every {}, each scored on {} train-split states), {} test episodes, under {}",
+            "vril quickstart: {} scripted {} demonstrations, {} steps of the small network (a snapshot every {}, those from step {} on scored on {} train-split states), {} test episodes, under {}",
             config.demos,
             config.task.as_str(),
             config.steps,
             config.select_every,
+            config.select_from.unwrap_or(config.steps / 2),
             config.select_episodes,
             config.eval_episodes,
             config.out.display()
@@ -329,7 +347,11 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
 
     // 2. Training.
     let t = Instant::now();
-    let mut train = vril_learn::train::TrainConfig::new(network_config("small", None)?);
+    let mut network = network_config("small", None, None)?;
+    if let Some(start) = config.conv_init {
+        network.conv_init = start;
+    }
+    let mut train = vril_learn::train::TrainConfig::new(network);
     train.steps = config.steps;
     train.seed = config.seed;
     train.ema_decay = config.ema_decay;
@@ -367,7 +389,12 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         copy_model(&training, &last).context("keeping the last step's policy")?;
     }
     let mut candidates = Vec::new();
-    for step in snapshots.steps(trained.steps) {
+    let from = config.select_from.unwrap_or(config.steps / 2);
+    for step in snapshots
+        .steps(trained.steps)
+        .into_iter()
+        .filter(|&s| s >= from || s == trained.steps)
+    {
         if snapshots
             .at(step)
             .join(vril_learn::policy::META_FILE)

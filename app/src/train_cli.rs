@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use vril_learn::policy::{FirstLayerInit, NetworkConfig, TrainedPolicy};
+use vril_learn::policy::{ConvInit, FirstLayerInit, NetworkConfig, TrainedPolicy};
 use vril_learn::train::{LossReport, TrainConfig, TrainEvent, Trainer, TrainingData};
 
 /// What `vril train` does.
@@ -111,14 +111,25 @@ impl TrainSummary {
     }
 }
 
-/// A network configuration by name, with the first layer's start overridden if asked.
-pub fn network_config(name: &str, first_layer: Option<&str>) -> anyhow::Result<NetworkConfig> {
+/// A network configuration by name, with the first layer's start and the other
+/// convolutions' overridden if asked.
+pub fn network_config(
+    name: &str,
+    first_layer: Option<&str>,
+    conv_init: Option<&str>,
+) -> anyhow::Result<NetworkConfig> {
     let mut n = NetworkConfig::named(name)?;
     match first_layer {
         None => {}
         Some("gabor") => n.first_layer = FirstLayerInit::Gabor,
         Some("uniform") => n.first_layer = FirstLayerInit::Uniform,
         Some(other) => anyhow::bail!("--first-layer {other:?}: use gabor or uniform"),
+    }
+    match conv_init {
+        None => {}
+        Some("he") => n.conv_init = ConvInit::He,
+        Some("uniform") => n.conv_init = ConvInit::Uniform,
+        Some(other) => anyhow::bail!("--conv-init {other:?}: use he or uniform"),
     }
     Ok(n)
 }

@@ -270,6 +270,18 @@ fn bad_models_and_data_are_errors_that_name_them() {
         err.contains("nothing-here") && !err.contains("panicked"),
         "{err}"
     );
+    // A start the network does not know.
+    let err = failure(
+        vril()
+            .args(["train", "--data"])
+            .arg(&missing)
+            .args(["--conv-init", "xavier", "--out"])
+            .arg(dir.join("m")),
+    );
+    assert!(
+        err.contains("--conv-init") && err.contains("xavier") && !err.contains("panicked"),
+        "{err}"
+    );
     // A model directory with a corrupt description.
     let model = dir.join("model");
     std::fs::create_dir_all(&model).unwrap();

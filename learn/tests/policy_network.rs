@@ -6,7 +6,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use vril_learn::policy::loss;
 use vril_learn::policy::network::{gabor_bank, spatial_soft_argmax};
-use vril_learn::policy::{AuxHead, LossWeights, Network, NetworkConfig};
+use vril_learn::policy::{AuxHead, ConvInit, LossWeights, Network, NetworkConfig};
 
 fn t2(v: &[f32], n: usize, k: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v.to_vec(), [n, k]), device)
@@ -245,4 +245,58 @@ fn a_feature_point_maps_to_the_centre_of_its_receptive_field_in_the_observation(
             assert!((0.0..160.0).contains(&u) && (0.0..120.0).contains(&w));
         }
     }
+}
+
+/// The mean distance (in the feature map's [-1, 1] units) that the untrained network's
+/// feature points move when a bright square moves across an otherwise flat frame.
+fn untrained_feature_point_shift(config: &NetworkConfig) -> f32 {
+    let device = Device::flex();
+    let heads = AuxHead::for_task(vril_sim::tasks::TaskName::Reaching);
+    let network = Network::new(config, &heads, 3, &device);
+    let (w, h) = config.input_size();
+    let frame = |x0: usize| {
+        let rgb: Vec<f32> = (0..3 * w * h)
+            .map(|i| {
+                let (x, y) = (i % w, (i / w) % h);
+                if (x0..x0 + 8).contains(&x) && (h / 2 - 4..h / 2 + 4).contains(&y) {
+                    1.5
+                } else {
+                    -0.5
+                }
+            })
+            .collect();
+        let depth = vec![0f32; w * h];
+        floats(network.features(
+            Tensor::from_data(TensorData::new(rgb, [1, 3, h, w]), &device),
+            Tensor::from_data(TensorData::new(depth, [1, 1, h, w]), &device),
+        ))
+    };
+    let (a, b) = (frame(w / 5), frame(3 * w / 5));
+    let k = config.conv_filters;
+    (0..k)
+        .map(|i| ((a[i] - b[i]).powi(2) + (a[k + i] - b[k + i]).powi(2)).sqrt())
+        .sum::<f32>()
+        / k as f32
+}
+
+#[test]
+fn he_start_lets_the_untrained_feature_points_follow_the_image() {
+    // The paper's uniform [-0.01, 0.01] start shrinks the output of each of the two 5x5
+    // convolutions about tenfold, so the maps reach the soft-argmax a hundred times
+    // flatter than the first layer's, and the feature points hardly move whatever the
+    // image shows; He's range keeps the scale, so they move well over an order of
+    // magnitude more.
+    let he = NetworkConfig::small();
+    assert_eq!(he.conv_init, ConvInit::He);
+    let mut uniform = he.clone();
+    uniform.conv_init = ConvInit::Uniform;
+    let (moved_he, moved_uniform) = (
+        untrained_feature_point_shift(&he),
+        untrained_feature_point_shift(&uniform),
+    );
+    assert!(
+        moved_uniform > 0.0 && moved_he > 30.0 * moved_uniform,
+        "a square moved across the frame moves the feature points by {moved_he} with He's start, {moved_uniform} with the uniform one"
+    );
+    assert_eq!(NetworkConfig::paper().conv_init, ConvInit::Uniform);
 }

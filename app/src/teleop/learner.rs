@@ -97,7 +97,7 @@ impl BackgroundTraining {
     /// Starts training the `small` network for `steps` steps on the dataset `data` into
     /// `model` (resuming a checkpoint there of the same run).
     pub fn start(data: PathBuf, model: PathBuf, steps: u64) -> anyhow::Result<Self> {
-        let mut config = TrainConfig::new(network_config("small", None)?);
+        let mut config = TrainConfig::new(network_config("small", None, None)?);
         config.steps = steps;
         config.validate_every = (steps / 10).max(1);
         config.checkpoint_every = config.validate_every;

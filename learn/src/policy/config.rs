@@ -18,6 +18,22 @@ pub enum FirstLayerInit {
     Gabor,
 }
 
+/// How the convolutions after the first RGB layer (the depth layer and the two 5x5
+/// layers) start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConvInit {
+    /// Uniform in [-0.01, 0.01], the paper's.
+    #[default]
+    Uniform,
+    /// Uniform in `[-b, b]` with `b = sqrt(6 / fan_in)` (He et al. 2015, for ReLU
+    /// layers): each layer keeps the scale of its input where the paper's range shrinks
+    /// it about tenfold, so the maps reach the spatial soft-argmax far less flat and the
+    /// untrained feature points already follow the image (a square moved across the
+    /// frame moves them over 300 times as far as with the uniform start).
+    He,
+}
+
 /// One architecture for every task; two named sizes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NetworkConfig {
@@ -40,6 +56,9 @@ pub struct NetworkConfig {
     pub feed_aux: bool,
     /// How the first RGB layer starts.
     pub first_layer: FirstLayerInit,
+    /// How the other convolutions start (absent in models saved before it: uniform).
+    #[serde(default)]
+    pub conv_init: ConvInit,
 }
 
 impl NetworkConfig {
@@ -56,6 +75,7 @@ impl NetworkConfig {
             control_hidden: vec![100],
             feed_aux: true,
             first_layer: FirstLayerInit::Gabor,
+            conv_init: ConvInit::Uniform,
         }
     }
 
@@ -64,8 +84,17 @@ impl NetworkConfig {
     /// convolutions see the same kind of image at half the resolution); 16 RGB and 8
     /// depth filters instead of 64 and 16; 16 instead of 32 filters in the 5x5 layers,
     /// so 16 feature points (32 numbers) instead of 32 (64); auxiliary heads of 50
-    /// instead of 100. The control head (one hidden layer of 100), the auxiliary
-    /// feedback, the losses and the first layer's start are the paper's.
+    /// instead of 100; the depth and the two 5x5 convolutions start in He's range
+    /// ([`ConvInit::He`]) instead of [-0.01, 0.01]. The control head (one hidden layer
+    /// of 100), the auxiliary feedback, the losses, the other layers' start and the
+    /// first layer's are the paper's.
+    ///
+    /// Why He's range: with the uniform start, whether and when the feature points
+    /// learnt to find the bottle depended on the seed. On the quickstart's reaching
+    /// demonstrations, the validation error of the `p_T` head after 2000 steps was 184
+    /// mm^2 for one seed and 1699 for another (summed over its 9 numbers; predicting the
+    /// mean gives about 20 000); with He's start the second seed's was 271, and three
+    /// seeds ended between 271 and 513 (see the quickstart's docs for their success).
     pub fn small() -> Self {
         Self {
             name: "small".into(),
@@ -77,6 +106,7 @@ impl NetworkConfig {
             control_hidden: vec![100],
             feed_aux: true,
             first_layer: FirstLayerInit::Gabor,
+            conv_init: ConvInit::He,
         }
     }
 

@@ -16,7 +16,7 @@ use vril_sim::observation::{GRIPPER_HISTORY_LEN, Observation};
 use vril_sim::{Control, SimError};
 
 use crate::LearnError;
-pub use config::{AuxHead, FirstLayerInit, LossWeights, NetworkConfig};
+pub use config::{AuxHead, ConvInit, FirstLayerInit, LossWeights, NetworkConfig};
 pub use network::{Inputs, Network, Outputs};
 
 /// Version of the model directory's `policy.json`.

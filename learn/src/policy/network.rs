@@ -2,8 +2,10 @@
 //! convolutions, a spatial soft-argmax to feature points `f_t` (Eq. 1), auxiliary heads
 //! `s_t` (Eq. 2) and the control head on `[p_{t-4:t}, f_t, s_t]` (Eq. 3).
 //!
-//! Every weight is drawn from vril's own seeded generator (uniform in [-0.01, 0.01]), so
-//! the same seed gives the same network on every backend and machine.
+//! Every weight is drawn from vril's own seeded generator (uniform in [-0.01, 0.01], or
+//! for the convolutions after the first RGB layer He's range when the config says
+//! [`ConvInit::He`]), so the same seed gives the same network on every backend and
+//! machine.
 
 use burn::module::{Module, Param, ParamId};
 use burn::tensor::activation::{relu, softmax};
@@ -13,7 +15,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
-use super::config::{AuxHead, FirstLayerInit, NetworkConfig};
+use super::config::{AuxHead, ConvInit, FirstLayerInit, NetworkConfig};
 use vril_sim::observation::GRIPPER_HISTORY_LEN;
 
 /// The half-width of the uniform initialisation.
@@ -29,8 +31,12 @@ struct Init<'a> {
 
 impl Init<'_> {
     fn uniform(&mut self, n: usize) -> Vec<f32> {
+        self.uniform_within(n, INIT_RANGE)
+    }
+
+    fn uniform_within(&mut self, n: usize, bound: f32) -> Vec<f32> {
         (0..n)
-            .map(|_| self.rng.random_range(-INIT_RANGE..=INIT_RANGE))
+            .map(|_| self.rng.random_range(-bound..=bound))
             .collect()
     }
 
@@ -67,8 +73,20 @@ impl Conv {
         }
     }
 
-    fn uniform(init: &mut Init<'_>, out: usize, input: usize, k: usize, stride: usize) -> Self {
-        let w = init.uniform(out * input * k * k);
+    /// Weights uniform as `start` says, biases uniform in [-0.01, 0.01].
+    fn uniform(
+        init: &mut Init<'_>,
+        start: ConvInit,
+        out: usize,
+        input: usize,
+        k: usize,
+        stride: usize,
+    ) -> Self {
+        let bound = match start {
+            ConvInit::Uniform => INIT_RANGE,
+            ConvInit::He => (6.0 / (input * k * k) as f32).sqrt(),
+        };
+        let w = init.uniform_within(out * input * k * k, bound);
         let b = init.uniform(out);
         Self::from_values(init, w, b, [out, input, k, k], stride)
     }
@@ -273,17 +291,20 @@ impl Network {
         };
         let init = &mut init;
         let rgb = match config.first_layer {
-            FirstLayerInit::Uniform => Conv::uniform(init, config.rgb_filters, 3, 7, 2),
+            FirstLayerInit::Uniform => {
+                Conv::uniform(init, ConvInit::Uniform, config.rgb_filters, 3, 7, 2)
+            }
             FirstLayerInit::Gabor => {
                 let bias = init.uniform(config.rgb_filters);
                 let bank = gabor_bank(config.rgb_filters);
                 Conv::from_values(init, bank, bias, [config.rgb_filters, 3, 7, 7], 2)
             }
         };
-        let depth = Conv::uniform(init, config.depth_filters, 1, 7, 2);
+        let start = config.conv_init;
+        let depth = Conv::uniform(init, start, config.depth_filters, 1, 7, 2);
         let rgbd = config.rgb_filters + config.depth_filters;
-        let conv2 = Conv::uniform(init, config.conv_filters, rgbd, 5, 1);
-        let conv3 = Conv::uniform(init, config.conv_filters, config.conv_filters, 5, 1);
+        let conv2 = Conv::uniform(init, start, config.conv_filters, rgbd, 5, 1);
+        let conv3 = Conv::uniform(init, start, config.conv_filters, config.conv_filters, 5, 1);
         let f = config.feature_len();
         let aux: Vec<Mlp> = heads
             .iter()
