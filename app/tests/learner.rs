@@ -57,7 +57,11 @@ fn background_training_reports_its_losses_and_leaves_a_model_to_replay() {
     );
     assert_eq!(p.summary(), report.summary);
     let cli = common::eval_summary(&t.model, "reaching", 2);
-    assert_eq!(cli, serde_json::to_value(&report.summary).unwrap());
+    // Both through JSON text: the same numbers print the same digits, and parse back
+    // the same way (`to_value` would keep the exact f64 that a parse may miss by an ulp).
+    let panel: serde_json::Value =
+        serde_json::from_str(&serde_json::to_string(&report.summary).unwrap()).unwrap();
+    assert_eq!(cli, panel);
     // Stopped at once, it ends with the episodes judged so far, marked incomplete.
     let stopped = BackgroundEvaluation::start(t.model.clone(), TaskName::Reaching, 50).unwrap();
     stopped.stop();
