@@ -155,8 +155,9 @@ enum Command {
         /// filters) or uniform.
         #[arg(long)]
         first_layer: Option<String>,
-        /// The other convolutions' start: he or uniform (the paper's). Default: the
-        /// config's (small: he, paper: uniform).
+        /// The convolutions' starting scale: he (the depth and 5x5 layers in He's range,
+        /// the Gabor filters at He's norm) or uniform (the paper's [-0.01, 0.01], the
+        /// Gabor filters at norm 0.1). Default: the config's (small: he, paper: uniform).
         #[arg(long)]
         conv_init: Option<String>,
         /// Validate and checkpoint every this many steps.
@@ -259,8 +260,9 @@ enum Command {
         /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
         #[arg(long)]
         history_noise_past_only: bool,
-        /// The convolutions after the first RGB layer start in He's range (he, the
-        /// default) or uniform in [-0.01, 0.01] (uniform, the paper's).
+        /// The convolutions' starting scale: he (the default: the depth and 5x5 layers
+        /// in He's range, the Gabor filters at He's norm) or uniform (the paper's
+        /// [-0.01, 0.01], the Gabor filters at norm 0.1).
         #[arg(long)]
         conv_init: Option<String>,
         /// Seeds the network's initial weights, its batches, the history noise and the

@@ -19,13 +19,16 @@
 //! history (`--history-noise-past-only` spares the current points `p_t`: measured, the
 //! same mean over three seeds).
 //!
-//! Why `small` starts its later convolutions in He's range: with the paper's uniform
+//! Why `small` starts its convolutions at He's scale: with the paper's uniform
 //! [-0.01, 0.01] start, the chosen snapshots of three training seeds on the same
 //! demonstrations got 42, 12 and 49 of 50 test episodes (mean 69 %): whether the feature
 //! points learnt to find the bottle within the 2000 steps was a lottery of the seed
 //! (the `p_T` head's validation error at step 2000: 1699 mm^2 for seed 1, 184 for seed
-//! 2). With He's start the same seeds got 43, 47 and 33 (mean 82 %; seed 1's `p_T`
-//! error 271). `--conv-init uniform` gives the old start back.
+//! 2). With He's range for the depth and 5x5 layers the same seeds got 43, 47 and 33
+//! (mean 82 %); with the first layer's Gabor filters at He's norm as well (the RGB
+//! branch no longer starts at a tenth of the depth branch's scale), 44, 46 and 48 (mean
+//! 92 %; the `p_T` errors at step 2000 194-217). `--conv-init uniform` gives the paper's
+//! start back.
 //!
 //! Why only the second half's snapshots are scored: in each of the 14 quickstart runs
 //! on record (seven recipes, 2000 steps), the snapshot chosen was from step 1400 on,

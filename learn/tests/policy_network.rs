@@ -147,14 +147,17 @@ fn direction_loss_gradient_matches_finite_differences() {
 
 #[test]
 fn gabor_bank_filters_are_zero_mean_and_of_fixed_norm() {
-    let bank = gabor_bank(64);
-    assert_eq!(bank.len(), 64 * 3 * 49);
-    for f in bank.chunks(3 * 49) {
-        let mean = f.iter().sum::<f32>() / f.len() as f32;
-        let norm = f.iter().map(|a| a * a).sum::<f32>().sqrt();
-        assert!(mean.abs() < 1e-6 && (norm - 0.1).abs() < 1e-5);
+    for target in [ConvInit::Uniform.gabor_norm(), ConvInit::He.gabor_norm()] {
+        let bank = gabor_bank(64, target);
+        assert_eq!(bank.len(), 64 * 3 * 49);
+        for f in bank.chunks(3 * 49) {
+            let mean = f.iter().sum::<f32>() / f.len() as f32;
+            let norm = f.iter().map(|a| a * a).sum::<f32>().sqrt();
+            assert!(mean.abs() < 1e-5 && (norm - target).abs() < 1e-5 * target.max(1.0));
+        }
     }
     // All 64 differ.
+    let bank = gabor_bank(64, 0.1);
     for (i, a) in bank.chunks(147).enumerate() {
         for b in bank.chunks(147).skip(i + 1) {
             assert!(a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-4));

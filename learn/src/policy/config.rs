@@ -18,20 +18,34 @@ pub enum FirstLayerInit {
     Gabor,
 }
 
-/// How the convolutions after the first RGB layer (the depth layer and the two 5x5
-/// layers) start.
+/// The scale the convolutions start at: the depth layer and the two 5x5 layers drawn,
+/// and the first RGB layer's Gabor bank scaled ([`FirstLayerInit::Gabor`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ConvInit {
-    /// Uniform in [-0.01, 0.01], the paper's.
+    /// Uniform in [-0.01, 0.01], the paper's, with the Gabor filters at an L2 norm of 0.1.
     #[default]
     Uniform,
-    /// Uniform in `[-b, b]` with `b = sqrt(6 / fan_in)` (He et al. 2015, for ReLU
-    /// layers): each layer keeps the scale of its input where the paper's range shrinks
-    /// it about tenfold, so the maps reach the spatial soft-argmax far less flat and the
-    /// untrained feature points already follow the image (a square moved across the
-    /// frame moves them over 300 times as far as with the uniform start).
+    /// He et al. 2015, for ReLU layers: uniform in `[-b, b]` with `b = sqrt(6 / fan_in)`,
+    /// and the Gabor filters at He's norm `sqrt(2)` (the norm of a filter whose weights
+    /// have He's variance `2 / fan_in`). Each layer keeps the scale of its input where the
+    /// paper's range shrinks it about tenfold, so the maps reach the spatial soft-argmax
+    /// far less flat and the untrained feature points already follow the image (a square
+    /// moved across the frame moves them over 300 times as far as with the uniform
+    /// start); and the RGB branch starts at the depth branch's scale instead of a tenth
+    /// of it (measured on reaching: the `p_T` head's validation error at step 800 fell
+    /// from 2926 to 730 mm^2).
     He,
+}
+
+impl ConvInit {
+    /// The L2 norm of each filter of the first layer's Gabor bank.
+    pub fn gabor_norm(self) -> f32 {
+        match self {
+            ConvInit::Uniform => 0.1,
+            ConvInit::He => std::f32::consts::SQRT_2,
+        }
+    }
 }
 
 /// One architecture for every task; two named sizes.
@@ -56,7 +70,7 @@ pub struct NetworkConfig {
     pub feed_aux: bool,
     /// How the first RGB layer starts.
     pub first_layer: FirstLayerInit,
-    /// How the other convolutions start (absent in models saved before it: uniform).
+    /// The scale the convolutions start at (absent in models saved before it: uniform).
     #[serde(default)]
     pub conv_init: ConvInit,
 }
@@ -84,17 +98,19 @@ impl NetworkConfig {
     /// convolutions see the same kind of image at half the resolution); 16 RGB and 8
     /// depth filters instead of 64 and 16; 16 instead of 32 filters in the 5x5 layers,
     /// so 16 feature points (32 numbers) instead of 32 (64); auxiliary heads of 50
-    /// instead of 100; the depth and the two 5x5 convolutions start in He's range
-    /// ([`ConvInit::He`]) instead of [-0.01, 0.01]. The control head (one hidden layer
-    /// of 100), the auxiliary feedback, the losses, the other layers' start and the
-    /// first layer's are the paper's.
+    /// instead of 100; the convolutions start at He's scale ([`ConvInit::He`]): the depth
+    /// and the two 5x5 layers in He's range instead of [-0.01, 0.01], the first layer's
+    /// Gabor filters at He's norm `sqrt(2)` instead of 0.1. The control head (one hidden
+    /// layer of 100), the auxiliary feedback, the losses, the fully connected layers'
+    /// start and the first layer's filters (up to their scale) are the paper's.
     ///
     /// Why He's range: with the uniform start, whether and when the feature points
     /// learnt to find the bottle depended on the seed. On the quickstart's reaching
     /// demonstrations, the validation error of the `p_T` head after 2000 steps was 184
     /// mm^2 for one seed and 1699 for another (summed over its 9 numbers; predicting the
-    /// mean gives about 20 000); with He's start the second seed's was 271, and three
-    /// seeds ended between 271 and 513 (see the quickstart's docs for their success).
+    /// mean gives about 20 000); with He's range for the depth and 5x5 layers three
+    /// seeds ended between 271 and 513, and with the Gabor filters at He's norm too
+    /// between 194 and 217 (see the quickstart's docs for their success).
     pub fn small() -> Self {
         Self {
             name: "small".into(),

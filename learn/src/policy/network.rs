@@ -209,8 +209,9 @@ pub fn spatial_soft_argmax(x: Tensor<4>) -> Tensor<2> {
 /// their first layer (the stand-in for GoogLeNet's conv1): three quarters are Gabor edges
 /// on luminance (8 orientations, 4 wavelengths of 3 to 7 pixels, even and odd phase, in
 /// that order), the rest colour-opponent centre-surround blobs (red-green and
-/// blue-yellow, both signs, four sizes). Each filter has zero mean and an L2 norm of 0.1. Layout `[n, 3, 7, 7]`.
-pub fn gabor_bank(n: usize) -> Vec<f32> {
+/// blue-yellow, both signs, four sizes). Each filter has zero mean and the L2 norm
+/// `norm` (see [`ConvInit::gabor_norm`]). Layout `[n, 3, 7, 7]`.
+pub fn gabor_bank(n: usize, norm: f32) -> Vec<f32> {
     const K: usize = 7;
     let c = (K as f32 - 1.0) / 2.0;
     let edges = (n * 3).div_ceil(4);
@@ -261,8 +262,8 @@ pub fn gabor_bank(n: usize) -> Vec<f32> {
         }
         let mean = f.iter().sum::<f32>() / f.len() as f32;
         f.iter_mut().for_each(|a| *a -= mean);
-        let norm = f.iter().map(|a| a * a).sum::<f32>().sqrt().max(1e-12);
-        f.iter_mut().for_each(|a| *a *= 0.1 / norm);
+        let scale = norm / f.iter().map(|a| a * a).sum::<f32>().sqrt().max(1e-12);
+        f.iter_mut().for_each(|a| *a *= scale);
         out.extend(f);
     }
     out
@@ -296,7 +297,7 @@ impl Network {
             }
             FirstLayerInit::Gabor => {
                 let bias = init.uniform(config.rgb_filters);
-                let bank = gabor_bank(config.rgb_filters);
+                let bank = gabor_bank(config.rgb_filters, config.conv_init.gabor_norm());
                 Conv::from_values(init, bank, bias, [config.rgb_filters, 3, 7, 7], 2)
             }
         };
