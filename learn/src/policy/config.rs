@@ -33,8 +33,8 @@ pub enum ConvInit {
     /// far less flat and the untrained feature points already follow the image (a square
     /// moved across the frame moves them over 300 times as far as with the uniform
     /// start); and the RGB branch starts at the depth branch's scale instead of a tenth
-    /// of it (measured on reaching: the `p_T` head's validation error at step 800 fell
-    /// from 2926 to 730 mm^2).
+    /// of it (measured on reaching, training seed 2: the `p_T` head's validation error
+    /// at step 800 fell from 2926 to 379 mm^2).
     He,
 }
 
