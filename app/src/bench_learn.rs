@@ -173,7 +173,7 @@ pub fn learn(steps: usize, with_torch: bool) -> anyhow::Result<LearnBench> {
             .and_then(serde_json::Value::as_f64)
     };
     Ok(LearnBench {
-        backend: backend_name().into(),
+        backend: backend_name(),
         steps,
         train_step_paper_s: paper.train_step_s,
         train_step_small_s: small.train_step_s,

@@ -14,13 +14,28 @@ use vril_sim::tasks::TaskName;
 
 use crate::policy::{AuxHead, Inputs, LossWeights, Network, NetworkConfig, loss};
 
-/// The backend and the features it was compiled with.
-pub fn backend_name() -> &'static str {
-    if cfg!(feature = "avx512") {
-        "burn 0.22.1 flex (simd, rayon, x86-v4)"
+/// The backend, the features it was compiled with, and whether this CPU runs the AVX-512
+/// kernels (`x86-v4` only adds them; the gemm picks AVX2 at run time where the CPU lacks
+/// AVX-512).
+pub fn backend_name() -> String {
+    let features = if cfg!(feature = "avx512") {
+        "simd, rayon, x86-v4"
     } else {
-        "burn 0.22.1 flex (simd, rayon)"
-    }
+        "simd, rayon"
+    };
+    #[cfg(target_arch = "x86_64")]
+    let cpu = if std::is_x86_feature_detected!("avx512f") {
+        "AVX-512"
+    } else if std::is_x86_feature_detected!("fma") {
+        "AVX2+FMA"
+    } else {
+        "SSE"
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let cpu = std::env::consts::ARCH;
+    format!(
+        "burn 0.22.1 flex ({features}); convolutions: vril's im2col + gemm 0.19 ({cpu} kernels on this CPU)"
+    )
 }
 
 /// One configuration's figures.

@@ -304,3 +304,66 @@ fn he_start_lets_the_untrained_feature_points_follow_the_image() {
     );
     assert_eq!(NetworkConfig::paper().conv_init, ConvInit::Uniform);
 }
+
+/// The network's own convolution (`conv_relu`, im2col and gemm with a hand-written
+/// backward) against burn's `relu(conv2d(..))` with burn's autodiff: the same output and
+/// the same gradients for the input, the weights and the bias, at both strides the network
+/// uses, through the autodiff device training runs on.
+#[test]
+fn conv_relu_matches_burns_convolution_and_its_gradients() {
+    use burn::tensor::activation::relu;
+    use burn::tensor::module::conv2d;
+    use burn::tensor::ops::ConvOptions;
+    use vril_learn::policy::conv_op::conv_relu;
+
+    let device = Device::flex().autodiff();
+    for (n, c, h, w, o, k, stride) in [(3, 3, 21, 26, 5, 7, 2), (4, 6, 11, 10, 4, 5, 1)] {
+        let wave = |len: usize, f: f32| -> Vec<f32> {
+            (0..len).map(|i| (i as f32 * f).sin() * 0.5).collect()
+        };
+        let x = wave(n * c * h * w, 0.37);
+        let wt = wave(o * c * k * k, 0.91);
+        let b = wave(o, 1.7);
+        // A loss with distinct weights per output element, so every gradient is exercised.
+        let (oh, ow) = ((h - k) / stride + 1, (w - k) / stride + 1);
+        let coef = Tensor::<4>::from_data(
+            TensorData::new(wave(n * o * oh * ow, 0.13), [n, o, oh, ow]),
+            &device,
+        );
+        let run = |ours: bool| {
+            let xt = Tensor::<4>::from_data(TensorData::new(x.clone(), [n, c, h, w]), &device)
+                .require_grad();
+            let wt = Tensor::<4>::from_data(TensorData::new(wt.clone(), [o, c, k, k]), &device)
+                .require_grad();
+            let bt =
+                Tensor::<1>::from_data(TensorData::new(b.clone(), [o]), &device).require_grad();
+            let y = if ours {
+                conv_relu(xt.clone(), wt.clone(), bt.clone(), stride)
+            } else {
+                let options = ConvOptions::new([stride, stride], [0, 0], [1, 1], 1);
+                relu(conv2d(xt.clone(), wt.clone(), Some(bt.clone()), options))
+            };
+            let grads = (y.clone() * coef.clone()).sum().backward();
+            [
+                floats(y),
+                floats(xt.grad(&grads).unwrap()),
+                floats(wt.grad(&grads).unwrap()),
+                floats(bt.grad(&grads).unwrap()),
+            ]
+        };
+        let (ours, burns) = (run(true), run(false));
+        assert!(ours[0].contains(&0.0) && ours[0].iter().any(|&v| v > 0.1));
+        for (name, (a, e)) in ["output", "input grad", "weight grad", "bias grad"]
+            .iter()
+            .zip(ours.iter().zip(&burns))
+        {
+            assert_eq!(a.len(), e.len(), "{name}");
+            for (i, (a, e)) in a.iter().zip(e).enumerate() {
+                assert!(
+                    (a - e).abs() < 1e-4 * (1.0 + e.abs()),
+                    "stride {stride} {name}[{i}]: ours {a}, burn's {e}"
+                );
+            }
+        }
+    }
+}

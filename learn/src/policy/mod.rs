@@ -3,6 +3,8 @@
 //! that implements [`vril_sim::policy::Policy`] from an [`Observation`] alone.
 
 pub mod config;
+pub mod conv;
+pub mod conv_op;
 pub mod loss;
 pub mod network;
 

@@ -9,13 +9,12 @@
 
 use burn::module::{Module, Param, ParamId};
 use burn::tensor::activation::{relu, softmax};
-use burn::tensor::module::conv2d;
-use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use super::config::{AuxHead, ConvInit, FirstLayerInit, NetworkConfig};
+use super::conv_op::conv_relu;
 use vril_sim::observation::GRIPPER_HISTORY_LEN;
 
 /// The half-width of the uniform initialisation.
@@ -91,13 +90,10 @@ impl Conv {
         Self::from_values(init, w, b, [out, input, k, k], stride)
     }
 
-    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        conv2d(
-            x,
-            self.weight.val(),
-            Some(self.bias.val()),
-            ConvOptions::new([self.stride, self.stride], [0, 0], [1, 1], 1),
-        )
+    /// `relu(w * x + b)`: every convolution of the network is followed by a ReLU, and
+    /// the two run as one operation ([`conv_relu`]).
+    fn forward_relu(&self, x: Tensor<4>) -> Tensor<4> {
+        conv_relu(x, self.weight.val(), self.bias.val(), self.stride)
     }
 }
 
@@ -334,11 +330,11 @@ impl Network {
     /// `f_t` (Eq. 1) with the last feature map before the soft-argmax.
     pub fn features(&self, rgb: Tensor<4>, depth: Tensor<4>) -> Tensor<2> {
         let x = Tensor::cat(
-            vec![relu(self.rgb.forward(rgb)), relu(self.depth.forward(depth))],
+            vec![self.rgb.forward_relu(rgb), self.depth.forward_relu(depth)],
             1,
         );
-        let x = relu(self.conv2.forward(x));
-        let x = relu(self.conv3.forward(x));
+        let x = self.conv2.forward_relu(x);
+        let x = self.conv3.forward_relu(x);
         spatial_soft_argmax(x)
     }
 
