@@ -420,6 +420,19 @@ fn parse_split(split: &str) -> anyhow::Result<vril_sim::tasks::Split> {
     }
 }
 
+/// `--ema-decay` and `--history-noise` against the ranges `TrainConfig` accepts, naming
+/// the flag (training would refuse them too, but by the field's name).
+fn check_average_and_noise(ema_decay: f64, history_noise: f64) -> anyhow::Result<()> {
+    use vril_learn::train::{EMA_DECAY_RANGE, HISTORY_NOISE_RANGE_M};
+    if !EMA_DECAY_RANGE.contains(&ema_decay) {
+        anyhow::bail!("--ema-decay must be in [0, 1), got {ema_decay}");
+    }
+    if !HISTORY_NOISE_RANGE_M.contains(&history_noise) {
+        anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
+    }
+    Ok(())
+}
+
 fn default_jobs(jobs: Option<usize>) -> anyhow::Result<usize> {
     let jobs = jobs.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
@@ -587,12 +600,7 @@ fn main() -> anyhow::Result<()> {
             if every == 0 {
                 anyhow::bail!("--every must be at least 1");
             }
-            if !(0.0..1.0).contains(&ema_decay) {
-                anyhow::bail!("--ema-decay must be in [0, 1), got {ema_decay}");
-            }
-            if !(0.0..1.0).contains(&history_noise) {
-                anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
-            }
+            check_average_and_noise(ema_decay, history_noise)?;
             let mut train_config =
                 vril_learn::train::TrainConfig::new(vril::train_cli::network_config(
                     &config,
@@ -723,14 +731,9 @@ fn main() -> anyhow::Result<()> {
             if !(1..=100_000).contains(&episodes) {
                 anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
             }
-            if !(0.0..1.0).contains(&ema_decay) {
-                anyhow::bail!("--ema-decay must be in [0, 1), got {ema_decay}");
-            }
+            check_average_and_noise(ema_decay, history_noise)?;
             let mut config = vril::quickstart::QuickstartConfig::new(out, default_jobs(jobs)?);
             config.ema_decay = ema_decay;
-            if !(0.0..1.0).contains(&history_noise) {
-                anyhow::bail!("--history-noise must be in [0, 1) m, got {history_noise}");
-            }
             config.history_noise_m = history_noise;
             config.history_noise_past_only = history_noise_past_only;
             if let Some(start) = conv_init {

@@ -28,6 +28,12 @@ use crate::policy::{
 /// is the first this many.
 const POINTS_PER_TICK: usize = GRIPPER_HISTORY_LEN / vril_sim::robot::POINT_HISTORY;
 
+/// Where [`TrainConfig::history_noise_m`] may lie (m); the command line checks its flags
+/// against the same range.
+pub const HISTORY_NOISE_RANGE_M: std::ops::Range<f64> = 0.0..1.0;
+/// Where [`TrainConfig::ema_decay`] may lie.
+pub const EMA_DECAY_RANGE: std::ops::Range<f64> = 0.0..1.0;
+
 /// How a policy is trained.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -107,10 +113,10 @@ impl TrainConfig {
         if !(0.0..1.0).contains(&self.validation_fraction) {
             return bad("the validation fraction must be in [0, 1)");
         }
-        if !(self.history_noise_m >= 0.0 && self.history_noise_m < 1.0) {
+        if !HISTORY_NOISE_RANGE_M.contains(&self.history_noise_m) {
             return bad("the history noise must be in [0, 1) m");
         }
-        if !(0.0..1.0).contains(&self.ema_decay) {
+        if !EMA_DECAY_RANGE.contains(&self.ema_decay) {
             return bad("the weight average's decay must be in [0, 1)");
         }
         if self.validate_every == 0 || self.checkpoint_every == 0 {

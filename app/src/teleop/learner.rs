@@ -95,10 +95,12 @@ pub struct BackgroundTraining {
 
 impl BackgroundTraining {
     /// Starts training the `small` network for `steps` steps on the dataset `data` into
-    /// `model` (resuming a checkpoint there of the same run).
+    /// `model` (resuming a checkpoint there of the same run), with the quickstart's noise
+    /// on the gripper-point history.
     pub fn start(data: PathBuf, model: PathBuf, steps: u64) -> anyhow::Result<Self> {
         let mut config = TrainConfig::new(network_config("small", None, None)?);
         config.steps = steps;
+        config.history_noise_m = crate::quickstart::DEFAULT_HISTORY_NOISE_M;
         config.validate_every = (steps / 10).max(1);
         config.checkpoint_every = config.validate_every;
         let args = TrainArgs {

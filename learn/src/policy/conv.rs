@@ -308,9 +308,12 @@ pub fn conv_relu_forward(s: &ConvShape, x: &[f32], w: &[f32], b: &[f32]) -> Vec<
             let tp = (r1 - r0) * ow;
             cols.resize(patch * tp, 0.0);
             im2col(s, &phased[n], (r0, r1), cols);
-            let mut out: Vec<f32> = (0..s.filters)
-                .flat_map(|o| std::iter::repeat_n(b[o], tp))
-                .collect();
+            // Each filter's rows start at its bias (a plain fill: a flat_map collect here
+            // was a fifth of the first layer's time).
+            let mut out = Vec::with_capacity(s.filters * tp);
+            for &bias in b {
+                out.resize(out.len() + tp, bias);
+            }
             matmul(
                 &mut out,
                 Mat::row_major(s.filters, tp),
@@ -622,6 +625,40 @@ mod tests {
             assert_eq!(without_x.x, None);
             assert_eq!(without_x.weight, grads.weight);
             assert_eq!(without_x.bias, grads.bias);
+        }
+    }
+
+    /// The same bytes on one thread as on several: the weight and bias gradients are
+    /// summed in fixed blocks, whatever the pool.
+    #[test]
+    fn results_do_not_depend_on_the_number_of_threads() {
+        let s = ConvShape {
+            batch: 11,
+            channels: 4,
+            height: 12,
+            width: 13,
+            filters: 3,
+            kernel: 5,
+            stride: 1,
+        };
+        let x = values(s.batch * s.input_len(), 8);
+        let w = values(s.filters * s.patch(), 9);
+        let b = values(s.filters, 10);
+        let dy = values(s.batch * s.output_len(), 11);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap_or_else(|e| panic!("a pool of {threads} threads: {e}"));
+            pool.install(|| {
+                let y = conv_relu_forward(&s, &x, &w, &b);
+                let g = conv_relu_backward(&s, &x, &w, &y, &dy, true);
+                (y, g)
+            })
+        };
+        let one = run(1);
+        for threads in [2, 3, 8] {
+            assert!(run(threads) == one, "{threads} threads differ from one");
         }
     }
 }

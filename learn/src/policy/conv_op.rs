@@ -139,7 +139,9 @@ impl<C: CheckpointStrategy> ConvReluBackend for Autodiff<Flex, C> {
 }
 
 /// `relu(conv(x, weight) + bias)` on tensors of any device this vril runs on (`flex`,
-/// with or without autodiff).
+/// with or without autodiff: the one backend it is built with). A GPU backend would add
+/// itself to the extension's list with its own implementation, burn's `relu(conv2d(..))`
+/// at the least: the extension panics on a backend it does not list.
 pub fn conv_relu(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>, stride: usize) -> Tensor<4> {
     Tensor::from_dispatch(<Dispatch as ConvReluBackend>::conv_relu(
         x.into_dispatch(),
