@@ -469,26 +469,37 @@ pub fn conv_relu_backward(
 mod tests {
     use super::*;
 
+    /// The (input index, weight index) pairs that output `(n, o, oy, ox)` sums over.
+    fn taps(
+        s: &ConvShape,
+        n: usize,
+        o: usize,
+        oy: usize,
+        ox: usize,
+    ) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let k = s.kernel;
+        (0..s.channels).flat_map(move |c| {
+            (0..k * k).map(move |t| {
+                let (ky, kx) = (t / k, t % k);
+                let xi = ((n * s.channels + c) * s.height + oy * s.stride + ky) * s.width
+                    + ox * s.stride
+                    + kx;
+                (xi, ((o * s.channels + c) * k + ky) * k + kx)
+            })
+        })
+    }
+
     /// The convolution written as its definition.
     fn direct(s: &ConvShape, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
-        let (oh, ow, k) = (s.out_height(), s.out_width(), s.kernel);
+        let (oh, ow) = (s.out_height(), s.out_width());
         let mut y = vec![0.0; s.batch * s.output_len()];
         for n in 0..s.batch {
             for o in 0..s.filters {
                 for oy in 0..oh {
                     for ox in 0..ow {
                         let mut acc = f64::from(b[o]);
-                        for c in 0..s.channels {
-                            for ky in 0..k {
-                                for kx in 0..k {
-                                    let xi = ((n * s.channels + c) * s.height + oy * s.stride + ky)
-                                        * s.width
-                                        + ox * s.stride
-                                        + kx;
-                                    let wi = ((o * s.channels + c) * k + ky) * k + kx;
-                                    acc += f64::from(x[xi]) * f64::from(w[wi]);
-                                }
-                            }
+                        for (xi, wi) in taps(s, n, o, oy, ox) {
+                            acc += f64::from(x[xi]) * f64::from(w[wi]);
                         }
                         y[((n * s.filters + o) * oh + oy) * ow + ox] = acc.max(0.0) as f32;
                     }
@@ -566,7 +577,7 @@ mod tests {
         y: &[f32],
         dy: &[f32],
     ) -> [Vec<f64>; 3] {
-        let (oh, ow, k) = (s.out_height(), s.out_width(), s.kernel);
+        let (oh, ow) = (s.out_height(), s.out_width());
         let mut dx = vec![0.0; x.len()];
         let mut dw = vec![0.0; w.len()];
         let mut db = vec![0.0; s.filters];
@@ -577,18 +588,9 @@ mod tests {
                         let yi = ((n * s.filters + o) * oh + oy) * ow + ox;
                         let g = if y[yi] > 0.0 { f64::from(dy[yi]) } else { 0.0 };
                         *db += g;
-                        for c in 0..s.channels {
-                            for ky in 0..k {
-                                for kx in 0..k {
-                                    let xi = ((n * s.channels + c) * s.height + oy * s.stride + ky)
-                                        * s.width
-                                        + ox * s.stride
-                                        + kx;
-                                    let wi = ((o * s.channels + c) * k + ky) * k + kx;
-                                    dw[wi] += g * f64::from(x[xi]);
-                                    dx[xi] += g * f64::from(w[wi]);
-                                }
-                            }
+                        for (xi, wi) in taps(s, n, o, oy, ox) {
+                            dw[wi] += g * f64::from(x[xi]);
+                            dx[xi] += g * f64::from(w[wi]);
                         }
                     }
                 }
