@@ -1,11 +1,11 @@
 //! `vril bench learn`: the policy network's training step (Adam, batch 64) and batch-1
-//! inference for both configurations on the compiled CPU backend, and the PyTorch peer
+//! inference for both configurations on a compiled backend (`flex` on the CPU by default), and the PyTorch peer
 //! (`scripts/bench/torch_policy_ref.py`) in the same invocation when `torch` imports.
 
 use anyhow::Context;
 use serde::Serialize;
-use vril_learn::bench::{backend_name, time_network};
-use vril_learn::policy::NetworkConfig;
+use vril_learn::bench::time_network;
+use vril_learn::policy::{NetworkConfig, device_description};
 
 /// One configuration's figures.
 #[derive(Clone, Debug, Serialize)]
@@ -120,12 +120,14 @@ fn torch_peer(config: &str) -> Result<serde_json::Value, String> {
         .map_err(|e| format!("the peer printed no JSON line: {e}"))
 }
 
-/// Runs `vril bench learn`.
-pub fn learn(steps: usize, with_torch: bool) -> anyhow::Result<LearnBench> {
+/// Runs `vril bench learn` on the device named `device` (see [`vril_learn::policy::device`]).
+pub fn learn(steps: usize, with_torch: bool, device: &str) -> anyhow::Result<LearnBench> {
+    let backend = device_description(device)?;
+    let device = vril_learn::policy::device(device)?;
     let mut configs = Vec::new();
     let mut torch_missing = None;
     for config in [NetworkConfig::paper(), NetworkConfig::small()] {
-        let t = time_network(&config, steps);
+        let t = time_network(&config, steps, &device)?;
         let (parameters, train_step_s, infer_ms) = (t.parameters, t.train_step_s, t.infer_ms);
         let torch = if with_torch && torch_missing.is_none() {
             match torch_peer(&config.name) {
@@ -173,7 +175,7 @@ pub fn learn(steps: usize, with_torch: bool) -> anyhow::Result<LearnBench> {
             .and_then(serde_json::Value::as_f64)
     };
     Ok(LearnBench {
-        backend: backend_name(),
+        backend,
         steps,
         train_step_paper_s: paper.train_step_s,
         train_step_small_s: small.train_step_s,

@@ -163,7 +163,7 @@ enum Command {
         /// Validate and checkpoint every this many steps.
         #[arg(long, default_value_t = 250)]
         every: u64,
-        /// Compute device: flex (CPU).
+        /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.
         #[arg(long, default_value = "flex")]
         device: String,
         /// Stream every loss term to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
@@ -215,7 +215,7 @@ enum Command {
         /// Episodes run at once (default: the number of cores); the verdicts are the same.
         #[arg(long)]
         jobs: Option<usize>,
-        /// Compute device: flex (CPU).
+        /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.
         #[arg(long, default_value = "flex")]
         device: String,
         /// Print JSON instead of the readable table.
@@ -369,6 +369,9 @@ enum BenchArea {
         /// Skip the PyTorch peer.
         #[arg(long)]
         no_torch: bool,
+        /// Compute device measured: flex (CPU), or wgpu in a build with `--features wgpu`.
+        #[arg(long, default_value = "flex")]
+        device: String,
     },
     /// The desktop teleoperation loop at 1280x720 with physics running and a moving
     /// hand: frame time, physics real-time factor, input-to-target latency (needs a
@@ -836,12 +839,13 @@ fn main() -> anyhow::Result<()> {
                     json,
                     steps,
                     no_torch,
+                    device,
                 },
         } => {
             if !(1..=1000).contains(&steps) {
                 anyhow::bail!("--steps must be between 1 and 1000, got {steps}");
             }
-            let result = vril::bench_learn::learn(steps, !no_torch)
+            let result = vril::bench_learn::learn(steps, !no_torch, &device)
                 .context("running the learn benchmark")?;
             print_result(json, &result.report(), &result)?;
         }

@@ -12,12 +12,13 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vril_sim::tasks::TaskName;
 
+use crate::LearnError;
 use crate::policy::{AuxHead, Inputs, LossWeights, Network, NetworkConfig, loss};
 
-/// The backend, the features it was compiled with, and whether this CPU runs the AVX-512
-/// kernels (`x86-v4` only adds them; the gemm picks AVX2 at run time where the CPU lacks
-/// AVX-512).
-pub fn backend_name() -> String {
+/// The `flex` backend, the features it was compiled with, and whether this CPU runs the
+/// AVX-512 kernels (`x86-v4` only adds them; the gemm picks AVX2 at run time where the
+/// CPU lacks AVX-512).
+pub fn flex_description() -> String {
     let features = if cfg!(feature = "avx512") {
         "simd, rayon, x86-v4"
     } else {
@@ -75,12 +76,16 @@ fn inputs(rng: &mut Pcg64Mcg, config: &NetworkConfig, n: usize, device: &Device)
     }
 }
 
-/// Times one configuration: `steps` Adam steps at batch 64 (after one warm-up) and 30
-/// batch-1 inferences (after 3).
-pub fn time_network(config: &NetworkConfig, steps: usize) -> NetworkTiming {
+/// Times one configuration on `device`: `steps` Adam steps at batch 64 (after one
+/// warm-up) and 30 batch-1 inferences (after 3), each waited for on the device.
+pub fn time_network(
+    config: &NetworkConfig,
+    steps: usize,
+    device: &Device,
+) -> Result<NetworkTiming, LearnError> {
     // The peer's heads: p_t, p_T and an object position (9 + 9 + 3).
     let heads = AuxHead::for_task(TaskName::Pushing);
-    let device = Device::flex();
+    let device = device.clone();
     let train_device = device.clone().autodiff();
     let mut rng = Pcg64Mcg::seed_from_u64(1);
     let mut network = Network::new(config, &heads, 0, &train_device);
@@ -121,6 +126,9 @@ pub fn time_network(config: &NetworkConfig, steps: usize) -> NetworkTiming {
         network = optim.step(1e-3, network, grads);
         // Wait for the step's result before stopping the clock.
         let _ = network.clone().valid();
+        train_device
+            .sync()
+            .map_err(|e| LearnError::Config(format!("the device failed a training step: {e:?}")))?;
         let elapsed = t.elapsed().as_secs_f64();
         if i > 0 {
             times.push(elapsed);
@@ -138,10 +146,10 @@ pub fn time_network(config: &NetworkConfig, steps: usize) -> NetworkTiming {
             inf.push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
-    NetworkTiming {
+    Ok(NetworkTiming {
         config: config.name.clone(),
         parameters,
         train_step_s: train_step,
         infer_ms: median(inf),
-    }
+    })
 }

@@ -7,7 +7,12 @@ use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Autodiff, Backend, Dispatch, Flex, TensorMetadata, backend_extension};
+use burn::backend::{
+    Autodiff, Backend, Dispatch, DispatchDevice, Flex, TensorMetadata, backend_extension,
+};
+use burn::tensor::activation::relu;
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::ConvOptions;
 use burn::tensor::{DType, Tensor, TensorData};
 
 use super::conv::{ConvShape, conv_relu_backward, conv_relu_forward};
@@ -138,15 +143,27 @@ impl<C: CheckpointStrategy> ConvReluBackend for Autodiff<Flex, C> {
     }
 }
 
-/// `relu(conv(x, weight) + bias)` on tensors of any device this vril runs on (`flex`,
-/// with or without autodiff: the one backend it is built with). A GPU backend would add
-/// itself to the extension's list with its own implementation, burn's `relu(conv2d(..))`
-/// at the least: the extension panics on a backend it does not list.
+/// `relu(conv(x, weight) + bias)` on tensors of any device: on `flex` (with or without
+/// autodiff) vril's kernels, through the extension; on any other device (the `wgpu`
+/// build's GPU) burn's own `relu(conv2d(..))`, which is what the extension's kernels are
+/// tested against.
 pub fn conv_relu(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>, stride: usize) -> Tensor<4> {
+    if !on_flex(&x) {
+        let options = ConvOptions::new([stride, stride], [0, 0], [1, 1], 1);
+        return relu(conv2d(x, weight, Some(bias), options));
+    }
     Tensor::from_dispatch(<Dispatch as ConvReluBackend>::conv_relu(
         x.into_dispatch(),
         weight.into_dispatch(),
         bias.into_dispatch(),
         stride,
     ))
+}
+
+/// Whether a tensor lives on `flex`, with or without autodiff.
+fn on_flex(x: &Tensor<4>) -> bool {
+    matches!(
+        x.device().as_dispatch().clone().inner(),
+        DispatchDevice::Flex(_)
+    )
 }

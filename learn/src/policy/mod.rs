@@ -36,14 +36,72 @@ pub const AUX_OUTPUT_M: f32 = 0.1;
 /// The unit of the auxiliary loss.
 pub const AUX_LOSS_M: f32 = 0.001;
 
+/// The compute devices this vril was built with, by the names [`device`] takes.
+pub fn device_names() -> &'static [&'static str] {
+    if cfg!(feature = "wgpu") {
+        &["flex", "wgpu"]
+    } else {
+        &["flex"]
+    }
+}
+
 /// The compute device by name: `flex` (the default: burn's CPU backend with SIMD and
-/// rayon, AVX-512 where the CPU has it).
+/// rayon, AVX-512 where the CPU has it, and vril's own convolutions), or `wgpu` in a
+/// build with the `wgpu` feature (burn's CubeCL backend on wgpu: Vulkan on Linux, the
+/// adapter wgpu's default selection picks, `CUBECL_WGPU_DEFAULT_DEVICE` to choose
+/// another; Mesa's lavapipe where there is no GPU).
+///
+/// The wgpu runtime starts on the first call, which fails with the reason when no
+/// adapter answers; later calls return the same device.
 pub fn device(name: &str) -> Result<Device, LearnError> {
     match name {
         "flex" | "cpu" => Ok(Device::flex()),
+        #[cfg(feature = "wgpu")]
+        "wgpu" | "gpu" => wgpu_device(),
         other => Err(LearnError::Config(format!(
-            "unknown or not compiled device {other:?}: this vril was built with the CPU backend `flex` only"
+            "unknown or not compiled device {other:?}: this vril was built with {}{}",
+            device_names().join(", "),
+            if cfg!(feature = "wgpu") {
+                ""
+            } else {
+                " (`wgpu` needs `cargo build --features wgpu`)"
+            }
         ))),
+    }
+}
+
+/// The wgpu device and its adapter's description, started once per process.
+#[cfg(feature = "wgpu")]
+fn wgpu_runtime() -> Result<&'static (Device, String), LearnError> {
+    static WGPU: std::sync::OnceLock<Result<(Device, String), String>> = std::sync::OnceLock::new();
+    WGPU.get_or_init(|| {
+        let (device, setup) = Device::wgpu_options()
+            .init_with_setup()
+            .map_err(|e| format!("device wgpu: no usable wgpu adapter: {e}"))?;
+        let info = setup.adapter.get_info();
+        Ok((
+            device,
+            format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type),
+        ))
+    })
+    .as_ref()
+    .map_err(|e| LearnError::Config(e.clone()))
+}
+
+#[cfg(feature = "wgpu")]
+fn wgpu_device() -> Result<Device, LearnError> {
+    wgpu_runtime().map(|(device, _)| device.clone())
+}
+
+/// What runs a device of [`device`]'s names: the backend and, for `wgpu`, the adapter.
+pub fn device_description(name: &str) -> Result<String, LearnError> {
+    match name {
+        "flex" | "cpu" => Ok(crate::bench::flex_description()),
+        #[cfg(feature = "wgpu")]
+        "wgpu" | "gpu" => wgpu_runtime().map(|(_, adapter)| {
+            format!("burn 0.22.1 wgpu (CubeCL; convolutions: burn's conv2d) on {adapter}")
+        }),
+        other => device(other).map(|_| other.to_owned()),
     }
 }
 
