@@ -404,10 +404,6 @@ pub struct Episode {
     pub log: Vec<TickRecord>,
 }
 
-/// Ticks an episode's objects get to come to rest, with the gripper held at its start,
-/// before the first command (1 s: the gripper closes for pushing meanwhile).
-pub const SETTLE_TICKS: u32 = 10;
-
 /// A generator for `(task, split, seed)`: the same triple always gives the same stream.
 pub fn episode_rng(task: TaskName, split: Split, seed: u64, stream: u64) -> Pcg64Mcg {
     // SplitMix64 of the mixed inputs: portable and well spread.
@@ -484,15 +480,27 @@ impl Episode {
         Ok(ep)
     }
 
-    /// Puts the gripper at its start pose at once ([`World::place_arm`]: the arm at rest
-    /// where the inverse kinematics put it, never swept through the scene) and lets the
-    /// objects come to rest for [`SETTLE_TICKS`] ticks, before the operator's first
-    /// command (not counted in the episode's ticks).
+    /// Lets objects come to rest with the gripper moved to its start pose, before the
+    /// operator's first command (not counted in the episode's ticks).
     fn settle(&mut self) -> Result<(), SimError> {
+        // Over the objects (1.1 m), above the start, down to it: never through the scene.
         let start = self.state.start;
         let closed = self.task == TaskName::Pushing;
-        self.world.place_arm(Arm::Right, &start, closed)?;
-        for _ in 0..SETTLE_TICKS {
+        let here = self.world.robot().target(Arm::Right);
+        let high = |p: &Isometry3<f64>| {
+            let mut q = *p;
+            q.translation.z = q.translation.z.max(1.1);
+            q
+        };
+        let mut from = here;
+        for to in [high(&here), high(&start), start] {
+            for t in straight_line(&from, &to, 8) {
+                self.world.robot_mut().set_target(Arm::Right, &t, closed)?;
+                self.world.step();
+            }
+            from = to;
+        }
+        for _ in 0..6 {
             self.world
                 .robot_mut()
                 .set_target(Arm::Right, &start, closed)?;

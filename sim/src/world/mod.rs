@@ -379,18 +379,6 @@ impl World {
         &self.robot
     }
 
-    /// Puts `arm` at rest with its tool at `base_from_tool` at once (see
-    /// [`Robot::place_arm`]): the start of an episode, without driving the hand there.
-    pub fn place_arm(
-        &mut self,
-        arm: Arm,
-        base_from_tool: &Isometry3<f64>,
-        gripper_closed: bool,
-    ) -> Result<(), SimError> {
-        self.robot
-            .place_arm(&mut self.physics, arm, base_from_tool, gripper_closed)
-    }
-
     /// The robot, to set targets.
     pub fn robot_mut(&mut self) -> &mut Robot {
         &mut self.robot
