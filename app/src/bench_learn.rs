@@ -1,6 +1,7 @@
 //! `vril bench learn`: the policy network's training step (Adam, batch 64) and batch-1
-//! inference for both configurations on a compiled backend (`flex` on the CPU by default), and the PyTorch peer
-//! (`scripts/bench/torch_policy_ref.py`) in the same invocation when `torch` imports.
+//! inference for both configurations on a compiled backend (`flex` on the CPU by
+//! default), and the PyTorch peer (`scripts/bench/torch_policy_ref.py`) in the same
+//! invocation when `torch` imports.
 
 use anyhow::Context;
 use serde::Serialize;

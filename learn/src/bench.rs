@@ -85,7 +85,6 @@ pub fn time_network(
 ) -> Result<NetworkTiming, LearnError> {
     // The peer's heads: p_t, p_T and an object position (9 + 9 + 3).
     let heads = AuxHead::for_task(TaskName::Pushing);
-    let device = device.clone();
     let train_device = device.clone().autodiff();
     let mut rng = Pcg64Mcg::seed_from_u64(1);
     let mut network = Network::new(config, &heads, 0, &train_device);
@@ -136,7 +135,7 @@ pub fn time_network(
     }
     let train_step = median(times);
     let model = network.valid();
-    let one = inputs(&mut rng, config, 1, &device);
+    let one = inputs(&mut rng, config, 1, device);
     let mut inf = Vec::new();
     for i in 0..33 {
         let t = Instant::now();
