@@ -1,6 +1,7 @@
-//! The PR2-like robot in rapier: two 7-DoF arms with parallel grippers and a pan/tilt
-//! head, each a multibody rooted at the fixed torso, built from the URDF. The robot owns
-//! its controllers, governors and 10 Hz targets; [`crate::World`] steps it.
+//! The PR2-like robot in rapier: two 7-DoF arms with parallel grippers, each a multibody
+//! rooted at the fixed torso, and a pan/tilt head of two kinematic bodies, built from the
+//! URDF. The robot owns its controllers, governors and 10 Hz targets; [`crate::World`]
+//! steps it.
 
 use std::collections::VecDeque;
 
@@ -66,7 +67,9 @@ impl Default for GripperConfig {
     }
 }
 
-/// Head settings: position control of pan and tilt.
+/// Head settings. The head is position-controlled: its pan and tilt move to the
+/// commanded angles at the URDF joints' velocity limits, and nothing pushes it off them
+/// (it is kinematic, as the paper's head was frozen between resets).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct HeadConfig {
@@ -74,10 +77,6 @@ pub struct HeadConfig {
     pub pan: f64,
     /// Initial and default tilt (rad, positive looks down).
     pub tilt: f64,
-    /// Position gain (N m/rad).
-    pub stiffness: f64,
-    /// Velocity gain (N m s/rad).
-    pub damping: f64,
 }
 
 impl Default for HeadConfig {
@@ -85,8 +84,6 @@ impl Default for HeadConfig {
         Self {
             pan: 0.0,
             tilt: 1.0,
-            stiffness: 40.0,
-            damping: 4.0,
         }
     }
 }
@@ -222,13 +219,64 @@ struct ArmRig {
     history: VecDeque<GripperPoints>,
 }
 
+/// One head joint: where it sits on its parent link and what it turns about.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct HeadJoint {
+    parent_from_joint: Isometry3<f64>,
+    axis: Vector3<f64>,
+    limits: (f64, f64),
+    /// Speed the joint moves to its command at (rad/s, the URDF's velocity limit).
+    max_speed: f64,
+}
+
+/// The head: pan then tilt, two kinematic bodies on the torso. A multibody of its own
+/// cost a mass matrix every step for a part nothing touches and the paper held still.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 struct HeadRig {
-    joints: Vec<JointRig>,
-    limits: [(f64, f64); 2],
-    effort: [f64; 2],
+    /// The pan link's and the tilt link's bodies.
+    bodies: [RigidBodyHandle; 2],
+    world_from_torso: Isometry3<f64>,
+    joints: [HeadJoint; 2],
+    /// Where the head is (pan, tilt), rad.
+    angles: [f64; 2],
     command: [f64; 2],
     tilt_from_camera: Isometry3<f64>,
+}
+
+impl HeadRig {
+    /// World poses of the pan and the tilt link at `angles`.
+    fn link_poses(&self, angles: [f64; 2]) -> [Isometry3<f64>; 2] {
+        let [pan, tilt] = &self.joints;
+        let world_from_pan = self.world_from_torso
+            * pan.parent_from_joint
+            * joint_motion(JointKind::Revolute, &pan.axis, angles[0]);
+        let world_from_tilt = world_from_pan
+            * tilt.parent_from_joint
+            * joint_motion(JointKind::Revolute, &tilt.axis, angles[1]);
+        [world_from_pan, world_from_tilt]
+    }
+
+    /// Moves the angles one physics step of `dt` seconds toward the command and, when
+    /// they moved, hands the bodies their next kinematic poses.
+    fn advance(&mut self, bodies: &mut RigidBodySet, dt: f64) {
+        let mut moved = false;
+        for (k, j) in self.joints.iter().enumerate() {
+            let step =
+                (self.command[k] - self.angles[k]).clamp(-j.max_speed * dt, j.max_speed * dt);
+            if step != 0.0 {
+                self.angles[k] += step;
+                moved = true;
+            }
+        }
+        if moved {
+            let poses = self.link_poses(self.angles);
+            for (h, pose) in self.bodies.iter().zip(poses.iter()) {
+                if let Some(b) = bodies.get_mut(*h) {
+                    b.set_next_kinematic_position(to_rapier(pose));
+                }
+            }
+        }
+    }
 }
 
 /// The robot: its rapier bodies, controllers and targets.
@@ -760,55 +808,36 @@ impl Robot {
             });
         }
 
-        // Head: pan and tilt, a multibody of its own.
-        let mount = physics.bodies.insert(
-            RigidBodyBuilder::fixed()
-                .pose(to_rapier(&base_from_torso))
-                .build(),
-        );
-        let mut b = ChainBuilder {
-            desc: &desc,
-            physics: &mut *physics,
-        };
-        let (pan, pan_pose) = b.add_joint(
-            "head_pan_joint",
-            mount,
-            &base_from_torso,
-            config.head.pan,
-            0.5,
-            JointModel::Multibody,
-        )?;
-        let (tilt, _) = b.add_joint(
-            "head_tilt_joint",
-            pan.child,
-            &pan_pose,
-            config.head.tilt,
-            0.5,
-            JointModel::Multibody,
-        )?;
-        let mut limits = [(0.0, 0.0); 2];
-        let mut effort = [0.0; 2];
-        for (k, name) in ["head_pan_joint", "head_tilt_joint"].iter().enumerate() {
+        // Head: pan and tilt, two kinematic bodies (see `HeadRig`).
+        let head_joint = |name: &str| {
             let j = desc.joint(name).ok_or_else(|| SimError::Urdf {
                 file: source.clone(),
                 msg: format!("no {name}"),
             })?;
-            limits[k] = j
+            let link = desc.link(&j.child).ok_or_else(|| SimError::Urdf {
+                file: source.clone(),
+                msg: format!("no link {}", j.child),
+            })?;
+            let limits = j
                 .limits
                 .unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
-            effort[k] = j.effort;
-        }
+            let max_speed = if j.velocity > 0.0 { j.velocity } else { 1.0 };
+            Ok::<_, SimError>((
+                HeadJoint {
+                    parent_from_joint: j.parent_from_joint,
+                    axis: j.axis,
+                    limits,
+                    max_speed,
+                },
+                link,
+            ))
+        };
+        let (pan, pan_link) = head_joint("head_pan_joint")?;
+        let (tilt, tilt_link) = head_joint("head_tilt_joint")?;
         let command = [
-            config.head.pan.clamp(limits[0].0, limits[0].1),
-            config.head.tilt.clamp(limits[1].0, limits[1].1),
+            config.head.pan.clamp(pan.limits.0, pan.limits.1),
+            config.head.tilt.clamp(tilt.limits.0, tilt.limits.1),
         ];
-        set_multibody_coords(
-            physics,
-            &[&pan, &tilt],
-            &command,
-            &[0.5, 0.5],
-            &[0.05, 0.05],
-        );
         let mut tilt_from_camera = Isometry3::identity();
         for name in ["head_camera_joint", "head_camera_optical_joint"] {
             let j = desc.joint(name).ok_or_else(|| SimError::Urdf {
@@ -817,13 +846,31 @@ impl Robot {
             })?;
             tilt_from_camera *= j.parent_from_joint;
         }
-        let head = HeadRig {
-            joints: vec![pan, tilt],
-            limits,
-            effort,
+        let mut head = HeadRig {
+            bodies: [RigidBodyHandle::invalid(); 2],
+            world_from_torso: base_from_torso,
+            joints: [pan, tilt],
+            angles: command,
             command,
             tilt_from_camera,
         };
+        let poses = head.link_poses(command);
+        for (k, link) in [pan_link, tilt_link].into_iter().enumerate() {
+            let body = physics.bodies.insert(
+                RigidBodyBuilder::kinematic_position_based()
+                    .pose(to_rapier(&poses[k]))
+                    .build(),
+            );
+            add_link_colliders(
+                &mut physics.colliders,
+                &mut physics.bodies,
+                body,
+                link,
+                &Isometry3::identity(),
+                0.5,
+            );
+            head.bodies[k] = body;
+        }
 
         Ok(Self {
             config,
@@ -957,30 +1004,25 @@ impl Robot {
                 "pan {pan}, tilt {tilt} must be finite"
             )));
         }
-        let l = self.head.limits;
-        self.head.command = [pan.clamp(l[0].0, l[0].1), tilt.clamp(l[1].0, l[1].1)];
+        let [p, t] = &self.head.joints;
+        self.head.command = [
+            pan.clamp(p.limits.0, p.limits.1),
+            tilt.clamp(t.limits.0, t.limits.1),
+        ];
         Ok(())
     }
 
-    /// Measured head (pan, tilt) in rad.
-    pub(crate) fn head_angles(&self, physics: &PhysicsWorld) -> (f64, f64) {
-        (
-            joint_coord(physics, &self.head.joints[0]).0,
-            joint_coord(physics, &self.head.joints[1]).0,
-        )
+    /// Head (pan, tilt) in rad, where it is now (it moves toward the command).
+    pub(crate) fn head_angles(&self) -> (f64, f64) {
+        (self.head.angles[0], self.head.angles[1])
     }
 
-    /// The head camera's optical-frame pose and intrinsics, read from `physics`, which
-    /// must be the robot's own ([`crate::World::head_camera`] is the public way in).
-    pub(crate) fn head_camera(&self, physics: &PhysicsWorld) -> HeadCamera {
-        // Invariant: the robot's bodies live in its world's physics, which only `World`
-        // mutates and never removes a robot body from; the fallback is unreachable.
-        let tilt = physics
-            .bodies
-            .get(self.head.joints[1].child)
-            .map_or_else(Isometry3::identity, |b| from_rapier(b.position()));
+    /// The head camera's optical-frame pose and intrinsics, from the head's angles (the
+    /// poses its bodies are moved to).
+    pub(crate) fn head_camera(&self) -> HeadCamera {
+        let [_, world_from_tilt] = self.head.link_poses(self.head.angles);
         HeadCamera {
-            world_from_camera: tilt * self.head.tilt_from_camera,
+            world_from_camera: world_from_tilt * self.head.tilt_from_camera,
             intrinsics: self.intrinsics,
         }
     }
@@ -1007,7 +1049,7 @@ impl Robot {
             .iter()
             .flat_map(|a| a.joints.iter().chain(a.fingers.iter()).map(|j| j.child))
             .collect();
-        v.extend(self.head.joints.iter().map(|j| j.child));
+        v.extend(self.head.bodies);
         v
     }
 
@@ -1043,12 +1085,12 @@ impl Robot {
 
     /// Computes and applies all joint efforts for one physics step.
     pub(crate) fn actuate(&mut self, physics: &mut PhysicsWorld) {
-        // The bodies of `link_bodies`, without collecting them (this runs every step).
+        // The dynamic bodies of `link_bodies` (not the kinematic head), without collecting
+        // them (this runs every step).
         let links = self
             .arms
             .iter()
             .flat_map(|a| a.joints.iter().chain(a.fingers.iter()))
-            .chain(self.head.joints.iter())
             .map(|j| j.child);
         for h in links {
             if let Some(b) = physics.bodies.get_mut(h) {
@@ -1094,13 +1136,8 @@ impl Robot {
             }
             rig.reference.advance();
         }
-        let h = &cfg.head;
-        for (k, j) in self.head.joints.iter().enumerate() {
-            let (q, qd) = joint_coord(physics, j);
-            let tau = (h.stiffness * (self.head.command[k] - q) - h.damping * qd)
-                .clamp(-self.head.effort[k], self.head.effort[k]);
-            apply_joint_effort(&mut physics.bodies, j, tau);
-        }
+        let dt = tick_s / f64::from(self.steps_per_tick.max(1));
+        self.head.advance(&mut physics.bodies, dt);
     }
 
     /// Records the gripper points of this 10 Hz tick into the history.

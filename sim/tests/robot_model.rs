@@ -72,6 +72,31 @@ fn head_camera_follows_pan_and_tilt_and_sees_the_table() {
         (pan - 0.5).abs() < 0.02 && (tilt - 0.3).abs() < 0.02,
         "head at {pan}, {tilt}"
     );
+    // The camera turned with the pan, and it rides on the head's drawn tilt link: the
+    // link body sits where it sat before relative to the camera.
+    let moved = w.head_camera();
+    let fwd = moved.world_from_camera.rotation * nalgebra::Vector3::z();
+    assert!(
+        (fwd.y.atan2(fwd.x) - 0.5).abs() < 0.02,
+        "camera looks at {fwd:?}"
+    );
+    let tilt_link = |w: &vril_sim::World, cam: &vril_sim::HeadCamera| {
+        let bodies = w.robot().link_bodies();
+        let body = bodies
+            .last()
+            .and_then(|h| w.physics().bodies.get(*h))
+            .unwrap();
+        cam.world_from_camera.inverse() * vril_sim::convert::from_rapier(body.position())
+    };
+    let mut fresh = world();
+    let fresh_cam = fresh.head_camera();
+    fresh.step();
+    let (before, after) = (tilt_link(&fresh, &fresh_cam), tilt_link(&w, &moved));
+    assert!(
+        (before.translation.vector - after.translation.vector).norm() < 1e-4
+            && before.rotation.angle_to(&after.rotation) < 1e-4,
+        "the tilt link moved against the camera: {before:?} then {after:?}"
+    );
 }
 
 #[test]

@@ -692,12 +692,13 @@ impl World {
 
     /// The head camera's optical-frame pose and intrinsics.
     pub fn head_camera(&self) -> crate::HeadCamera {
-        self.robot.head_camera(&self.physics)
+        self.robot.head_camera()
     }
 
-    /// Measured head (pan, tilt) in rad.
+    /// Head (pan, tilt) in rad, where it is now: it moves toward [`crate::Robot::set_head`]'s
+    /// command at the joints' velocity limits.
     pub fn head_angles(&self) -> (f64, f64) {
-        self.robot.head_angles(&self.physics)
+        self.robot.head_angles()
     }
 
     /// `base_from_tool` of `arm` read from the simulated bodies (not from the model):
