@@ -574,6 +574,53 @@ fn set_multibody_coords(
     }
 }
 
+/// A few deterministic starting points for the inverse kinematics of `arm`: shoulder
+/// rolls and elbows that cover the arm's ways of reaching the table.
+fn ik_seeds(arm: Arm) -> impl Iterator<Item = ArmVector> {
+    let s = if arm == Arm::Right { 1.0 } else { -1.0 };
+    [
+        (-0.5, -1.6),
+        (0.0, -1.2),
+        (-1.5, -1.8),
+        (0.5, -0.8),
+        (-2.5, -1.6),
+        (-3.0, -1.4),
+    ]
+    .into_iter()
+    .map(move |(roll, elbow)| {
+        ArmVector::from_column_slice(&[-0.3 * s, 0.3, roll * s, elbow, 0.0, -1.2, 0.0])
+    })
+}
+
+/// The inverse kinematics of `base_from_tool` from each of `seeds`: among the solutions
+/// that reach the pose, the one `prefer` scores highest; the smallest error when none
+/// does. Returns `(q, position error, rotation error)`.
+fn best_inverse(
+    kin: &ArmKinematics,
+    base_from_tool: &Isometry3<f64>,
+    seeds: impl Iterator<Item = ArmVector>,
+    prefer: impl Fn(&ArmVector) -> f64,
+) -> (ArmVector, f64, f64) {
+    let mut best = (ArmVector::zeros(), f64::INFINITY, f64::INFINITY);
+    let mut best_score = f64::NEG_INFINITY;
+    for seed in seeds {
+        let sol = kin.inverse(base_from_tool, &seed, 500);
+        let score = prefer(&sol.0);
+        let converged = sol.1 < 1e-4 && sol.2 < 1e-4;
+        let best_converged = best.1 < 1e-4 && best.2 < 1e-4;
+        let better = if converged && best_converged {
+            score > best_score
+        } else {
+            sol.1 + 0.1 * sol.2 < best.1 + 0.1 * best.2
+        };
+        if better {
+            best = sol;
+            best_score = score;
+        }
+    }
+    best
+}
+
 /// Adds an arm as fixed colliders at joint positions `q` (fingers at `finger_q`).
 fn add_parked_arm(
     physics: &mut PhysicsWorld,
@@ -683,36 +730,10 @@ impl Robot {
                 Arm::Right => config.home_right.isometry(),
                 Arm::Left => config.home_left.isometry(),
             };
-            let s = if arm == Arm::Right { 1.0 } else { -1.0 };
-            // A few deterministic seeds. Among the solutions that reach the pose, the one
-            // with the highest elbow wins: it keeps the forearm off the table, and it is
-            // the rest posture the controller's null space holds.
-            let mut best = (ArmVector::zeros(), f64::INFINITY, f64::INFINITY);
-            let mut best_elbow = f64::NEG_INFINITY;
-            for (roll, elbow) in [
-                (-0.5, -1.6),
-                (0.0, -1.2),
-                (-1.5, -1.8),
-                (0.5, -0.8),
-                (-2.5, -1.6),
-                (-3.0, -1.4),
-            ] {
-                let seed =
-                    ArmVector::from_column_slice(&[-0.3 * s, 0.3, roll * s, elbow, 0.0, -1.2, 0.0]);
-                let sol = kin.inverse(&home, &seed, 500);
-                let elbow_z = kin.joint_origins(&sol.0)[3].z;
-                let converged = sol.1 < 1e-4 && sol.2 < 1e-4;
-                let best_converged = best.1 < 1e-4 && best.2 < 1e-4;
-                let better = if converged && best_converged {
-                    elbow_z > best_elbow
-                } else {
-                    sol.1 + 0.1 * sol.2 < best.1 + 0.1 * best.2
-                };
-                if better {
-                    best = sol;
-                    best_elbow = elbow_z;
-                }
-            }
+            // Among the solutions that reach the pose, the one with the highest elbow wins:
+            // it keeps the forearm off the table, and it is the rest posture the
+            // controller's null space holds.
+            let best = best_inverse(&kin, &home, ik_seeds(arm), |q| kin.joint_origins(q)[3].z);
             let (q0, pos_err, rot_err) = best;
             if pos_err > 1e-3 || rot_err > 1e-3 {
                 return Err(SimError::Config(format!(
@@ -918,6 +939,108 @@ impl Robot {
         rig.reference.retarget(target);
         rig.gripper_closed = gripper_closed;
         Ok(interventions)
+    }
+
+    /// Puts `arm` at rest at joint positions `q` at once: every link and finger moved
+    /// with them at zero velocity, the target `base_from_target`, the gripper-point
+    /// history at the tool's new pose, the gripper commanded `gripper_closed`. An
+    /// episode's start, in place of driving the hand there through the scene. Positions
+    /// outside the joint limits or not finite are an error, and the arm is left as it was.
+    pub(crate) fn place_arm(
+        &mut self,
+        physics: &mut PhysicsWorld,
+        arm: Arm,
+        q: &ArmVector,
+        base_from_target: &Isometry3<f64>,
+        gripper_closed: bool,
+    ) -> Result<(), SimError> {
+        let steps_per_tick = self.steps_per_tick;
+        let offset = self.config.gripper.point_offset_m;
+        let rig = self.rig_mut(arm);
+        if rig.parked {
+            return Err(SimError::InvalidTarget {
+                arm,
+                msg: "the arm is parked (RobotConfig::left_arm_active = false)".into(),
+            });
+        }
+        let mut clamped = *q;
+        rig.kin.clamp_to_limits(&mut clamped);
+        if clamped != *q || q.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::InvalidTarget {
+                arm,
+                msg: format!(
+                    "joint positions {:?} are not finite or outside the joint limits",
+                    q.as_slice()
+                ),
+            });
+        }
+        let q = *q;
+        let palm = rig.joints.get(ARM_DOF - 1).map(|j| j.child);
+        let palm_before = palm
+            .and_then(|h| physics.bodies.get(h))
+            .map(|b| from_rapier(b.position()));
+        // The arm's multibody: displace each joint by its change, stop it, and write the
+        // links' poses back to their bodies.
+        let Some(link) = rig
+            .joints
+            .first()
+            .and_then(|j| physics.multibody_joints.rigid_body_link(j.child).copied())
+        else {
+            return Err(SimError::InvalidTarget {
+                arm,
+                msg: "the arm has no multibody".into(),
+            });
+        };
+        let links: Vec<Option<usize>> = rig
+            .joints
+            .iter()
+            .map(|j| {
+                physics
+                    .multibody_joints
+                    .rigid_body_link(j.child)
+                    .map(|l| l.id)
+            })
+            .collect();
+        if let Some(mb) = physics.multibody_joints.get_multibody_mut(link.multibody) {
+            let mut disp = vec![0.0f32; mb.ndofs()];
+            for (i, id) in links.iter().enumerate() {
+                if let Some(l) = id.and_then(|id| mb.link(id)) {
+                    disp[l.assembly_id()] = (q[i] - rig.state.q[i]) as f32;
+                }
+            }
+            mb.apply_displacements(&disp);
+            mb.generalized_velocity_mut().fill(0.0);
+            mb.forward_kinematics(&physics.bodies, true);
+            mb.update_rigid_bodies(&mut physics.bodies, true);
+        }
+        for joint in &rig.joints {
+            if let Some(b) = physics.bodies.get_mut(joint.child) {
+                b.set_linvel(Vec3::ZERO, true);
+                b.set_angvel(Vec3::ZERO, true);
+            }
+        }
+        // The fingers hang on the palm by impulse joints: carry them along.
+        let palm_after = palm
+            .and_then(|h| physics.bodies.get(h))
+            .map(|b| from_rapier(b.position()));
+        if let (Some(before), Some(after)) = (palm_before, palm_after) {
+            let moved = after * before.inverse();
+            for finger in &rig.fingers {
+                if let Some(b) = physics.bodies.get_mut(finger.child) {
+                    let pose = moved * from_rapier(b.position());
+                    b.set_position(to_rapier(&pose), true);
+                    b.set_linvel(Vec3::ZERO, true);
+                    b.set_angvel(Vec3::ZERO, true);
+                }
+            }
+        }
+        rig.state = ArmState::new(&rig.kin, q, ArmVector::zeros());
+        rig.reference = Reference::at(*base_from_target, steps_per_tick);
+        rig.gripper_closed = gripper_closed;
+        rig.torques = ArmVector::zeros();
+        let points = gripper_points(&rig.state.tool, offset);
+        rig.history = std::iter::repeat_n(points, POINT_HISTORY).collect();
+        Ok(())
     }
 
     /// The last accepted target of `arm` (base frame).

@@ -239,3 +239,63 @@ fn holding_half_a_kilogram_the_gripper_still_reaches_its_targets_within_a_centim
         expected_sag * 1000.0
     );
 }
+
+/// An episode's start: the arm driven to a pose once and then put at those joints at once
+/// (no sweep through the scene) is at rest there, the simulated bodies agree with the
+/// controller's model, the fingers came along, and it stays put when held; joints outside
+/// their limits are refused and the arm is left untouched.
+#[test]
+fn an_arm_placed_at_driven_joints_rests_there_with_its_fingers() {
+    let mut w = world();
+    let gap = w.robot().gripper_gap(Arm::Right);
+    for target in [
+        pose(0.55, -0.2, 0.85, 0.0, FRAC_PI_2, 0.0),
+        pose(0.65, -0.35, 0.95, 0.0, FRAC_PI_4, 0.3),
+        pose(0.5, -0.05, 0.8, 0.0, FRAC_PI_2, -0.4),
+    ] {
+        let q = vril_sim::tasks::driven_start(w.config(), &target, false).expect("reachable");
+        w.place_arm(Arm::Right, &q, &target, false)
+            .expect("within the limits");
+        assert_eq!(w.robot().joint_positions(Arm::Right), q);
+        let (dp, da) = error_to(&w, &target);
+        assert!(dp < 0.005 && da < 1.0, "placed {dp} m, {da} deg off");
+        let bodies = w.tool_pose_from_bodies(Arm::Right);
+        let model = w.robot().tool_pose(Arm::Right);
+        assert!(
+            (bodies.translation.vector - model.translation.vector).norm() < 1e-3,
+            "bodies {bodies:?} and model {model:?} disagree"
+        );
+        // An episode's objects settle for SETTLE_TICKS with the hand held there.
+        common::hold(
+            &mut w,
+            Arm::Right,
+            &target,
+            false,
+            vril_sim::tasks::SETTLE_TICKS as usize,
+        );
+        let (dp, da) = error_to(&w, &target);
+        assert!(dp < 0.005 && da < 1.0, "held: {dp} m, {da} deg off");
+        // At rest: the tool moves under 1 mm in the next tick.
+        let before = w.robot().tool_pose(Arm::Right).translation.vector;
+        common::hold(&mut w, Arm::Right, &target, false, 1);
+        let moved = (w.robot().tool_pose(Arm::Right).translation.vector - before).norm();
+        assert!(moved < 1e-3, "the tool still moved {moved} m in a tick");
+        let now = w.robot().gripper_gap(Arm::Right);
+        assert!((now - gap).abs() < 2e-3, "finger gap {gap} -> {now}");
+        let history = w.robot().gripper_point_history(Arm::Right);
+        assert!(history.iter().all(|v| v.is_finite()), "history {history:?}");
+    }
+    let before = w.robot().joint_positions(Arm::Right);
+    let target = w.robot().target(Arm::Right);
+    let mut bent_backwards = before;
+    bent_backwards[3] = 1.0; // the elbow flexes only to 0
+    let mut nan = before;
+    nan[0] = f64::NAN;
+    for bad in [bent_backwards, nan] {
+        assert!(
+            w.place_arm(Arm::Right, &bad, &target, false).is_err(),
+            "{bad:?} was placed"
+        );
+        assert_eq!(w.robot().joint_positions(Arm::Right), before);
+    }
+}

@@ -27,7 +27,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 
 use crate::SimError;
-use crate::kinematics::Arm;
+use crate::kinematics::{Arm, ArmVector};
 use crate::motion::{Segment, Style, straight_line};
 use crate::scene::Marker;
 use crate::world::{ClothId, ObjectId, World, WorldConfig};
@@ -404,6 +404,69 @@ pub struct Episode {
     pub log: Vec<TickRecord>,
 }
 
+/// Ticks an episode's objects get to come to rest, with the gripper held at its start,
+/// before the first command (1 s: the gripper closes for pushing meanwhile).
+pub const SETTLE_TICKS: u32 = 10;
+
+/// Start configurations already driven in this process, by (world configuration less
+/// its seed, start pose, gripper command).
+static DRIVEN_STARTS: std::sync::Mutex<Vec<(String, ArmVector)>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// The right arm's joint positions once its hand has been driven from home to `start`:
+/// up to 1.1 m, over to above the start, down to it (never through the scene), 8 ticks
+/// each, then held for 6, in a world of `config` with nothing on the table. The hand's
+/// way there touches nothing, so this is where an episode's arm gets to, whatever its
+/// objects are; the arm's configuration (which way the elbow and the wrist turned) is
+/// that of the controller's motion, which the scripted operators were written against.
+/// Driven once per process for each configuration and start pose (a few per task):
+/// the rest are placed there at once.
+pub fn driven_start(
+    config: &WorldConfig,
+    start: &Isometry3<f64>,
+    closed: bool,
+) -> Result<ArmVector, SimError> {
+    let config = WorldConfig {
+        seed: 0,
+        ..config.clone()
+    };
+    let key = format!("{config:?}|{start:?}|{closed}");
+    if let Ok(cache) = DRIVEN_STARTS.lock()
+        && let Some((_, q)) = cache.iter().find(|(k, _)| *k == key)
+    {
+        return Ok(*q);
+    }
+    let mut world = World::new(config)?;
+    let here = world.robot().target(Arm::Right);
+    let high = |p: &Isometry3<f64>| {
+        let mut q = *p;
+        q.translation.z = q.translation.z.max(1.1);
+        q
+    };
+    let mut from = here;
+    for to in [high(&here), high(start), *start] {
+        for t in straight_line(&from, &to, 8) {
+            world.robot_mut().set_target(Arm::Right, &t, closed)?;
+            world.step();
+        }
+        from = to;
+    }
+    for _ in 0..6 {
+        world.robot_mut().set_target(Arm::Right, start, closed)?;
+        world.step();
+    }
+    // The joint-limit constraints let a joint pressed on its limit past it by a hair.
+    let mut q = world.robot().joint_positions(Arm::Right);
+    world.robot().kinematics(Arm::Right).clamp_to_limits(&mut q);
+    if let Ok(mut cache) = DRIVEN_STARTS.lock() {
+        if cache.len() >= 64 {
+            cache.remove(0);
+        }
+        cache.push((key, q));
+    }
+    Ok(q)
+}
+
 /// A generator for `(task, split, seed)`: the same triple always gives the same stream.
 pub fn episode_rng(task: TaskName, split: Split, seed: u64, stream: u64) -> Pcg64Mcg {
     // SplitMix64 of the mixed inputs: portable and well spread.
@@ -480,27 +543,16 @@ impl Episode {
         Ok(ep)
     }
 
-    /// Lets objects come to rest with the gripper moved to its start pose, before the
-    /// operator's first command (not counted in the episode's ticks).
+    /// Puts the arm where driving the hand from home to its start pose puts it (see
+    /// [`driven_start`]) at once, and lets the objects come to rest for [`SETTLE_TICKS`]
+    /// ticks with the hand held there, before the operator's first command (not counted
+    /// in the episode's ticks).
     fn settle(&mut self) -> Result<(), SimError> {
-        // Over the objects (1.1 m), above the start, down to it: never through the scene.
         let start = self.state.start;
         let closed = self.task == TaskName::Pushing;
-        let here = self.world.robot().target(Arm::Right);
-        let high = |p: &Isometry3<f64>| {
-            let mut q = *p;
-            q.translation.z = q.translation.z.max(1.1);
-            q
-        };
-        let mut from = here;
-        for to in [high(&here), high(&start), start] {
-            for t in straight_line(&from, &to, 8) {
-                self.world.robot_mut().set_target(Arm::Right, &t, closed)?;
-                self.world.step();
-            }
-            from = to;
-        }
-        for _ in 0..6 {
+        let q = driven_start(self.world.config(), &start, closed)?;
+        self.world.place_arm(Arm::Right, &q, &start, closed)?;
+        for _ in 0..SETTLE_TICKS {
             self.world
                 .robot_mut()
                 .set_target(Arm::Right, &start, closed)?;

@@ -379,6 +379,20 @@ impl World {
         &self.robot
     }
 
+    /// Puts `arm` at rest at joint positions `q` at once, its target `base_from_target`
+    /// and its gripper commanded `gripper_closed`: the start of an episode, without
+    /// driving the hand there. Positions outside the joint limits are an error.
+    pub fn place_arm(
+        &mut self,
+        arm: Arm,
+        q: &crate::ArmVector,
+        base_from_target: &Isometry3<f64>,
+        gripper_closed: bool,
+    ) -> Result<(), SimError> {
+        self.robot
+            .place_arm(&mut self.physics, arm, q, base_from_target, gripper_closed)
+    }
+
     /// The robot, to set targets.
     pub fn robot_mut(&mut self) -> &mut Robot {
         &mut self.robot
