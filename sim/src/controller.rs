@@ -91,8 +91,7 @@ pub struct ArmState {
 impl ArmState {
     /// State at `q`, `qd`.
     pub fn new(kin: &ArmKinematics, q: ArmVector, qd: ArmVector) -> Self {
-        let (tool, jacobian) = kin.jacobian(&q);
-        let (elbow_height_gradient, elbow_drop_m) = kin.elbow_height_gradient(&q);
+        let (tool, jacobian, elbow_height_gradient, elbow_drop_m) = kin.controller_terms(&q);
         Self {
             q,
             qd,

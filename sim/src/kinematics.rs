@@ -155,6 +155,13 @@ impl ArmKinematics {
 
     /// Tool pose and the geometric Jacobian of the tool point at `q`.
     pub fn jacobian(&self, q: &ArmVector) -> (Isometry3<f64>, ArmJacobian) {
+        let (tool, axes) = self.joint_axes(q);
+        (tool, tool_jacobian(&tool, &axes))
+    }
+
+    /// Tool pose, the joints' origins and axes (base frame) at `q`: one pass of the
+    /// forward kinematics for everything the controller needs.
+    fn joint_axes(&self, q: &ArmVector) -> (Isometry3<f64>, JointAxes) {
         let mut t = Isometry3::identity();
         let mut axes = [(Vector3::zeros(), Vector3::zeros()); ARM_DOF];
         for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
@@ -162,46 +169,28 @@ impl ArmKinematics {
             axes[i] = (t.translation.vector, t.rotation * s.axis);
             t *= revolute(&s.axis, qi);
         }
-        let tool = t * self.last_from_tool;
-        let p = tool.translation.vector;
-        let mut j = ArmJacobian::zeros();
-        for (i, (o, a)) in axes.iter().enumerate() {
-            let lin = a.cross(&(p - o));
-            j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
-            j.fixed_view_mut::<3, 1>(3, i).copy_from(a);
-        }
-        (tool, j)
+        (t * self.last_from_tool, axes)
+    }
+
+    /// What the controller reads of the arm at `q`, from one pass of the forward
+    /// kinematics: the tool pose, its Jacobian, and the elbow's height gradient and drop
+    /// (see [`ArmKinematics::elbow_height_gradient`]).
+    pub fn controller_terms(&self, q: &ArmVector) -> (Isometry3<f64>, ArmJacobian, ArmVector, f64) {
+        let (tool, axes) = self.joint_axes(q);
+        let (g, drop) = elbow_terms(&axes);
+        (tool, tool_jacobian(&tool, &axes), g, drop)
     }
 
     /// Positions of the seven joint origins (base frame) at `q`, shoulder first.
     pub fn joint_origins(&self, q: &ArmVector) -> [Vector3<f64>; ARM_DOF] {
-        let mut t = Isometry3::identity();
-        let mut out = [Vector3::zeros(); ARM_DOF];
-        for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
-            t *= s.prev_from_joint;
-            out[i] = t.translation.vector;
-            t *= revolute(&s.axis, qi);
-        }
-        out
+        self.joint_axes(q).1.map(|(origin, _)| origin)
     }
 
     /// Gradient of the elbow's height with respect to the joint positions (m/rad): how
     /// much each joint above the elbow raises it; and how far the elbow hangs below the
     /// wrist (m, negative when above).
     pub fn elbow_height_gradient(&self, q: &ArmVector) -> (ArmVector, f64) {
-        let mut t = Isometry3::identity();
-        let mut axes = [(Vector3::zeros(), Vector3::zeros()); ARM_DOF];
-        for (i, (s, &qi)) in self.segments.iter().zip(q.iter()).enumerate() {
-            t *= s.prev_from_joint;
-            axes[i] = (t.translation.vector, t.rotation * s.axis);
-            t *= revolute(&s.axis, qi);
-        }
-        let elbow = axes[ELBOW].0;
-        let mut g = ArmVector::zeros();
-        for (i, (o, a)) in axes.iter().enumerate().take(ELBOW) {
-            g[i] = a.cross(&(elbow - o)).z;
-        }
-        (g, axes[WRIST].0.z - elbow.z)
+        elbow_terms(&self.joint_axes(q).1)
     }
 
     /// Clamps `q` into the joint limits.
@@ -251,6 +240,32 @@ impl ArmKinematics {
         let e = pose_error(&self.forward(&q), base_from_tool);
         (q, e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm())
     }
+}
+
+/// Each joint's origin and axis in the base frame, shoulder first.
+type JointAxes = [(Vector3<f64>, Vector3<f64>); ARM_DOF];
+
+/// The geometric Jacobian of the tool point from the joints' origins and axes.
+fn tool_jacobian(tool: &Isometry3<f64>, axes: &JointAxes) -> ArmJacobian {
+    let p = tool.translation.vector;
+    let mut j = ArmJacobian::zeros();
+    for (i, (o, a)) in axes.iter().enumerate() {
+        let lin = a.cross(&(p - o));
+        j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+        j.fixed_view_mut::<3, 1>(3, i).copy_from(a);
+    }
+    j
+}
+
+/// The elbow's height gradient and how far it hangs below the wrist, from the joints'
+/// origins and axes.
+fn elbow_terms(axes: &JointAxes) -> (ArmVector, f64) {
+    let elbow = axes[ELBOW].0;
+    let mut g = ArmVector::zeros();
+    for (i, (o, a)) in axes.iter().enumerate().take(ELBOW) {
+        g[i] = a.cross(&(elbow - o)).z;
+    }
+    (g, axes[WRIST].0.z - elbow.z)
 }
 
 /// 6-D error `(position, rotation vector)` that takes `actual` to `target`, base frame.
