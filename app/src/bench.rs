@@ -3,10 +3,9 @@
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Isometry3, Vector3};
 use serde::Serialize;
 use vril_sim::rapier3d::prelude::ColliderHandle;
-use vril_sim::{Arm, ObjectId, StepProfile, World, WorldConfig};
+use vril_sim::{Arm, StepProfile, World, WorldConfig};
 
 use crate::machine::Machine;
 
@@ -84,32 +83,6 @@ pub struct SimBench {
     pub machine: Machine,
 }
 
-/// `count` boxes, 3 to 5 cm, one layer on a 6 cm grid from 0.52 m over the table in
-/// front of the right arm (10 columns; the sweep crosses the first rows).
-fn place_boxes(world: &mut World, count: usize) -> Vec<ObjectId> {
-    let top = world.table_height();
-    let spacing = 0.06;
-    (0..count)
-        .map(|i| {
-            // A low-discrepancy sequence: sizes and offsets vary, the same every run.
-            let u = (i as f64 * 0.618_033_988_75).fract();
-            let v = (i as f64 * 0.754_877_666_2).fract();
-            let half = 0.015 + 0.01 * u;
-            let (row, col) = ((i / 10) as f64, (i % 10) as f64);
-            let x = 0.52 + spacing * row + 0.01 * (v - 0.5);
-            let y = -0.25 + spacing * (col - 4.5) + 0.01 * (u - 0.5);
-            world.add_box(
-                &format!("box{i}"),
-                Vector3::repeat(half),
-                &Isometry3::translation(x, y, top + half + 0.001),
-                0.05,
-                0.6,
-                [u as f32, v as f32, 0.5, 1.0],
-            )
-        })
-        .collect()
-}
-
 fn run_scene(
     name: &str,
     objects: usize,
@@ -133,7 +106,7 @@ fn run_scene(
     let loose = if objects == 1 {
         vec![vril_sim::floor::add_cube(&mut world)]
     } else {
-        place_boxes(&mut world, objects)
+        vril_sim::floor::place_boxes(&mut world, objects)
     };
     let robot_colliders: Vec<ColliderHandle> = world
         .robot()

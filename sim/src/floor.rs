@@ -3,7 +3,7 @@
 //! `enhanced-determinism`), on a bare 7-link chain beside a table with one box. The
 //! ratio of the robot's step to this one is the robot's overhead, measured in one run.
 //! Also the robot scene's parts the benchmark and `examples/profile_scene` share: its
-//! one cube and the sweep the right gripper follows.
+//! one cube, its hundred boxes and the sweep the right gripper follows.
 
 use std::time::Instant;
 
@@ -190,4 +190,30 @@ pub fn add_cube(world: &mut crate::World) -> crate::ObjectId {
         0.8,
         [0.9, 0.2, 0.2, 1.0],
     )
+}
+
+/// `count` boxes, 3 to 5 cm, one layer on a 6 cm grid from 0.52 m over the table in
+/// front of the right arm (10 columns; the sweep crosses the first rows).
+pub fn place_boxes(world: &mut crate::World, count: usize) -> Vec<crate::ObjectId> {
+    let top = world.table_height();
+    let spacing = 0.06;
+    (0..count)
+        .map(|i| {
+            // A low-discrepancy sequence: sizes and offsets vary, the same every run.
+            let u = (i as f64 * 0.618_033_988_75).fract();
+            let v = (i as f64 * 0.754_877_666_2).fract();
+            let half = 0.015 + 0.01 * u;
+            let (row, col) = ((i / 10) as f64, (i % 10) as f64);
+            let x = 0.52 + spacing * row + 0.01 * (v - 0.5);
+            let y = -0.25 + spacing * (col - 4.5) + 0.01 * (u - 0.5);
+            world.add_box(
+                &format!("box{i}"),
+                Vector3::repeat(half),
+                &Isometry3::translation(x, y, top + half + 0.001),
+                0.05,
+                0.6,
+                [u as f32, v as f32, 0.5, 1.0],
+            )
+        })
+        .collect()
 }
