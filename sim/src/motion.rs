@@ -1,6 +1,6 @@
 //! The scripted hand's motion primitives: straight moves ([`Segment`]) timed by a
 //! demonstration's [`Style`], the minimum-jerk profile and the one pose interpolation
-//! every scripted move and manual check uses. Task planners produce segments;
+//! every scripted move, settle and manual check uses. Task planners produce segments;
 //! the scripted operator plays them.
 
 use nalgebra::{Isometry3, Translation3};
