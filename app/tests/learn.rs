@@ -91,7 +91,9 @@ fn training_lowers_the_loss_and_the_policy_beats_an_untrained_one_closed_loop() 
     let data = dir.join("demos");
     demos(&data, 100);
     let model = dir.join("model");
-    let summary = train(&data, &model, 800, 400);
+    // The quickstart's recipe: 2 cm of noise on the gripper-point history (without it the
+    // policy copies its own slowing and knocks the bottle over).
+    let summary = train_with(&data, &model, 800, 400, &["--history-noise", "0.02"]);
     let before = summary["initial_validation_loss"].as_f64().unwrap();
     let after = summary["validation_loss"].as_f64().unwrap();
     assert!(

@@ -839,6 +839,12 @@ impl Robot {
                 file: source.clone(),
                 msg: format!("no link {}", j.child),
             })?;
+            if !matches!(j.kind, JointKind::Revolute | JointKind::Continuous) {
+                return Err(SimError::Urdf {
+                    file: source.clone(),
+                    msg: format!("joint {name} is {:?}, expected revolute", j.kind),
+                });
+            }
             let limits = j
                 .limits
                 .unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
@@ -974,6 +980,15 @@ impl Robot {
                 ),
             });
         }
+        let t = base_from_target;
+        if !(t.translation.vector.iter().all(|v| v.is_finite())
+            && t.rotation.coords.iter().all(|v| v.is_finite()))
+        {
+            return Err(SimError::InvalidTarget {
+                arm,
+                msg: format!("the target {t:?} is not finite"),
+            });
+        }
         let q = *q;
         let palm = rig.joints.get(ARM_DOF - 1).map(|j| j.child);
         let palm_before = palm
@@ -1001,18 +1016,22 @@ impl Robot {
                     .map(|l| l.id)
             })
             .collect();
-        if let Some(mb) = physics.multibody_joints.get_multibody_mut(link.multibody) {
-            let mut disp = vec![0.0f32; mb.ndofs()];
-            for (i, id) in links.iter().enumerate() {
-                if let Some(l) = id.and_then(|id| mb.link(id)) {
-                    disp[l.assembly_id()] = (q[i] - rig.state.q[i]) as f32;
-                }
+        let Some(mb) = physics.multibody_joints.get_multibody_mut(link.multibody) else {
+            return Err(SimError::InvalidTarget {
+                arm,
+                msg: "the arm's multibody is missing".into(),
+            });
+        };
+        let mut disp = vec![0.0f32; mb.ndofs()];
+        for (i, id) in links.iter().enumerate() {
+            if let Some(l) = id.and_then(|id| mb.link(id)) {
+                disp[l.assembly_id()] = (q[i] - rig.state.q[i]) as f32;
             }
-            mb.apply_displacements(&disp);
-            mb.generalized_velocity_mut().fill(0.0);
-            mb.forward_kinematics(&physics.bodies, true);
-            mb.update_rigid_bodies(&mut physics.bodies, true);
         }
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().fill(0.0);
+        mb.forward_kinematics(&physics.bodies, true);
+        mb.update_rigid_bodies(&mut physics.bodies, true);
         for joint in &rig.joints {
             if let Some(b) = physics.bodies.get_mut(joint.child) {
                 b.set_linvel(Vec3::ZERO, true);
@@ -1153,7 +1172,8 @@ impl Robot {
     /// `base_from_tool` of `arm` read from the simulated bodies (not from the model):
     /// used to check that the controller's kinematics match the physics.
     pub(crate) fn tool_pose_from_bodies(&self, physics: &PhysicsWorld, arm: Arm) -> Isometry3<f64> {
-        // Invariant as in `head_camera`: the palm body is in the robot's own physics.
+        // Invariant: the robot's bodies live in its world's physics, which only `World`
+        // mutates and never removes a robot body from; the fallback is unreachable.
         let r = self.rig(arm);
         let Some(palm) = r.joints.get(ARM_DOF - 1).map(|j| j.child) else {
             return r.state.tool;
