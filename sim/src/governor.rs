@@ -111,9 +111,8 @@ impl Governor {
     ) -> Result<(Isometry3<f64>, Interventions), SimError> {
         let t = requested.translation.vector;
         let q = requested.rotation.quaternion();
-        let finite = t.iter().chain(q.coords.iter()).all(|x| x.is_finite());
         let qn = q.norm();
-        if !finite || qn < 1e-6 {
+        if !finite_pose(requested) || qn < 1e-6 {
             self.stats.rejected_non_finite += 1;
             return Err(SimError::InvalidTarget {
                 arm: self.arm,
@@ -154,4 +153,11 @@ impl Governor {
             out,
         ))
     }
+}
+
+/// Whether every number of `pose` (position and quaternion) is finite.
+pub(crate) fn finite_pose(pose: &Isometry3<f64>) -> bool {
+    let t = pose.translation.vector;
+    let q = pose.rotation.quaternion();
+    t.iter().chain(q.coords.iter()).all(|x| x.is_finite())
 }

@@ -19,6 +19,7 @@ pub mod convert;
 pub mod floor;
 pub mod governor;
 pub mod kinematics;
+mod memo;
 pub mod motion;
 pub mod observation;
 pub mod operator;

@@ -980,13 +980,10 @@ impl Robot {
                 ),
             });
         }
-        let t = base_from_target;
-        if !(t.translation.vector.iter().all(|v| v.is_finite())
-            && t.rotation.coords.iter().all(|v| v.is_finite()))
-        {
+        if !crate::governor::finite_pose(base_from_target) {
             return Err(SimError::InvalidTarget {
                 arm,
-                msg: format!("the target {t:?} is not finite"),
+                msg: format!("the target {base_from_target:?} is not finite"),
             });
         }
         let q = *q;

@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
 use crate::kinematics::{ARM_DOF, ArmKinematics, ArmVector};
+use crate::memo::Memo;
 
 /// Voxel map of the tool points an arm reaches.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -24,25 +25,16 @@ pub struct Workspace {
 
 /// Maps already built in this process, by (arm kinematics, samples, cell size): building
 /// one takes ~50 ms and every world needs two, so episodes and tests reuse them.
-static CACHE: std::sync::Mutex<Vec<(String, Workspace)>> = std::sync::Mutex::new(Vec::new());
+static CACHE: Memo<Workspace> = Memo::new(8);
 
 impl Workspace {
     /// [`Workspace::from_kinematics`], reusing a map this process already built for the
     /// same kinematics and settings (the result is identical: the sampling is seeded).
     pub fn cached(kin: &ArmKinematics, samples: usize, cell: f64) -> Self {
         let key = format!("{kin:?}|{samples}|{cell}");
-        if let Ok(cache) = CACHE.lock()
-            && let Some((_, ws)) = cache.iter().find(|(k, _)| *k == key)
-        {
-            return ws.clone();
-        }
-        let ws = Self::from_kinematics(kin, samples, cell);
-        if let Ok(mut cache) = CACHE.lock() {
-            if cache.len() >= 8 {
-                cache.remove(0);
-            }
-            cache.push((key, ws.clone()));
-        }
+        let Ok(ws) = CACHE.get_or_try::<std::convert::Infallible>(key, || {
+            Ok(Self::from_kinematics(kin, samples, cell))
+        });
         ws
     }
 

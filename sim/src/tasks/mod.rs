@@ -28,6 +28,7 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::SimError;
 use crate::kinematics::{Arm, ArmVector};
+use crate::memo::Memo;
 use crate::motion::{Segment, Style, straight_line};
 use crate::scene::Marker;
 use crate::world::{ClothId, ObjectId, World, WorldConfig};
@@ -410,8 +411,7 @@ pub const SETTLE_TICKS: u32 = 10;
 
 /// Start configurations already driven in this process, by (world configuration less
 /// its seed, start pose, gripper command).
-static DRIVEN_STARTS: std::sync::Mutex<Vec<(String, ArmVector)>> =
-    std::sync::Mutex::new(Vec::new());
+static DRIVEN_STARTS: Memo<ArmVector> = Memo::new(64);
 
 /// The right arm's joint positions once its hand has been driven from home to `start`:
 /// up to 1.1 m, over to above the start, down to it (never through the scene), 8 ticks
@@ -431,40 +431,31 @@ pub fn driven_start(
         ..config.clone()
     };
     let key = format!("{config:?}|{start:?}|{closed}");
-    if let Ok(cache) = DRIVEN_STARTS.lock()
-        && let Some((_, q)) = cache.iter().find(|(k, _)| *k == key)
-    {
-        return Ok(*q);
-    }
-    let mut world = World::new(config)?;
-    let here = world.robot().target(Arm::Right);
-    let high = |p: &Isometry3<f64>| {
-        let mut q = *p;
-        q.translation.z = q.translation.z.max(1.1);
-        q
-    };
-    let mut from = here;
-    for to in [high(&here), high(start), *start] {
-        for t in straight_line(&from, &to, 8) {
-            world.robot_mut().set_target(Arm::Right, &t, closed)?;
+    DRIVEN_STARTS.get_or_try(key, || {
+        let mut world = World::new(config)?;
+        let here = world.robot().target(Arm::Right);
+        let high = |p: &Isometry3<f64>| {
+            let mut q = *p;
+            q.translation.z = q.translation.z.max(1.1);
+            q
+        };
+        let mut from = here;
+        for to in [high(&here), high(start), *start] {
+            for t in straight_line(&from, &to, 8) {
+                world.robot_mut().set_target(Arm::Right, &t, closed)?;
+                world.step();
+            }
+            from = to;
+        }
+        for _ in 0..6 {
+            world.robot_mut().set_target(Arm::Right, start, closed)?;
             world.step();
         }
-        from = to;
-    }
-    for _ in 0..6 {
-        world.robot_mut().set_target(Arm::Right, start, closed)?;
-        world.step();
-    }
-    // The joint-limit constraints let a joint pressed on its limit past it by a hair.
-    let mut q = world.robot().joint_positions(Arm::Right);
-    world.robot().kinematics(Arm::Right).clamp_to_limits(&mut q);
-    if let Ok(mut cache) = DRIVEN_STARTS.lock() {
-        if cache.len() >= 64 {
-            cache.remove(0);
-        }
-        cache.push((key, q));
-    }
-    Ok(q)
+        // The joint-limit constraints let a joint pressed on its limit past it by a hair.
+        let mut q = world.robot().joint_positions(Arm::Right);
+        world.robot().kinematics(Arm::Right).clamp_to_limits(&mut q);
+        Ok(q)
+    })
 }
 
 /// A generator for `(task, split, seed)`: the same triple always gives the same stream.
