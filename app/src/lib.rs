@@ -13,6 +13,7 @@ pub mod eval;
 pub mod machine;
 pub mod quickstart;
 pub mod recorder;
+pub mod reproduce;
 pub mod rerun_sink;
 pub mod tasks_cli;
 pub mod teleop;

@@ -298,6 +298,92 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's result tables in simulation, one recipe for every task: each row is
+    /// the quickstart's pipeline (scripted demonstrations, training, snapshot choice,
+    /// test evaluation). Every stage resumes; finished rows are not run again.
+    Reproduce {
+        #[command(subcommand)]
+        what: ReproduceCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum ReproduceCommand {
+    /// Table I: each task with the paper's number of demonstrations.
+    Table1 {
+        /// Only these tasks (repeat the flag; default: all ten).
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        #[command(flatten)]
+        common: ReproduceArgs,
+    },
+    /// Table II: nail on 193, 115 and 67 demonstrations (nested), the same test states.
+    Table2 {
+        #[command(flatten)]
+        common: ReproduceArgs,
+    },
+    /// Table III: grasp-and-place on 109, 55 and 11 demonstrations, with and without
+    /// the auxiliary losses.
+    Table3 {
+        #[command(flatten)]
+        common: ReproduceArgs,
+    },
+    /// Join the rows under one or more `--out` directories into the tables' files.
+    Report {
+        /// `vril reproduce --out` directories.
+        #[arg(required = true)]
+        dirs: Vec<std::path::PathBuf>,
+        /// Write table1/2/3 .json, .md and .png here (default: the first directory).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Print JSON instead of the readable tables.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(clap::Args)]
+struct ReproduceArgs {
+    /// Every row's work and the tables' files go under this directory.
+    #[arg(long, default_value = "vril-reproduce")]
+    out: std::path::PathBuf,
+    /// The network configuration: small or paper.
+    #[arg(long, default_value = "small")]
+    config: String,
+    /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.
+    #[arg(long, default_value = "flex")]
+    device: String,
+    /// Episodes run at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Another set of test states: the evaluation's seeds start at SEED x 100000.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Training steps (the recipe's; change it for every row or for none).
+    #[arg(long, default_value_t = vril::quickstart::DEFAULT_STEPS)]
+    steps: u64,
+    /// A snapshot every this many steps is a candidate (those from half the steps on).
+    #[arg(long, default_value_t = 200)]
+    select_every: u64,
+    /// Closed-loop episodes per candidate, on train-split states no demonstration used.
+    #[arg(long, default_value_t = 20)]
+    select_episodes: u64,
+    /// Test episodes per row (at least 50 for a reported table).
+    #[arg(long, default_value_t = 50)]
+    episodes: u64,
+    /// At most this many demonstrations per row (a quick check; the table is the
+    /// paper's numbers).
+    #[arg(long)]
+    max_demos: Option<u64>,
+    /// The history noise spares the current gripper points `p_t`.
+    #[arg(long)]
+    history_noise_past_only: bool,
+    /// The control head also reads whether the gripper is closed.
+    #[arg(long)]
+    gripper_input: bool,
+    /// Print JSON instead of the readable table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -458,7 +544,43 @@ fn write_report(
     Ok(())
 }
 
+/// Without `XDG_RUNTIME_DIR` (a container, an ssh session as root) Mesa's Vulkan
+/// window-system code prints `error: XDG_RUNTIME_DIR is invalid or not set in the
+/// environment.` each time a GPU is opened, though nothing is wrong. vril gives it what
+/// it looks for: a private runtime directory, `vril-runtime-UID` under the temporary
+/// directory (mode 0700), set before anything starts by running vril itself again with
+/// it (`exec`: the same process, no child). Where that directory cannot be made
+/// (another user's, a read-only temporary directory), vril runs on as it is: the
+/// message is noise, not a fault.
+#[cfg(unix)]
+fn ensure_runtime_dir() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    use std::os::unix::process::CommandExt;
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir()) {
+        return;
+    }
+    let Ok(uid) = std::fs::metadata("/proc/self").map(|m| m.uid()) else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("vril-runtime-{uid}"));
+    let private = std::fs::create_dir_all(&dir).is_ok()
+        && std::fs::metadata(&dir).is_ok_and(|m| m.uid() == uid)
+        && std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).is_ok();
+    let Ok(exe) = std::env::current_exe() else {
+        return;
+    };
+    if private {
+        // `exec` returns only when it failed; then vril runs on here.
+        let _ = std::process::Command::new(&exe)
+            .args(std::env::args_os().skip(1))
+            .env("XDG_RUNTIME_DIR", &dir)
+            .exec();
+    }
+}
+
 fn main() -> anyhow::Result<()> {
+    #[cfg(unix)]
+    ensure_runtime_dir();
     let cli = Cli::parse();
     match cli.command {
         Command::Tasks { json } => {
@@ -752,6 +874,68 @@ fn main() -> anyhow::Result<()> {
             config.eval_episodes = episodes;
             let summary = vril::quickstart::quickstart(&config, !json)?;
             print_result(json, &summary.report(), &summary)?;
+        }
+        Command::Reproduce { what } => {
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let (table, tasks, common) = match what {
+                ReproduceCommand::Table1 { tasks, common } => {
+                    let tasks = tasks
+                        .iter()
+                        .map(|t| t.parse::<vril_sim::tasks::TaskName>())
+                        .collect::<Result<Vec<_>, _>>()?;
+                    (vril::reproduce::Table::One, tasks, common)
+                }
+                ReproduceCommand::Table2 { common } => {
+                    (vril::reproduce::Table::Two, vec![], common)
+                }
+                ReproduceCommand::Table3 { common } => {
+                    (vril::reproduce::Table::Three, vec![], common)
+                }
+                ReproduceCommand::Report { dirs, out, json } => {
+                    let out = out.unwrap_or_else(|| dirs[0].clone());
+                    let tables = vril::reproduce::report::join(&dirs, &out)?;
+                    let text: String = tables.iter().map(|t| t.text() + "\n").collect();
+                    let value: serde_json::Map<String, serde_json::Value> = tables
+                        .iter()
+                        .map(|t| (t.table.as_str().to_owned(), t.json()))
+                        .collect();
+                    print_result(json, &text, &value)?;
+                    return Ok(());
+                }
+            };
+            if !(0..=10_000).contains(&common.seed) {
+                anyhow::bail!("--seed must be between 0 and 10000, got {}", common.seed);
+            }
+            if !(1..=10_000_000).contains(&common.steps)
+                || common.select_every == 0
+                || !(1..=100_000).contains(&common.select_episodes)
+                || !(1..=100_000).contains(&common.episodes)
+                || common.max_demos == Some(0)
+            {
+                anyhow::bail!(
+                    "--steps, --select-every, --select-episodes, --episodes and --max-demos must be at least 1"
+                );
+            }
+            vril_learn::policy::NetworkConfig::named(&common.config)?;
+            let mut recipe = vril::reproduce::Recipe::new(&common.config, &common.device);
+            recipe.test_first_seed = common.seed * 100_000;
+            recipe.steps = common.steps;
+            recipe.select_every = common.select_every;
+            recipe.select_episodes = common.select_episodes;
+            recipe.eval_episodes = common.episodes;
+            recipe.max_demos = common.max_demos;
+            recipe.history_noise_past_only = common.history_noise_past_only;
+            recipe.gripper_input = common.gripper_input;
+            let t = vril::reproduce::reproduce(
+                table,
+                &tasks,
+                &common.out,
+                &recipe,
+                default_jobs(common.jobs)?,
+                &command,
+                !common.json,
+            )?;
+            print_result(common.json, &t.text(), &t.json())?;
         }
         Command::View { path, rerun } => {
             let files = if path.is_dir() {

@@ -84,6 +84,21 @@ pub struct QuickstartConfig {
     pub history_noise_past_only: bool,
     /// How the convolutions after the first RGB layer start (`None`: `small`'s, He's).
     pub conv_init: Option<vril_learn::policy::ConvInit>,
+    /// The network configuration's name (`small`, or the paper's `paper`).
+    pub network: String,
+    /// The compute device (`flex` on the CPU, `wgpu` in a build with that feature).
+    pub device: String,
+    /// The first test-split seed of the final evaluation (another value, another set of
+    /// test states).
+    pub test_first_seed: u64,
+    /// The auxiliary losses (Eq. 7's `lambda_aux` terms) train the vision network; off,
+    /// the heads exist but their weight is 0 (Table III's "without").
+    pub aux_losses: bool,
+    /// The demonstrations' dataset (`None`: `out/demos`).
+    pub dataset: Option<PathBuf>,
+    /// The control head reads whether the gripper is closed (see
+    /// `NetworkConfig::gripper_input`).
+    pub gripper_input: bool,
 }
 
 /// The quickstart's noise on the gripper-point history (see
@@ -119,6 +134,12 @@ impl QuickstartConfig {
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
             history_noise_past_only: false,
             conv_init: None,
+            network: "small".into(),
+            device: "flex".into(),
+            test_first_seed: 0,
+            aux_losses: true,
+            dataset: None,
+            gripper_input: false,
         }
     }
 }
@@ -132,8 +153,13 @@ pub struct QuickstartSummary {
     pub demos: usize,
     /// Their minutes.
     pub demo_minutes: f64,
+    /// Their mean length (10 Hz ticks).
+    pub demo_mean_length_ticks: f64,
     /// Optimiser steps.
     pub steps: u64,
+    /// Optimiser steps a second in the training run that finished them (0 when an
+    /// earlier run had finished them all).
+    pub train_steps_per_s: f64,
     /// Every snapshot and its closed-loop score on the selection states.
     pub candidates: Vec<Candidate>,
     /// The step of the snapshot chosen (and evaluated).
@@ -276,7 +302,7 @@ fn score_snapshot(
         record: None,
         rerun: None,
         rerun_first: 0,
-        device: "flex".into(),
+        device: config.device.clone(),
         jobs: config.jobs,
     };
     let report = crate::eval::eval(&eval, progress)
@@ -311,17 +337,21 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     let started = Instant::now();
     std::fs::create_dir_all(&config.out)
         .with_context(|| format!("creating {}", config.out.display()))?;
-    let dataset = config.out.join("demos");
+    let dataset = config
+        .dataset
+        .clone()
+        .unwrap_or_else(|| config.out.join("demos"));
     let training = config.out.join("training");
     let model = config.out.join("model");
     let report_path = config.out.join("report.json");
     let rrd = config.out.join("quickstart.rrd");
     if progress {
         eprintln!(
-            "vril quickstart: {} scripted {} demonstrations, {} steps of the small network (a snapshot every {}, those from step {} on scored on {} train-split states), {} test episodes, under {}",
+            "vril quickstart: {} scripted {} demonstrations, {} steps of the {} network (a snapshot every {}, those from step {} on scored on {} train-split states), {} test episodes, under {}",
             config.demos,
             config.task.as_str(),
             config.steps,
+            config.network,
             config.select_every,
             config.select_from.unwrap_or(config.steps / 2),
             config.select_episodes,
@@ -350,16 +380,20 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
 
     // 2. Training.
     let t = Instant::now();
-    let mut network = network_config("small", None, None)?;
+    let mut network = network_config(&config.network, None, None)?;
     if let Some(start) = config.conv_init {
         network.conv_init = start;
     }
+    network.gripper_input = config.gripper_input;
     let mut train = vril_learn::train::TrainConfig::new(network);
     train.steps = config.steps;
     train.seed = config.seed;
     train.ema_decay = config.ema_decay;
     train.history_noise_m = config.history_noise_m;
     train.history_noise_past_only = config.history_noise_past_only;
+    if !config.aux_losses {
+        train.loss.aux = 0.0;
+    }
     train.validate_every = 200;
     train.checkpoint_every = 200;
     let snapshots = Snapshots {
@@ -370,7 +404,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         data: vec![dataset.clone()],
         out: training.clone(),
         config: train,
-        device: "flex".into(),
+        device: config.device.clone(),
         rerun: Some(rec.clone()),
         time_limit_s: None,
         snapshots: Some(snapshots.clone()),
@@ -420,14 +454,14 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         model: EvalModel::Trained(model.clone()),
         task: config.task,
         split: Split::Test,
-        first_seed: 0,
+        first_seed: config.test_first_seed,
         episodes: config.eval_episodes,
         shard: Shard { index: 0, count: 1 },
         noise: true,
         record: None,
         rerun: Some(rec.clone()),
         rerun_first: config.rrd_rollouts,
-        device: "flex".into(),
+        device: config.device.clone(),
         jobs: config.jobs,
     };
     let report: EvalReport = crate::eval::eval(&eval, progress).context("evaluating the policy")?;
@@ -439,6 +473,8 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         task: config.task.as_str().to_owned(),
         demos: demos.episodes,
         demo_minutes: demos.total_minutes,
+        demo_mean_length_ticks: demos.mean_length_ticks,
+        train_steps_per_s: trained.steps_per_s,
         steps: trained.steps,
         chosen_step: chosen.step,
         candidates,

@@ -132,6 +132,8 @@ struct Example {
     frame: InputFrame,
     /// `p_{t-4:t}` (m).
     points: [f32; GRIPPER_HISTORY_LEN],
+    /// The gripper was closed when `o_t` was taken.
+    closed: bool,
     /// `(omega, v, g)`.
     control: [f32; 7],
     /// Per head, its label (m), when the sample has one.
@@ -163,6 +165,7 @@ pub struct TrainingData {
     train: Vec<usize>,
     validation: Vec<usize>,
     downsample: usize,
+    gripper_input: bool,
 }
 
 fn mean_std(values: impl Iterator<Item = f32>) -> (f32, f32) {
@@ -257,6 +260,7 @@ impl TrainingData {
                 examples.push(Example {
                     frame: InputFrame::from_observation(&s.observation, network.downsample),
                     points,
+                    closed: s.observation.gripper_closed(),
                     control: c.map(|x| x as f32),
                     labels,
                 });
@@ -299,6 +303,7 @@ impl TrainingData {
             train,
             validation,
             downsample: network.downsample,
+            gripper_input: network.gripper_input,
         })
     }
 
@@ -402,6 +407,9 @@ impl TrainingData {
                 }
             }
             points.extend(self.normalizer.points(&history));
+            if self.gripper_input {
+                points.push(f32::from(u8::from(e.closed)));
+            }
             let mut c = e.control;
             c[6] = if c[6] >= 0.5 { 1.0 } else { 0.0 };
             control.extend(c);
@@ -426,7 +434,10 @@ impl TrainingData {
             inputs: Inputs {
                 rgb: Tensor::from_data(TensorData::new(rgb, [n, 3, h, w]), device),
                 depth: Tensor::from_data(TensorData::new(depth, [n, 1, h, w]), device),
-                points: t2(points, GRIPPER_HISTORY_LEN),
+                points: t2(
+                    points,
+                    GRIPPER_HISTORY_LEN + usize::from(self.gripper_input),
+                ),
             },
             control: t2(control, 7),
             labels: labels
@@ -933,6 +944,7 @@ mod tests {
                 depth: vec![1.0; 4],
             },
             points: std::array::from_fn(|i| k + 0.1 * i as f32),
+            closed: false,
             control: [0.0; 7],
             labels: Vec::new(),
         };
@@ -951,6 +963,7 @@ mod tests {
             train: vec![0, 1],
             validation: Vec::new(),
             downsample: 1,
+            gripper_input: false,
         }
     }
 
@@ -996,5 +1009,31 @@ mod tests {
                 points(data.batch_perturbed(&[0, 1], &device, Some((&mut again, 0.02, past_only))));
             assert_eq!(noisy, twice);
         }
+    }
+
+    #[test]
+    fn with_the_gripper_input_each_row_ends_with_the_gripper_state_and_noise_spares_it() {
+        let mut data = tiny_data();
+        data.gripper_input = true;
+        data.examples[1].closed = true;
+        let device = Device::flex();
+        let width = GRIPPER_HISTORY_LEN + 1;
+        let clean = points(data.batch(&[0, 1], &device));
+        assert_eq!(clean.len(), 2 * width);
+        let mut rng = noise_rng(7, 3);
+        let noisy = points(data.batch_perturbed(&[1, 0], &device, Some((&mut rng, 0.02, false))));
+        for (rows, order) in [(&clean, [0.0, 1.0]), (&noisy, [1.0, 0.0])] {
+            let states: Vec<f32> = rows.chunks(width).map(|r| r[width - 1]).collect();
+            assert_eq!(
+                states, order,
+                "the last number of each row is the gripper state"
+            );
+        }
+        // Without it, rows are the history alone.
+        data.gripper_input = false;
+        assert_eq!(
+            points(data.batch(&[0, 1], &device)).len(),
+            2 * GRIPPER_HISTORY_LEN
+        );
     }
 }

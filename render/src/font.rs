@@ -75,6 +75,12 @@ pub fn glyph_index(c: char) -> u32 {
     find(c).or_else(|| find('?')).unwrap_or(0) as u32
 }
 
+/// The seven rows of a character's glyph (bit 4 = leftmost column); unknown
+/// characters draw as '?'.
+pub fn glyph_rows(c: char) -> [u8; 7] {
+    GLYPHS[glyph_index(c) as usize].1
+}
+
 /// Atlas width and height in texels.
 pub fn atlas_size() -> (u32, u32) {
     (GLYPHS.len() as u32 * GLYPH_W, GLYPH_H)

@@ -14,7 +14,7 @@
 //! Start with [`Gpu::new`] (a clear [`RenderError::NoAdapter`] without any adapter),
 //! then [`SceneRenderer`], [`RgbdTarget`] and [`OperatorView`].
 
-mod font;
+pub mod font;
 mod gpu;
 mod head_camera;
 pub mod image;

@@ -342,3 +342,42 @@ fn nail_test_starts_are_midpoints_of_neighbouring_training_starts_drawn_equally(
         "neighbouring pairs drawn {counts:?} times"
     );
 }
+
+#[test]
+fn test_splits_of_few_states_go_round_them_so_an_evaluation_visits_each_equally() {
+    // Cube's nine test states and nail's two test starts, in turn by seed: any `n`
+    // consecutive seeds visit each once. Plane's test positions (two plane midpoints by
+    // two wheel midpoints; the yaw is drawn) likewise, four in turn.
+    for (task, n, role) in [
+        (TaskName::Cube, 9, None),
+        (TaskName::Nail, 2, None),
+        (TaskName::Plane, 4, Some("wheels")),
+    ] {
+        let key = |seed: u64| -> Vec<i64> {
+            match role {
+                None => state_key(task, Split::Test, seed),
+                Some(_) => {
+                    let (l, _) = layout(task, Split::Test, seed);
+                    l.iter()
+                        .flat_map(|(_, p)| p.iter().map(|x| (x * 1e6).round() as i64))
+                        .collect()
+                }
+            }
+        };
+        let first: Vec<Vec<i64>> = (0..n).map(&key).collect();
+        let distinct: BTreeSet<&Vec<i64>> = first.iter().collect();
+        assert_eq!(
+            distinct.len(),
+            n as usize,
+            "{task}: seeds 0..{n} repeat a state"
+        );
+        for seed in n..3 * n {
+            assert_eq!(
+                key(seed),
+                first[(seed % n) as usize],
+                "{task}: seed {seed} is not the state of seed {}",
+                seed % n
+            );
+        }
+    }
+}

@@ -73,6 +73,13 @@ pub struct NetworkConfig {
     /// The scale the convolutions start at (absent in models saved before it: uniform).
     #[serde(default)]
     pub conv_init: ConvInit,
+    /// The control head also reads whether the gripper is closed (the robot's own
+    /// command, part of the [`vril_sim::observation::Observation`]): one more input
+    /// beside `p_{t-4:t}`, 1 when closed, 0 when open. The paper's `o_t` has no such
+    /// input (absent in models saved before it: off; written only when on, so the
+    /// configurations without it read as they did).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub gripper_input: bool,
 }
 
 impl NetworkConfig {
@@ -90,6 +97,7 @@ impl NetworkConfig {
             feed_aux: true,
             first_layer: FirstLayerInit::Gabor,
             conv_init: ConvInit::Uniform,
+            gripper_input: false,
         }
     }
 
@@ -123,6 +131,7 @@ impl NetworkConfig {
             feed_aux: true,
             first_layer: FirstLayerInit::Gabor,
             conv_init: ConvInit::He,
+            gripper_input: false,
         }
     }
 
@@ -135,6 +144,12 @@ impl NetworkConfig {
                 "unknown network config {other:?} (choose paper or small)"
             ))),
         }
+    }
+
+    /// Numbers in a row of [`super::Inputs::points`]: the gripper-point history, and the
+    /// gripper's state when [`Self::gripper_input`] is on.
+    pub fn points_input_len(&self) -> usize {
+        vril_sim::observation::GRIPPER_HISTORY_LEN + usize::from(self.gripper_input)
     }
 
     /// The input frame's size `(width, height)` after downsampling.

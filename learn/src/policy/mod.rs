@@ -14,7 +14,7 @@ use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use vril_sim::observation::{GRIPPER_HISTORY_LEN, Observation};
+use vril_sim::observation::Observation;
 use vril_sim::{Control, SimError};
 
 use crate::LearnError;
@@ -336,14 +336,15 @@ impl TrainedPolicy {
         let (mut rgb, mut depth) = (Vec::new(), Vec::new());
         frame.push_normalised(n, &mut rgb, &mut depth);
         let (w, h) = (frame.width, frame.height);
+        let mut points = n.points(observation.gripper_history());
+        if self.meta.network.gripper_input {
+            points.push(f32::from(u8::from(observation.gripper_closed())));
+        }
         Inputs {
             rgb: Tensor::from_data(TensorData::new(rgb, [1, 3, h, w]), &self.device),
             depth: Tensor::from_data(TensorData::new(depth, [1, 1, h, w]), &self.device),
             points: Tensor::from_data(
-                TensorData::new(
-                    n.points(observation.gripper_history()),
-                    [1, GRIPPER_HISTORY_LEN],
-                ),
+                TensorData::new(points, [1, self.meta.network.points_input_len()]),
                 &self.device,
             ),
         }

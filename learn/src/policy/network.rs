@@ -15,7 +15,6 @@ use rand_pcg::Pcg64Mcg;
 
 use super::config::{AuxHead, ConvInit, FirstLayerInit, NetworkConfig};
 use super::conv_op::conv_relu;
-use vril_sim::observation::GRIPPER_HISTORY_LEN;
 
 /// The half-width of the uniform initialisation.
 pub const INIT_RANGE: f32 = 0.01;
@@ -156,7 +155,9 @@ pub struct Inputs {
     pub rgb: Tensor<4>,
     /// `[n, 1, h, w]`.
     pub depth: Tensor<4>,
-    /// `[n, 45]`: `p_{t-4:t}`, newest first.
+    /// `[n, 45]`: `p_{t-4:t}`, newest first; `[n, 46]` with the gripper's state (1
+    /// closed, 0 open) last when the network reads it
+    /// ([`super::NetworkConfig::gripper_input`]).
     pub points: Tensor<2>,
 }
 
@@ -312,7 +313,7 @@ impl Network {
         } else {
             0
         };
-        let mut sizes = vec![GRIPPER_HISTORY_LEN + f + s];
+        let mut sizes = vec![config.points_input_len() + f + s];
         sizes.extend(&config.control_hidden);
         sizes.push(7);
         let control = Mlp::uniform(init, &sizes);

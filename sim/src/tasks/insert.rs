@@ -145,7 +145,11 @@ fn cube_states(split: Split) -> Vec<([f64; 2], [f64; 2])> {
 
 fn build_cube(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let states = cube_states(split);
-    let (cube, block) = states[rng.random_range(0..states.len())];
+    let drawn = rng.random_range(0..states.len());
+    let (cube, block) = states[match split {
+        Split::Train => drawn,
+        Split::Test => super::test_state_index(world, states.len()),
+    }];
     let top = world.table_height();
     let block_id = world.add_box(
         "block",
@@ -672,7 +676,12 @@ fn holder_parts() -> Vec<ObjectPart> {
 
 fn build_plane(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskState, SimError> {
     let corner = |r: [f64; 4], k: usize| [r[k & 1], r[2 + (k >> 1)]];
-    let (pk, wk) = (rng.random_range(0..4), rng.random_range(0..4));
+    let (mut pk, mut wk) = (rng.random_range(0..4), rng.random_range(0..4));
+    if split == Split::Test {
+        // The four test positions (two plane midpoints by two wheel midpoints) in turn.
+        let i = super::test_state_index(world, 4);
+        (pk, wk) = ((i & 1) * 2, i >> 1);
+    }
     let mut plane = corner(PLANE_AT, pk);
     let mut wheels = corner(WHEELS_AT, wk);
     if split == Split::Test {

@@ -863,6 +863,14 @@ pub(crate) fn grasp_segments(
     segs
 }
 
+/// Which of a test split's `n` discrete initial states (or positions) initial state
+/// `seed` takes: the seeds go round them in turn, so an evaluation of `k * n`
+/// consecutive seeds visits each exactly `k` times (the paper spread its test trials
+/// evenly over them). Train splits draw theirs at random.
+pub(crate) fn test_state_index(world: &World, n: usize) -> usize {
+    (world.config().seed % n.max(1) as u64) as usize
+}
+
 /// A point of `region`: uniform in it (train); uniform with a local variation of up to
 /// 2 cm, kept inside it (test), as the paper's evaluation drew free-form objects.
 pub(crate) fn sample_region(rng: &mut Pcg64Mcg, split: Split, region: Region) -> (f64, f64) {

@@ -125,7 +125,10 @@ fn build(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<TaskStat
         Split::Train => STARTS[rng.random_range(0..STARTS.len())],
         Split::Test => {
             let pairs = neighbour_pairs();
-            let (a, b) = pairs[rng.random_range(0..pairs.len())];
+            // Drawn as before the seeds went round the pairs, so the rest of the stream
+            // is unchanged.
+            let _ = rng.random_range(0..pairs.len());
+            let (a, b) = pairs[super::test_state_index(world, pairs.len())];
             midpoint(STARTS[a], STARTS[b])
         }
     };

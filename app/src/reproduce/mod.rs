@@ -1,0 +1,402 @@
+//! `vril reproduce`: the paper's three result tables in simulation. Each row of a table
+//! is one run of the quickstart's pipeline (scripted demonstrations, training, the
+//! choice of a snapshot on train-split states no demonstration started from, the test
+//! evaluation) with one recipe for every task; only what the paper makes task-specific
+//! changes from row to row: the number of demonstrations and which auxiliary heads exist
+//! (and, for Table III, whether their losses are on).
+//!
+//! - Table I: every task with its number of demonstrations from Table I.
+//! - Table II: nail on 193, 115 and 67 demonstrations. The subsets are nested: each is
+//!   recorded from seed 0, and a seed's demonstration is the same file byte for byte in
+//!   every recording, so the first 67 successful seeds are in the 115 and the 193.
+//! - Table III: grasp-and-place on 109, 55 and 11 demonstrations (nested the same way),
+//!   each with and without the auxiliary losses, the same seeds otherwise.
+//!
+//! Every row lives in its own directory under `--out` and resumes as the quickstart does;
+//! a row whose `row.json` exists is not run again. After each row the table's files
+//! (`tableN.json`, `.md`, `.png`) are written anew from the rows present, and
+//! `vril reproduce report DIR...` joins rows run on different machines.
+
+pub mod figure;
+pub mod report;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use vril_sim::tasks::TaskName;
+
+use crate::quickstart::{QuickstartConfig, QuickstartSummary};
+pub use report::{Row, TableReport};
+
+/// Table I's numbers for one task.
+#[derive(Clone, Copy, Debug)]
+pub struct PaperTask {
+    /// The task.
+    pub task: TaskName,
+    /// Test success rate.
+    pub rate: f64,
+    /// Demonstration minutes.
+    pub minutes: f64,
+    /// Mean demonstration length (10 Hz ticks).
+    pub length_ticks: u32,
+    /// Demonstrations.
+    pub demos: u64,
+}
+
+/// Table I of the paper, in its order.
+pub const TABLE_I: [PaperTask; 10] = {
+    const fn t(
+        task: TaskName,
+        rate: f64,
+        minutes: f64,
+        length_ticks: u32,
+        demos: u64,
+    ) -> PaperTask {
+        PaperTask {
+            task,
+            rate,
+            minutes,
+            length_ticks,
+            demos,
+        }
+    }
+    [
+        t(TaskName::Reaching, 0.916, 13.7, 41, 200),
+        t(TaskName::Grasping, 0.972, 11.1, 37, 180),
+        t(TaskName::Pushing, 0.989, 16.9, 58, 175),
+        t(TaskName::Plane, 0.875, 25.0, 47, 319),
+        t(TaskName::Cube, 0.857, 12.7, 37, 206),
+        t(TaskName::Nail, 0.875, 13.6, 38, 215),
+        t(TaskName::GraspAndPlace, 0.960, 12.3, 68, 109),
+        t(TaskName::GraspDropPush, 0.833, 14.5, 87, 100),
+        t(TaskName::GraspPlaceX2, 0.80, 11.6, 116, 60),
+        t(TaskName::Cloth, 0.974, 10.1, 60, 100),
+    ]
+};
+
+/// Table II (nail): demonstrations, their estimated minutes, the success rate.
+pub const TABLE_II: [(u64, f64, f64); 3] = [(193, 12.2, 0.889), (115, 7.3, 0.778), (67, 4.2, 0.50)];
+
+/// Table III (grasp-and-place): demonstrations, success with and without the
+/// auxiliary losses.
+pub const TABLE_III: [(u64, f64, f64); 3] = [(109, 0.96, 0.80), (55, 0.53, 0.26), (11, 0.28, 0.20)];
+
+/// Which of the paper's tables.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Table {
+    /// Table I: every task.
+    #[serde(rename = "table1")]
+    One,
+    /// Table II: nail with fewer demonstrations.
+    #[serde(rename = "table2")]
+    Two,
+    /// Table III: grasp-and-place with and without the auxiliary losses.
+    #[serde(rename = "table3")]
+    Three,
+}
+
+impl Table {
+    /// `table1`, `table2` or `table3`: the name of the subcommand and of the files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Table::One => "table1",
+            Table::Two => "table2",
+            Table::Three => "table3",
+        }
+    }
+
+    /// The table's title.
+    pub fn title(self) -> &'static str {
+        match self {
+            Table::One => "Table I: test success of one recipe on each task",
+            Table::Two => "Table II: nail, success against the number of demonstrations",
+            Table::Three => "Table III: grasp-and-place, with and without the auxiliary losses",
+        }
+    }
+}
+
+/// The one recipe: everything about learning that is the same for every row.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Recipe {
+    /// The network configuration (`small` or `paper`).
+    pub network: String,
+    /// The compute device.
+    pub device: String,
+    /// Optimiser steps.
+    pub steps: u64,
+    /// A snapshot every this many steps is a candidate (from half the steps on).
+    pub select_every: u64,
+    /// Closed-loop episodes per candidate.
+    pub select_episodes: u64,
+    /// Test episodes.
+    pub eval_episodes: u64,
+    /// Noise (m) on the training batches' gripper-point histories.
+    pub history_noise_m: f64,
+    /// The history noise spares the current points `p_t`.
+    #[serde(default)]
+    pub history_noise_past_only: bool,
+    /// The control head reads whether the gripper is closed.
+    #[serde(default)]
+    pub gripper_input: bool,
+    /// Seeds the network, its batches and the validation split.
+    pub train_seed: u64,
+    /// The first test-split seed (`--seed`: another set of test states).
+    pub test_first_seed: u64,
+    /// At most this many demonstrations per row (`None`: the paper's number), for a
+    /// quick check of the whole command.
+    #[serde(default)]
+    pub max_demos: Option<u64>,
+}
+
+impl Recipe {
+    /// The quickstart's recipe with `network` on `device`.
+    pub fn new(network: &str, device: &str) -> Self {
+        let q = QuickstartConfig::new(PathBuf::new(), 1);
+        Self {
+            network: network.to_owned(),
+            device: device.to_owned(),
+            steps: q.steps,
+            select_every: q.select_every,
+            select_episodes: q.select_episodes,
+            eval_episodes: q.eval_episodes,
+            history_noise_m: q.history_noise_m,
+            history_noise_past_only: q.history_noise_past_only,
+            gripper_input: q.gripper_input,
+            train_seed: q.seed,
+            test_first_seed: 0,
+            max_demos: None,
+        }
+    }
+}
+
+impl Recipe {
+    /// The recipe with what may differ between the rows of one table (the device they
+    /// ran on) taken out.
+    pub fn learning(&self) -> Self {
+        Self {
+            device: String::new(),
+            ..self.clone()
+        }
+    }
+}
+
+/// One row to run: which task, how many demonstrations, auxiliary losses on or off.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// The table.
+    pub table: Table,
+    /// The row's key: the task's name (Table I), `nail-193`, `grasp-and-place-55-without`.
+    pub key: String,
+    /// The task.
+    pub task: TaskName,
+    /// Demonstrations.
+    pub demos: u64,
+    /// The auxiliary losses on.
+    pub aux_losses: bool,
+    /// The paper's success rate for this row.
+    pub paper_rate: f64,
+    /// The paper's demonstration minutes, where it gives them.
+    pub paper_minutes: Option<f64>,
+    /// The paper's mean demonstration length, where it gives it.
+    pub paper_length_ticks: Option<u32>,
+}
+
+/// The rows of `table`, limited to `tasks` for Table I (all when empty).
+pub fn plans(table: Table, tasks: &[TaskName]) -> Vec<Plan> {
+    match table {
+        Table::One => TABLE_I
+            .iter()
+            .filter(|p| tasks.is_empty() || tasks.contains(&p.task))
+            .map(|p| Plan {
+                table,
+                key: p.task.as_str().to_owned(),
+                task: p.task,
+                demos: p.demos,
+                aux_losses: true,
+                paper_rate: p.rate,
+                paper_minutes: Some(p.minutes),
+                paper_length_ticks: Some(p.length_ticks),
+            })
+            .collect(),
+        Table::Two => TABLE_II
+            .iter()
+            .map(|&(demos, minutes, rate)| Plan {
+                table,
+                key: format!("nail-{demos}"),
+                task: TaskName::Nail,
+                demos,
+                aux_losses: true,
+                paper_rate: rate,
+                paper_minutes: Some(minutes),
+                paper_length_ticks: None,
+            })
+            .collect(),
+        Table::Three => TABLE_III
+            .iter()
+            .flat_map(|&(demos, with, without)| {
+                [(true, with), (false, without)].map(|(aux, rate)| Plan {
+                    table,
+                    key: format!(
+                        "grasp-and-place-{demos}-{}",
+                        if aux { "with" } else { "without" }
+                    ),
+                    task: TaskName::GraspAndPlace,
+                    demos,
+                    aux_losses: aux,
+                    paper_rate: rate,
+                    paper_minutes: None,
+                    paper_length_ticks: None,
+                })
+            })
+            .collect(),
+    }
+}
+
+/// Where a row and its work live: `out/<table>/<key>/`.
+pub fn row_dir(out: &Path, plan: &Plan) -> PathBuf {
+    out.join(plan.table.as_str()).join(&plan.key)
+}
+
+/// The file a finished row leaves.
+pub const ROW_FILE: &str = "row.json";
+
+/// The commit of the working directory's checkout (`-dirty` when it has changes), or
+/// `unknown` outside one.
+pub fn commit() -> String {
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .stderr(std::process::Stdio::null())
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+    };
+    match git(&["rev-parse", "--short=12", "HEAD"]) {
+        Some(head) if !head.is_empty() => {
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty { format!("{head}-dirty") } else { head }
+        }
+        _ => "unknown".to_owned(),
+    }
+}
+
+/// Runs one row (resuming its stages), or reads it back when it is finished.
+pub fn run_row(
+    out: &Path,
+    plan: &Plan,
+    recipe: &Recipe,
+    jobs: usize,
+    command: &str,
+    progress: bool,
+) -> anyhow::Result<Row> {
+    let dir = row_dir(out, plan);
+    let saved = dir.join(ROW_FILE);
+    if saved.exists() {
+        let row = report::read_row(&saved)?;
+        if progress {
+            eprintln!(
+                "{} {}: done before ({}/{}), {}",
+                plan.table.as_str(),
+                plan.key,
+                row.successes,
+                row.episodes,
+                saved.display()
+            );
+        }
+        return Ok(row);
+    }
+    let mut config = QuickstartConfig::new(dir.clone(), jobs);
+    config.task = plan.task;
+    config.demos = recipe.max_demos.map_or(plan.demos, |m| m.min(plan.demos));
+    config.steps = recipe.steps;
+    config.select_every = recipe.select_every;
+    config.select_episodes = recipe.select_episodes;
+    config.eval_episodes = recipe.eval_episodes;
+    config.history_noise_m = recipe.history_noise_m;
+    config.history_noise_past_only = recipe.history_noise_past_only;
+    config.gripper_input = recipe.gripper_input;
+    config.seed = recipe.train_seed;
+    config.network = recipe.network.clone();
+    config.device = recipe.device.clone();
+    config.test_first_seed = recipe.test_first_seed;
+    config.aux_losses = plan.aux_losses;
+    if progress {
+        eprintln!(
+            "{} {}: {} demonstrations of {}, auxiliary losses {}",
+            plan.table.as_str(),
+            plan.key,
+            config.demos,
+            plan.task.as_str(),
+            if plan.aux_losses { "on" } else { "off" }
+        );
+    }
+    let summary = crate::quickstart::quickstart(&config, progress)
+        .with_context(|| format!("{} {}", plan.table.as_str(), plan.key))?;
+    let row = row_of(plan, recipe, &summary, command, &dir);
+    let json = serde_json::to_vec_pretty(&row)?;
+    vril_learn::policy::write_atomically(&saved, &json)
+        .with_context(|| format!("writing {}", saved.display()))?;
+    Ok(row)
+}
+
+fn row_of(plan: &Plan, recipe: &Recipe, s: &QuickstartSummary, command: &str, dir: &Path) -> Row {
+    let e = &s.eval;
+    Row {
+        table: plan.table,
+        key: plan.key.clone(),
+        task: plan.task.as_str().to_owned(),
+        aux_losses: plan.aux_losses,
+        successes: e.successes,
+        episodes: e.episodes,
+        success_rate: e.success_rate,
+        wilson_95: e.wilson_95,
+        paper_rate: plan.paper_rate,
+        demos: s.demos as u64,
+        demo_minutes: s.demo_minutes,
+        demo_mean_length_ticks: s.demo_mean_length_ticks,
+        paper_demos: plan.demos,
+        paper_minutes: plan.paper_minutes,
+        paper_length_ticks: plan.paper_length_ticks,
+        chosen_step: s.chosen_step,
+        candidates: s
+            .candidates
+            .iter()
+            .map(|c| [c.step, c.successes, c.episodes])
+            .collect(),
+        stage_minutes: s.stage_minutes,
+        train_steps_per_s: s.train_steps_per_s,
+        failure_modes: e.failure_modes.clone(),
+        unexplained_failures: e.unexplained_failures,
+        test_mean_length_ticks: e.mean_length_ticks,
+        recipe: recipe.clone(),
+        machine: s.machine.clone(),
+        commit: commit(),
+        command: command.to_owned(),
+        dir: dir.display().to_string(),
+    }
+}
+
+/// Runs the rows of `table` under `out` one after the other, writing the table's files
+/// after each, and returns the table of every row present.
+pub fn reproduce(
+    table: Table,
+    tasks: &[TaskName],
+    out: &Path,
+    recipe: &Recipe,
+    jobs: usize,
+    command: &str,
+    progress: bool,
+) -> anyhow::Result<TableReport> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    for plan in plans(table, tasks) {
+        run_row(out, &plan, recipe, jobs, command, progress)?;
+        let t = report::collect(table, &[out.to_path_buf()])?;
+        t.write(out)?;
+    }
+    let t = report::collect(table, &[out.to_path_buf()])?;
+    t.write(out)?;
+    Ok(t)
+}

@@ -1,0 +1,347 @@
+//! A reproduced table: its rows as they were measured, and the table as text, JSON,
+//! Markdown and a PNG figure, with the paper's numbers beside vril's.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+
+use super::{ROW_FILE, Recipe, Table};
+use crate::machine::Machine;
+
+/// One measured row.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// The table it belongs to.
+    pub table: Table,
+    /// The row's key: the task's kebab-case name in Table I.
+    pub key: String,
+    /// The task.
+    pub task: String,
+    /// The auxiliary losses were on.
+    pub aux_losses: bool,
+    /// Test episodes that succeeded.
+    pub successes: u64,
+    /// Test episodes.
+    pub episodes: u64,
+    /// `successes / episodes`.
+    pub success_rate: f64,
+    /// The 95 % Wilson interval of the rate.
+    pub wilson_95: [f64; 2],
+    /// The paper's rate.
+    pub paper_rate: f64,
+    /// Demonstrations trained on.
+    pub demos: u64,
+    /// Their simulated minutes.
+    pub demo_minutes: f64,
+    /// Their mean length (10 Hz ticks).
+    pub demo_mean_length_ticks: f64,
+    /// The paper's number of demonstrations.
+    pub paper_demos: u64,
+    /// The paper's demonstration minutes.
+    pub paper_minutes: Option<f64>,
+    /// The paper's mean length (10 Hz ticks).
+    pub paper_length_ticks: Option<u32>,
+    /// The training step of the policy evaluated.
+    pub chosen_step: u64,
+    /// Every candidate snapshot as `[step, successes, episodes]` on the selection states.
+    pub candidates: Vec<[u64; 3]>,
+    /// Wall minutes of the last run's stages: demonstrations, training, choice,
+    /// evaluation (a stage an earlier run finished counts as the time to read it back).
+    pub stage_minutes: [f64; 4],
+    /// Optimiser steps a second while training.
+    pub train_steps_per_s: f64,
+    /// The test failures, by the task's own names (appendix A).
+    pub failure_modes: BTreeMap<String, u64>,
+    /// Failed test episodes whose judge named no typical failure.
+    pub unexplained_failures: u64,
+    /// The test episodes' mean length (10 Hz ticks).
+    pub test_mean_length_ticks: f64,
+    /// The recipe.
+    pub recipe: Recipe,
+    /// Where it ran.
+    pub machine: Machine,
+    /// The commit it ran from.
+    pub commit: String,
+    /// The command line that ran it.
+    pub command: String,
+    /// The row's directory (dataset, training, chosen model, test report).
+    pub dir: String,
+}
+
+impl Row {
+    /// The row's figure label.
+    pub fn label(&self) -> String {
+        match self.table {
+            Table::One => self.key.clone(),
+            Table::Two => format!("nail, {} demos", self.demos),
+            Table::Three => format!(
+                "{} demos, {}",
+                self.demos,
+                if self.aux_losses {
+                    "with aux"
+                } else {
+                    "without"
+                }
+            ),
+        }
+    }
+
+    fn failures(&self) -> String {
+        let mut parts: Vec<String> = self
+            .failure_modes
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        if self.unexplained_failures > 0 {
+            parts.push(format!("other {}", self.unexplained_failures));
+        }
+        if parts.is_empty() {
+            "-".into()
+        } else {
+            parts.join(", ")
+        }
+    }
+}
+
+/// Reads a finished row.
+pub fn read_row(path: &Path) -> anyhow::Result<Row> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not a row of vril reproduce", path.display()))
+}
+
+/// A table: its rows, in the paper's order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TableReport {
+    /// Which table.
+    pub table: Table,
+    /// The rows measured so far, in the paper's order.
+    pub rows: Vec<Row>,
+    /// The rows of the paper's table not measured yet.
+    pub missing: Vec<String>,
+}
+
+/// The rows of `table` found under `dirs` (each a `vril reproduce --out` directory, or
+/// a table's directory in it). A key found twice is an error: which one to keep is a
+/// person's choice.
+pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
+    let mut found: BTreeMap<String, (PathBuf, Row)> = BTreeMap::new();
+    for dir in dirs {
+        let table_dir = if dir.file_name().is_some_and(|n| n == table.as_str()) {
+            dir.clone()
+        } else {
+            dir.join(table.as_str())
+        };
+        let Ok(entries) = std::fs::read_dir(&table_dir) else {
+            continue;
+        };
+        for entry in entries {
+            let path = entry
+                .with_context(|| format!("listing {}", table_dir.display()))?
+                .path()
+                .join(ROW_FILE);
+            if !path.exists() {
+                continue;
+            }
+            let row = read_row(&path)?;
+            if let Some((other, _)) = found.get(&row.key) {
+                anyhow::bail!(
+                    "{} is in {} and in {}: remove one",
+                    row.key,
+                    other.display(),
+                    path.display()
+                );
+            }
+            found.insert(row.key.clone(), (path, row));
+        }
+    }
+    // One recipe: a table does not mix rows learnt another way.
+    let mut recipes = found.values().map(|(p, r)| (p, r.recipe.learning()));
+    if let Some((first_path, first)) = recipes.next()
+        && let Some((path, _)) = recipes.find(|(_, r)| *r != first)
+    {
+        anyhow::bail!(
+            "{} and {} were learnt with different recipes: one table, one recipe",
+            first_path.display(),
+            path.display()
+        );
+    }
+    let mut rows = Vec::new();
+    let mut missing = Vec::new();
+    for plan in super::plans(table, &[]) {
+        match found.remove(&plan.key) {
+            Some((_, row)) => rows.push(row),
+            None => missing.push(plan.key),
+        }
+    }
+    // Rows of keys the paper's table lacks (a bad edit) are refused, not dropped.
+    if let Some((key, (path, _))) = found.into_iter().next() {
+        anyhow::bail!(
+            "{} holds a row {key} that {} has no place for",
+            path.display(),
+            table.as_str()
+        );
+    }
+    Ok(TableReport {
+        table,
+        rows,
+        missing,
+    })
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1} %", 100.0 * v)
+}
+
+impl TableReport {
+    /// The JSON: an object keyed by each row's key (the task's kebab-case name in
+    /// Table I), each row with its `success_rate`, commit, machine and command.
+    pub fn json(&self) -> serde_json::Value {
+        let rows: serde_json::Map<String, serde_json::Value> = self
+            .rows
+            .iter()
+            .map(|r| (r.key.clone(), serde_json::to_value(r).unwrap_or_default()))
+            .collect();
+        serde_json::Value::Object(rows)
+    }
+
+    /// The readable table.
+    pub fn text(&self) -> String {
+        let mut s = format!("{}\n", self.table.title());
+        let _ = writeln!(
+            s,
+            "{:<28} {:>7} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>6} {:>9}  failures",
+            "row",
+            "k/n",
+            "success",
+            "95% Wilson",
+            "paper",
+            "demos",
+            "minutes",
+            "length",
+            "step",
+            "train min"
+        );
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "{:<28} {:>7} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>6} {:>9.1}  {}",
+                r.label(),
+                format!("{}/{}", r.successes, r.episodes),
+                pct(r.success_rate),
+                format!(
+                    "{:.1}-{:.1} %",
+                    100.0 * r.wilson_95[0],
+                    100.0 * r.wilson_95[1]
+                ),
+                pct(r.paper_rate),
+                format!("{} ({})", r.demos, r.paper_demos),
+                format!(
+                    "{:.1} ({})",
+                    r.demo_minutes,
+                    r.paper_minutes.map_or("-".into(), |m| format!("{m:.1}"))
+                ),
+                format!(
+                    "{:.0} ({})",
+                    r.demo_mean_length_ticks,
+                    r.paper_length_ticks.map_or("-".into(), |m| m.to_string())
+                ),
+                r.chosen_step,
+                r.stage_minutes[1],
+                r.failures()
+            );
+        }
+        if !self.missing.is_empty() {
+            let _ = writeln!(s, "not measured yet: {}", self.missing.join(", "));
+        }
+        s
+    }
+
+    /// The Markdown table, with each row's commit, machine and command under it.
+    pub fn markdown(&self) -> String {
+        let mut s = format!("## {}\n\n", self.table.title());
+        s += "| row | vril k/n | vril success (95 % Wilson) | paper | demos (paper) | minutes (paper) | mean length at 10 Hz (paper) | chosen step | training min | test failures |\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|\n";
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "| {} | {}/{} | {} ({:.1}-{:.1} %) | {} | {} ({}) | {:.1} ({}) | {:.0} ({}) | {} of {} | {:.1} | {} |",
+                r.label(),
+                r.successes,
+                r.episodes,
+                pct(r.success_rate),
+                100.0 * r.wilson_95[0],
+                100.0 * r.wilson_95[1],
+                pct(r.paper_rate),
+                r.demos,
+                r.paper_demos,
+                r.demo_minutes,
+                r.paper_minutes.map_or("-".into(), |m| format!("{m:.1}")),
+                r.demo_mean_length_ticks,
+                r.paper_length_ticks.map_or("-".into(), |m| m.to_string()),
+                r.chosen_step,
+                r.recipe.steps,
+                r.stage_minutes[1],
+                r.failures()
+            );
+        }
+        if !self.missing.is_empty() {
+            let _ = writeln!(s, "\nNot measured yet: {}.", self.missing.join(", "));
+        }
+        s += "\nEach row came from:\n\n";
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "- {}: `{}` at commit {} on {} ({} network, {} steps, device {}, test seeds from {})",
+                r.key,
+                r.command,
+                r.commit,
+                r.machine.line(),
+                r.recipe.network,
+                r.recipe.steps,
+                r.recipe.device,
+                r.recipe.test_first_seed
+            );
+        }
+        s
+    }
+
+    /// Writes `tableN.json`, `tableN.md` and `tableN.png` into `dir`, each atomically.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let name = self.table.as_str();
+        let json = serde_json::to_vec_pretty(&self.json())?;
+        vril_learn::policy::write_atomically(&dir.join(format!("{name}.json")), &json)?;
+        vril_learn::policy::write_atomically(
+            &dir.join(format!("{name}.md")),
+            self.markdown().as_bytes(),
+        )?;
+        super::figure::write(self, &dir.join(format!("{name}.png")))?;
+        Ok(())
+    }
+}
+
+/// Joins the rows of every table found under `dirs` and writes each table that has a
+/// row into `out`.
+pub fn join(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
+    let mut tables = Vec::new();
+    for table in [Table::One, Table::Two, Table::Three] {
+        let t = collect(table, dirs)?;
+        if !t.rows.is_empty() {
+            t.write(out)?;
+            tables.push(t);
+        }
+    }
+    anyhow::ensure!(
+        !tables.is_empty(),
+        "no row of vril reproduce under {}",
+        dirs.iter()
+            .map(|d| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(tables)
+}

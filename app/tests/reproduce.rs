@@ -1,0 +1,149 @@
+//! `vril reproduce` as a user runs it, sized down (two demonstrations a row, a few
+//! training steps, two test episodes): every row runs the whole pipeline and leaves its
+//! report, the table's JSON, Markdown and PNG are written from the rows, a second run
+//! reads finished rows back instead of running them again, and `vril reproduce report`
+//! joins rows run into different directories into the same table. The success figures
+//! themselves come from the full runs in `results/`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
+
+mod common;
+
+use std::path::Path;
+
+use common::{failure, vril};
+
+const SMALL: [&str; 10] = [
+    "--max-demos",
+    "2",
+    "--steps",
+    "2",
+    "--select-every",
+    "2",
+    "--select-episodes",
+    "1",
+    "--episodes",
+    "2",
+];
+
+fn table1(out: &Path, task: &str) -> serde_json::Value {
+    let o = vril()
+        .args(["reproduce", "table1", "--task", task, "--json", "--out"])
+        .arg(out)
+        .args(SMALL)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn table1_rows_run_resume_and_join_into_the_tables_files() {
+    let a = common::temp_dir("reproduce", "a");
+    let b = common::temp_dir("reproduce", "b");
+    // Two machines' shares: grasping here, reaching there.
+    let first = table1(&a, "grasping");
+    let row = &first["grasping"];
+    assert_eq!(row["episodes"], 2, "{first}");
+    assert_eq!(row["demos"], 2);
+    assert_eq!(row["paper_demos"], 180);
+    assert_eq!(row["paper_rate"], 0.972);
+    let rate = row["success_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    assert!(row["commit"].as_str().is_some_and(|c| !c.is_empty()));
+    assert!(row["machine"]["cores"].as_u64().unwrap() >= 1);
+    assert!(
+        row["command"]
+            .as_str()
+            .unwrap()
+            .contains("reproduce table1")
+    );
+    for f in ["table1.json", "table1.md", "table1.png"] {
+        assert!(a.join(f).exists(), "no {f} in {}", a.display());
+    }
+    assert!(a.join("table1/grasping/model/policy.json").exists());
+    assert_eq!(read_json(&a.join("table1.json")), first);
+    let md = std::fs::read_to_string(a.join("table1.md")).unwrap();
+    assert!(
+        md.contains("| grasping | ") && md.contains("97.2 %"),
+        "{md}"
+    );
+    assert!(md.contains("Not measured yet: reaching, pushing"), "{md}");
+    let (w, h, _) = vril_render::image::read_png_rgba(&a.join("table1.png")).unwrap();
+    assert!(w > 600 && h > 100, "{w}x{h}");
+
+    // Again: the finished row is read back, not run again (its report is unchanged and
+    // no stage prints progress).
+    let o = vril()
+        .args(["reproduce", "table1", "--task", "grasping", "--out"])
+        .arg(&a)
+        .args(SMALL)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("done before"), "{err}");
+    assert!(!err.contains("choosing"), "{err}");
+    assert_eq!(read_json(&a.join("table1.json")), first);
+
+    let second = table1(&b, "reaching");
+    let joined = common::temp_dir("reproduce", "joined");
+    let o = vril()
+        .args(["reproduce", "report", "--json", "--out"])
+        .arg(&joined)
+        .arg(&a)
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let all = read_json(&joined.join("table1.json"));
+    assert_eq!(all["grasping"], first["grasping"]);
+    assert_eq!(all["reaching"], second["reaching"]);
+    let printed: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(printed["table1"], all);
+    // Paper order in the Markdown: reaching before grasping.
+    let md = std::fs::read_to_string(joined.join("table1.md")).unwrap();
+    assert!(md.find("| reaching |").unwrap() < md.find("| grasping |").unwrap());
+
+    // The same row in two directories is refused, naming both.
+    let err = failure(
+        vril()
+            .args(["reproduce", "report", "--out"])
+            .arg(&joined)
+            .arg(&a)
+            .arg(&a),
+    );
+    assert!(
+        err.contains("grasping") && err.contains("remove one"),
+        "{err}"
+    );
+    for d in [a, b, joined] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn bad_reproduce_flags_are_errors_that_name_them() {
+    let out = common::temp_dir("reproduce", "bad");
+    let err = failure(
+        vril()
+            .args(["reproduce", "table1", "--task", "juggling", "--out"])
+            .arg(&out),
+    );
+    assert!(err.contains("juggling"), "{err}");
+    let err = failure(
+        vril()
+            .args(["reproduce", "table2", "--config", "huge", "--out"])
+            .arg(&out),
+    );
+    assert!(err.contains("huge"), "{err}");
+    let err = failure(
+        vril()
+            .args(["reproduce", "report"])
+            .arg(out.join("nothing-here")),
+    );
+    assert!(err.contains("no row"), "{err}");
+}
