@@ -59,6 +59,15 @@ fn gaussian(rng: &mut Pcg64Mcg) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// Ticks the scripted operator holds still when its task is done (0.5 s), with the
+/// gripper as it was, before it ends the demonstration, as a person pauses before
+/// stopping the recording. Without it a demonstration ends on its last motion (the
+/// lift of a grasp, say), and a policy trained on them had never seen what to do once
+/// the task was done: measured on grasping, it lifted the hammer, opened the gripper
+/// at the top and went down to grasp again until the time limit (12 of 50 test
+/// episodes ended holding the hammer).
+pub const FINAL_HOLD_TICKS: u32 = 5;
+
 /// The scripted operator of a task: privileged (it plans from object poses). Its whole
 /// state, random generator included, serialises, so a demonstration can be paused and
 /// resumed bit-identically ([`ScriptedOperator::snapshot`]).
@@ -71,6 +80,10 @@ pub struct ScriptedOperator {
     queue: VecDeque<Segment>,
     current: Option<(Isometry3<f64>, Segment, u32)>,
     last: Option<Isometry3<f64>>,
+    /// The gripper command of the last tick.
+    closed: Option<bool>,
+    /// The final hold is queued: the next empty queue ends the demonstration.
+    finished: bool,
     noise: Vector3<f64>,
 }
 
@@ -87,6 +100,8 @@ impl ScriptedOperator {
             queue: VecDeque::new(),
             current: None,
             last: None,
+            closed: None,
+            finished: false,
             noise: Vector3::zeros(),
         }
     }
@@ -117,10 +132,22 @@ impl PrivilegedOperator for ScriptedOperator {
             .get_or_insert_with(|| ep.world.robot().target(Arm::Right));
         if self.current.is_none() {
             if self.queue.is_empty() {
-                let segments =
+                if self.finished {
+                    return None;
+                }
+                let Some(segments) =
                     self.task
                         .task()
-                        .plan(ep, self.stage, &last, &self.style, &mut self.rng)?;
+                        .plan(ep, self.stage, &last, &self.style, &mut self.rng)
+                else {
+                    self.finished = true;
+                    let closed = self
+                        .closed
+                        .unwrap_or_else(|| ep.world.robot().gripper_closed(Arm::Right));
+                    self.queue
+                        .push_back(Style::hold(&last, closed, FINAL_HOLD_TICKS));
+                    return self.next(ep);
+                };
                 self.stage += 1;
                 for s in segments {
                     self.queue.push_back(s);
@@ -157,6 +184,7 @@ impl PrivilegedOperator for ScriptedOperator {
             on_path.rotation,
         );
         let closed = seg.closed;
+        self.closed = Some(closed);
         if *k >= seg.ticks {
             self.last = Some(seg.to);
             self.current = None;
