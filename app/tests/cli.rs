@@ -127,3 +127,37 @@ fn an_unknown_task_or_split_is_a_clear_error() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--split"));
 }
+
+#[test]
+fn without_a_runtime_directory_nothing_prints_a_false_error() {
+    // A container or an ssh session as root has no XDG_RUNTIME_DIR; Mesa's Vulkan code
+    // then printed `error: XDG_RUNTIME_DIR is invalid or not set` each time a GPU was
+    // opened. An evaluation opens one (the head camera) and must print no "error".
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vril"))
+        .args([
+            "eval",
+            "--model",
+            "scripted",
+            "--task",
+            "reaching",
+            "--episodes",
+            "1",
+            "--json",
+        ])
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!all.to_lowercase().contains("error"), "{all}");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["episodes"], 1, "{summary}");
+}

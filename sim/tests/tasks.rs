@@ -13,7 +13,21 @@ fn success_rate(task: TaskName, split: Split, episodes: u64) -> (f64, f64) {
     for seed in 0..episodes {
         let (_, demo) = demonstrate(task, split, seed).unwrap();
         ok += u64::from(demo.outcome.success);
-        ticks += demo.commands.len();
+        // The demonstration's length: ticks until the operator last moved the target or
+        // changed the gripper (as an evaluation counts a policy's), so the final hold,
+        // where the operator waits with the task done, is not counted.
+        let c = &demo.commands;
+        let still = c
+            .windows(2)
+            .rev()
+            .take_while(|w| {
+                w[0].closed == w[1].closed
+                    && (w[0].target.translation.vector - w[1].target.translation.vector).norm()
+                        < 1e-9
+                    && w[0].target.rotation.angle_to(&w[1].target.rotation) < 1e-9
+            })
+            .count();
+        ticks += c.len() - still;
         if !demo.outcome.success {
             println!(
                 "{task} {} seed {seed}: {} {:?}",
