@@ -94,8 +94,6 @@ pub struct QuickstartConfig {
     /// The auxiliary losses (Eq. 7's `lambda_aux` terms) train the vision network; off,
     /// the heads exist but their weight is 0 (Table III's "without").
     pub aux_losses: bool,
-    /// The demonstrations' dataset (`None`: `out/demos`).
-    pub dataset: Option<PathBuf>,
     /// The control head reads whether the gripper is closed (see
     /// `NetworkConfig::gripper_input`).
     pub gripper_input: bool,
@@ -138,7 +136,6 @@ impl QuickstartConfig {
             device: "flex".into(),
             test_first_seed: 0,
             aux_losses: true,
-            dataset: None,
             gripper_input: false,
         }
     }
@@ -337,10 +334,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     let started = Instant::now();
     std::fs::create_dir_all(&config.out)
         .with_context(|| format!("creating {}", config.out.display()))?;
-    let dataset = config
-        .dataset
-        .clone()
-        .unwrap_or_else(|| config.out.join("demos"));
+    let dataset = config.out.join("demos");
     let training = config.out.join("training");
     let model = config.out.join("model");
     let report_path = config.out.join("report.json");

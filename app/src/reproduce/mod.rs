@@ -36,42 +36,34 @@ pub struct PaperTask {
     pub task: TaskName,
     /// Test success rate.
     pub rate: f64,
-    /// Demonstration minutes.
+    /// Demonstration minutes (the mean length is the task's own
+    /// `TaskInfo::table_i_length`).
     pub minutes: f64,
-    /// Mean demonstration length (10 Hz ticks).
-    pub length_ticks: u32,
     /// Demonstrations.
     pub demos: u64,
 }
 
 /// Table I of the paper, in its order.
 pub const TABLE_I: [PaperTask; 10] = {
-    const fn t(
-        task: TaskName,
-        rate: f64,
-        minutes: f64,
-        length_ticks: u32,
-        demos: u64,
-    ) -> PaperTask {
+    const fn t(task: TaskName, rate: f64, minutes: f64, demos: u64) -> PaperTask {
         PaperTask {
             task,
             rate,
             minutes,
-            length_ticks,
             demos,
         }
     }
     [
-        t(TaskName::Reaching, 0.916, 13.7, 41, 200),
-        t(TaskName::Grasping, 0.972, 11.1, 37, 180),
-        t(TaskName::Pushing, 0.989, 16.9, 58, 175),
-        t(TaskName::Plane, 0.875, 25.0, 47, 319),
-        t(TaskName::Cube, 0.857, 12.7, 37, 206),
-        t(TaskName::Nail, 0.875, 13.6, 38, 215),
-        t(TaskName::GraspAndPlace, 0.960, 12.3, 68, 109),
-        t(TaskName::GraspDropPush, 0.833, 14.5, 87, 100),
-        t(TaskName::GraspPlaceX2, 0.80, 11.6, 116, 60),
-        t(TaskName::Cloth, 0.974, 10.1, 60, 100),
+        t(TaskName::Reaching, 0.916, 13.7, 200),
+        t(TaskName::Grasping, 0.972, 11.1, 180),
+        t(TaskName::Pushing, 0.989, 16.9, 175),
+        t(TaskName::Plane, 0.875, 25.0, 319),
+        t(TaskName::Cube, 0.857, 12.7, 206),
+        t(TaskName::Nail, 0.875, 13.6, 215),
+        t(TaskName::GraspAndPlace, 0.960, 12.3, 109),
+        t(TaskName::GraspDropPush, 0.833, 14.5, 100),
+        t(TaskName::GraspPlaceX2, 0.80, 11.6, 60),
+        t(TaskName::Cloth, 0.974, 10.1, 100),
     ]
 };
 
@@ -216,7 +208,7 @@ pub fn plans(table: Table, tasks: &[TaskName]) -> Vec<Plan> {
                 aux_losses: true,
                 paper_rate: p.rate,
                 paper_minutes: Some(p.minutes),
-                paper_length_ticks: Some(p.length_ticks),
+                paper_length_ticks: Some(p.task.info().table_i_length),
             })
             .collect(),
         Table::Two => TABLE_II
