@@ -68,6 +68,7 @@ pub fn replay_rtf(gpu: &Gpu, task: TaskName, maker: PolicyMaker) -> anyhow::Resu
             out: None,
             noise: true,
             realtime: false,
+            input: crate::teleop::session::Input::Mouse,
             rerun: None,
             policy: Some(maker),
         },
@@ -130,6 +131,7 @@ pub fn app(
         out: None,
         noise: true,
         realtime: true,
+        input: crate::teleop::session::Input::Mouse,
         rerun: None,
         policy: None,
     };

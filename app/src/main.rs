@@ -76,8 +76,19 @@ enum Command {
         #[arg(long)]
         no_noise: bool,
         /// Use an OpenXR headset (without one: says what is missing, opens the window).
+        /// The right controller's grip moves the gripper target, its trigger closes the
+        /// gripper, squeeze is the clutch (the target holds while the hand moves), the
+        /// menu (Touch and Index: A) records and stops, the left menu (Index: B) resets.
+        /// On a simple controller (select and menu only): right select closes the
+        /// gripper, left select is the clutch, right menu records, left menu resets.
         #[arg(long)]
         xr: bool,
+        /// With --xr: write both eyes' last images as xr-left.png and xr-right.png here.
+        #[arg(long)]
+        capture: Option<std::path::PathBuf>,
+        /// With --xr: run under the Vulkan validation layer and count its errors.
+        #[arg(long)]
+        validation: bool,
         /// Draw this many frames, then stop (a recording in progress is kept).
         #[arg(long)]
         frames: Option<u64>,
@@ -646,6 +657,8 @@ fn main() -> anyhow::Result<()> {
             status_file,
             train_steps,
             eval_episodes,
+            capture,
+            validation,
             rerun,
             json,
         } => {
@@ -670,6 +683,7 @@ fn main() -> anyhow::Result<()> {
                     out,
                     noise: !no_noise,
                     realtime: true,
+                    input: vril::teleop::session::Input::Mouse,
                     rerun: rerun.clone(),
                     policy: policy
                         .as_deref()
@@ -687,12 +701,21 @@ fn main() -> anyhow::Result<()> {
                     train_steps: Some(train_steps),
                     eval_episodes: Some(eval_episodes),
                 },
+                headset: vril::teleop::headset::HeadsetOptions {
+                    frames,
+                    capture,
+                    validation,
+                    record_frames: None,
+                },
             };
-            let report = vril::teleop::run(options)?;
+            let ran = vril::teleop::run(options)?;
             if let Some(rec) = &rerun {
                 rec.flush_blocking()?;
             }
-            print_result(json, &report.summary(), &report)?;
+            match ran {
+                vril::teleop::Ran::Desktop(r) => print_result(json, &r.summary(), &r)?,
+                vril::teleop::Ran::Headset(r) => print_result(json, &r.summary(), &r)?,
+            }
             vril::rerun_sink::linger(rerun_target.as_ref());
         }
         Command::Train {

@@ -31,6 +31,7 @@ fn excluding_and_deleting_episodes_keeps_the_dataset_consistent() {
             out: Some(data.clone()),
             noise: false,
             realtime: false,
+            input: vril::teleop::session::Input::Mouse,
             rerun: None,
             policy: None,
         },

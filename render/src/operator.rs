@@ -1053,3 +1053,45 @@ impl OffscreenTarget {
         })
     }
 }
+
+/// Reads back any 8-bit RGBA colour texture made with `COPY_SRC` (a headset's swapchain
+/// image), row-major from the top-left, and leaves it in `then` (the state its owner
+/// expects next: `COLOR_TARGET` for an OpenXR swapchain image before its release).
+pub fn read_colour_texture(
+    gpu: &Gpu,
+    texture: &wgpu::Texture,
+    then: wgpu::TextureUses,
+) -> Result<Vec<u8>, RenderError> {
+    let (width, height) = (texture.width(), texture.height());
+    if texture.format().block_copy_size(None) != Some(4) {
+        return Err(RenderError::Invalid(format!(
+            "reading back a {:?} texture: only 4-byte colour formats",
+            texture.format()
+        )));
+    }
+    let buffer = readback_buffer(gpu, "colour texture readback", width, height);
+    let mut encoder = gpu
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("colour texture readback"),
+        });
+    copy_to_buffer(&mut encoder, texture, &buffer, width, height);
+    encoder.transition_resources(
+        std::iter::empty(),
+        std::iter::once(wgpu::TextureTransition {
+            texture,
+            selector: None,
+            state: then,
+        }),
+    );
+    gpu.queue.submit([encoder.finish()]);
+    let row = padded_row_bytes(width, 4) as usize;
+    let unpadded = width as usize * 4;
+    gpu.read_buffer(&buffer, |bytes| {
+        let mut out = Vec::with_capacity(unpadded * height as usize);
+        for y in 0..height as usize {
+            out.extend_from_slice(&bytes[y * row..y * row + unpadded]);
+        }
+        out
+    })
+}

@@ -4,6 +4,7 @@
 //! Every demonstration is recorded as `vril demo` records them, operator `person`.
 
 pub mod desktop;
+pub mod headset;
 pub mod input;
 pub mod learner;
 pub mod mind;
@@ -220,26 +221,40 @@ pub struct TeleopOptions {
     pub xr: bool,
     /// How the desktop window runs.
     pub desktop: desktop::DesktopOptions,
+    /// How the headset runs.
+    pub headset: headset::HeadsetOptions,
+}
+
+/// What a teleoperation run was and did.
+pub enum Ran {
+    /// The desktop window.
+    Desktop(Box<TeleopReport>),
+    /// The headset.
+    Headset(Box<headset::XrReport>),
 }
 
 /// Runs `vril teleop`: the headset when asked and present, else the desktop window.
-pub fn run(options: TeleopOptions) -> anyhow::Result<TeleopReport> {
+pub fn run(mut options: TeleopOptions) -> anyhow::Result<Ran> {
     use anyhow::Context as _;
-    let gpu = vril_render::Gpu::new(&vril_render::GpuConfig::default())
-        .context("a GPU (or Mesa's lavapipe) for the operator view")?;
     let mut fallback = None;
     if options.xr {
         let probe = crate::xr::probe();
-        let why = probe.missing().unwrap_or_else(|| {
-            format!(
-                "found {probe:?}, but drawing into a headset is not built in this version \
-                 of vril yet (the loader, runtime and headset probe is)"
-            )
-        });
-        eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
-        fallback = Some(why);
+        match probe.missing() {
+            None => {
+                options.session.input = session::Input::Xr;
+                let report = headset::run(options.session, options.headset)
+                    .context("the OpenXR headset session")?;
+                return Ok(Ran::Headset(Box::new(report)));
+            }
+            Some(why) => {
+                eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
+                fallback = Some(why);
+            }
+        }
     }
+    let gpu = vril_render::Gpu::new(&vril_render::GpuConfig::default())
+        .context("a GPU (or Mesa's lavapipe) for the operator view")?;
     let mut report = desktop::run(&gpu, options.session, options.desktop)?;
     report.xr_fallback = fallback;
-    Ok(report)
+    Ok(Ran::Desktop(Box::new(report)))
 }

@@ -56,10 +56,32 @@ pub struct SessionConfig {
     pub noise: bool,
     /// Lock simulated time to wall time (off: as fast as possible, for tests).
     pub realtime: bool,
+    /// What the person drives the gripper with (written into every recorded episode).
+    pub input: Input,
     /// Stream every recorded tick to Rerun.
     pub rerun: Option<rerun::RecordingStream>,
     /// Makes a fresh copy of the policy [`Request::Replay`] runs (none: no replays).
     pub policy: Option<PolicyMaker>,
+}
+
+/// What the person drives the gripper with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Input {
+    /// The desktop window's mouse and keyboard.
+    Mouse,
+    /// An OpenXR headset's controllers.
+    Xr,
+}
+
+impl Input {
+    /// The name in an episode's header (`config.driver.input`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Mouse => "mouse",
+            Self::Xr => "xr",
+        }
+    }
 }
 
 /// Makes a policy for one replay (each replay starts from a fresh copy).
@@ -519,7 +541,7 @@ impl Physics {
             operator,
             noise.as_ref(),
             false,
-            serde_json::json!({ "input": "teleop" }),
+            serde_json::json!({ "input": self.config.input.as_str() }),
         );
         let dir = self.dataset.as_ref().map(Dataset::work_dir);
         if let Some(d) = &dir {

@@ -11,6 +11,10 @@
 
 use openxr as xr;
 
+pub mod session;
+
+pub use session::{ControllerState, EyeImage, FrameOutcome, XrHeadset, XrOptions};
+
 /// The loader's file names, tried in order: the development link (Debian's
 /// `libopenxr-dev`), then the versioned library (`libopenxr-loader1` alone).
 pub const LOADER_NAMES: [&str; 2] = ["libopenxr_loader.so", "libopenxr_loader.so.1"];
@@ -94,7 +98,7 @@ impl XrProbe {
     }
 }
 
-fn load_entry() -> Result<(xr::Entry, String), Vec<String>> {
+pub(crate) fn load_entry() -> Result<(xr::Entry, String), Vec<String>> {
     let mut tried = Vec::new();
     for name in LOADER_NAMES {
         // SAFETY: the library opened is the system's OpenXR loader, found by its
