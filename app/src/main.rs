@@ -694,7 +694,7 @@ fn main() -> anyhow::Result<()> {
                 desktop: vril::teleop::desktop::DesktopOptions {
                     frames,
                     stride,
-                    status_file,
+                    status_file: status_file.clone(),
                     circle_input: false,
                     train_at_frame: None,
                     model: policy.clone(),
@@ -705,7 +705,7 @@ fn main() -> anyhow::Result<()> {
                     frames,
                     capture,
                     validation,
-                    record_frames: None,
+                    status_file,
                 },
             };
             let ran = vril::teleop::run(options)?;

@@ -43,9 +43,9 @@ pub struct HeadsetOptions {
     pub capture: Option<PathBuf>,
     /// The Vulkan validation layer on, its errors counted in the report.
     pub validation: bool,
-    /// Press record at this frame and stop at that one (a scripted check of the
-    /// recording path, as a person's two presses would).
-    pub record_frames: Option<(u64, u64)>,
+    /// Write the run's state here (atomically) five times a second, for programs that
+    /// watch the session (tests wait on it instead of sleeping).
+    pub status_file: Option<PathBuf>,
 }
 
 /// What a headset run did (`--json` prints it as one object).
@@ -183,10 +183,19 @@ impl GripMapping {
 /// Runs the headset session until the runtime ends it or `options.frames` are
 /// submitted.
 pub fn run(config: SessionConfig, options: HeadsetOptions) -> anyhow::Result<XrReport> {
-    // Declared first, dropped last: everything that holds its GPU goes before it.
-    let mut headset = XrHeadset::open(&XrOptions {
+    let headset = XrHeadset::open(&XrOptions {
         validation: options.validation,
     })?;
+    run_on(headset, config, options)
+}
+
+/// [`run`] on a headset already open.
+pub fn run_on(
+    mut headset: XrHeadset,
+    config: SessionConfig,
+    options: HeadsetOptions,
+) -> anyhow::Result<XrReport> {
+    // `headset` is dropped last: everything that holds its GPU goes before it.
     let report = drive(&mut headset, config, &options);
     // The runtime's session ends cleanly (STOPPING, EXITING) before it is destroyed.
     let started = Instant::now();
@@ -243,6 +252,7 @@ fn drive(
     let mut last_controllers = ControllerState::default();
     let mut captured = Vec::new();
     let waiting = Instant::now();
+    let mut status_written: Option<Instant> = None;
     let mut session = session;
     loop {
         if !headset.poll_events()? {
@@ -317,10 +327,7 @@ fn drive(
                     }
                 }
             }
-            let scripted = options.record_frames;
-            if controllers.record_pressed
-                || scripted.is_some_and(|(a, b)| frame_index == a || frame_index == b)
-            {
+            if controllers.record_pressed {
                 session.request(if status.recording {
                     Request::StopRecording
                 } else {
@@ -377,6 +384,25 @@ fn drive(
             }
             Ok(())
         })?;
+        if let Some(path) = &options.status_file
+            && status_written.is_none_or(|t| t.elapsed() >= Duration::from_millis(200))
+        {
+            let right = scene.grippers.iter().find(|g| g.arm == Arm::Right);
+            let live = serde_json::json!({
+                "frames_submitted": headset.frames_submitted,
+                "session_state": headset.state(),
+                "grip_pose": last_controllers.grip.as_ref().map(pose7),
+                "trigger": last_controllers.trigger,
+                "clutch": last_controllers.clutch,
+                "gripper_target": mapping.as_ref().map(|(_, m)| pose7(&m.hand.world_from_target)),
+                "tool": right.map(|g| pose7(&g.world_from_tool)),
+                "gripper_gap_m": right.map(|g| g.gap_m),
+                "status": session.status(),
+            });
+            vril_learn::policy::write_atomically(path, &serde_json::to_vec_pretty(&live)?)
+                .with_context(|| format!("writing the status file {}", path.display()))?;
+            status_written = Some(Instant::now());
+        }
         if outcome.rendered {
             let now = Instant::now();
             if let Some(t) = last_frame {

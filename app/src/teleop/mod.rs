@@ -238,18 +238,25 @@ pub fn run(mut options: TeleopOptions) -> anyhow::Result<Ran> {
     use anyhow::Context as _;
     let mut fallback = None;
     if options.xr {
-        let probe = crate::xr::probe();
-        match probe.missing() {
-            None => {
+        // One OpenXR instance in the process at a time: the session's own opening is
+        // the probe; only when it fails does the probe say what is missing.
+        match crate::xr::XrHeadset::open(&crate::xr::XrOptions {
+            validation: options.headset.validation,
+        }) {
+            Ok(h) => {
                 options.session.input = session::Input::Xr;
-                let report = headset::run(options.session, options.headset)
+                let report = headset::run_on(h, options.session, options.headset)
                     .context("the OpenXR headset session")?;
                 return Ok(Ran::Headset(Box::new(report)));
             }
-            Some(why) => {
-                eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
-                fallback = Some(why);
-            }
+            Err(e) => match crate::xr::probe().missing() {
+                Some(why) => {
+                    eprintln!("vril teleop --xr: {why}\nstarting the desktop window instead");
+                    fallback = Some(why);
+                }
+                // A headset is there but its session failed: that is an error.
+                None => return Err(e.context("opening the OpenXR headset session")),
+            },
         }
     }
     let gpu = vril_render::Gpu::new(&vril_render::GpuConfig::default())
