@@ -549,7 +549,20 @@ mod tests {
         // Released: the hand moves on from there, without a jump.
         let grip2 = Isometry3::translation(0.5, 0.5, 0.5);
         m.update(Some(&grip2), 0.0, false, &measured);
-        assert_eq!(m.hand.world_from_target, measured);
+        let jump =
+            (m.hand.world_from_target.translation.vector - measured.translation.vector).norm();
+        assert!(jump < 1e-12, "jumped {jump} m on release");
+        m.update(
+            Some(&Isometry3::translation(0.5, 0.52, 0.5)),
+            0.0,
+            false,
+            &measured,
+        );
+        let moved = m.hand.world_from_target.translation.vector - measured.translation.vector;
+        assert!(
+            (moved - Vector3::new(0.0, 0.02, 0.0)).norm() < 1e-12,
+            "moved {moved:?}"
+        );
         assert!(!m.hand.closed);
     }
 }
