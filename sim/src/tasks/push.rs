@@ -110,13 +110,17 @@ fn plan(
     let behind_pose = down(behind.x, behind.y, low, yaw);
     let mut segs = Vec::new();
     let here = from.translation.vector;
-    // If the way to the push point crosses the block, go over it.
+    // If the way to the push point crosses the block, go over it. Only a block between
+    // here and there is in the way: after a push the gripper stands just behind the
+    // block, and the next push point is a few centimetres from it (a person slides on,
+    // they do not hop over a block that is not in the way).
     let to_behind = behind - here;
     let crosses = {
-        let t =
-            ((block - here).dot(&to_behind) / to_behind.norm_squared().max(1e-9)).clamp(0.0, 1.0);
-        let closest = here + to_behind * t;
-        (Vector3::new(closest.x - block.x, closest.y - block.y, 0.0)).norm() < 0.06
+        let t = (block - here).dot(&to_behind) / to_behind.norm_squared().max(1e-9);
+        let closest = here + to_behind * t.clamp(0.0, 1.0);
+        to_behind.norm() > 0.03
+            && (0.0..1.0).contains(&t)
+            && (Vector3::new(closest.x - block.x, closest.y - block.y, 0.0)).norm() < 0.06
     };
     if crosses || (behind - here).norm() > 0.12 {
         let up = down(here.x, here.y, top + 0.07, yaw);
@@ -127,9 +131,9 @@ fn plan(
     } else {
         segs.push(style.move_to(from, &behind_pose, true, 0.7, false));
     }
-    // Push by up to 10 cm toward the zone's centre.
-    let step = dist.min(0.14);
-    let end = behind + dir * (step + 0.005);
+    // Push toward the zone's centre, in one go (the next stage corrects the direction
+    // when the block turned on the way).
+    let end = behind + dir * (dist + 0.005);
     let end_pose = down(end.x, end.y, low, yaw);
     segs.push(style.move_to(&behind_pose, &end_pose, true, 0.6, false));
     Some(segs)
