@@ -177,6 +177,11 @@ fn typical_failures_are_detected_when_provoked() {
             }),
         ),
         (
+            TaskName::Pushing,
+            "did not move the block",
+            Box::new(|_| {}),
+        ),
+        (
             TaskName::GraspAndPlace,
             "failed to grasp the apple",
             Box::new(|_| {}),

@@ -20,6 +20,7 @@ const PUSHING_INFO: TaskInfo = TaskInfo {
         "block toppled",
         "opened the gripper",
         "lifted the block off the table",
+        "did not move the block",
     ],
     train_states: None,
     test_states: None,
@@ -173,6 +174,14 @@ fn evaluate(ep: &mut Episode) -> Result<Outcome, SimError> {
         failures.push(Failure {
             name: "lifted the block off the table",
             detail: format!("block rose {:.1} cm", (highest - rest_z) * 100.0),
+        });
+    }
+    let start = ep.state.initial_pose("block")?.translation.vector;
+    let moved = (block.translation.vector - start).xy().norm();
+    if moved < 0.01 {
+        failures.push(Failure {
+            name: "did not move the block",
+            detail: format!("block moved {:.1} cm", moved * 100.0),
         });
     }
     let outside_by = (dx.abs() - ZONE_HALF).max(dy.abs() - ZONE_HALF);
