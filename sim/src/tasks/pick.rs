@@ -704,7 +704,7 @@ fn plan_grasp_drop_push(
             Some(place(style, from, &at, top + CARRY))
         }
         k if k < 12 => {
-            // Push the bowl from its far side toward its place beside the cup, in steps.
+            // Push the bowl from its far side toward its place beside the cup.
             let bowl = ep.pose_of("bowl")?.translation.vector;
             let g = bowl_goal();
             let goal = Vector3::new(g[0], g[1], bowl.z);
@@ -720,15 +720,30 @@ fn plan_grasp_drop_push(
             let behind_pose = down(behind.x, behind.y, low, yaw);
             let over = down(behind.x, behind.y, top + 0.12, yaw);
             let mut segs = Vec::new();
-            if (from.translation.vector - behind).norm() > 0.03 {
+            let here = from.translation.vector;
+            let to_behind = behind - here;
+            // Over the bowl only when coming from above (after the drop) or when the
+            // bowl is in the way; after a push the hand slides on to the next push
+            // point, as a person's would, instead of hopping over a bowl beside it.
+            let in_the_way = {
+                let t = (bowl - here).dot(&to_behind) / to_behind.norm_squared().max(1e-9);
+                let closest = here + to_behind * t.clamp(0.0, 1.0);
+                (0.0..1.0).contains(&t)
+                    && Vector3::new(closest.x - bowl.x, closest.y - bowl.y, 0.0).norm()
+                        < BOWL_R + 0.03
+            };
+            let high = here.z > low + 0.05;
+            if to_behind.norm() > 0.03 && (high || in_the_way) {
                 let mut up = *from;
                 up.translation.z = top + 0.12;
                 segs.push(style.move_to(from, &up, true, 1.0, false));
                 segs.push(style.move_to(&up, &over, true, 1.0, true));
                 segs.push(style.move_to(&over, &behind_pose, true, 0.6, false));
+            } else if to_behind.norm() > 0.03 {
+                segs.push(style.move_to(from, &behind_pose, true, 0.6, false));
             }
-            let step = dist.min(0.16);
-            let end = behind + dir * step;
+            // The whole way in one push; the next stage corrects a bowl that turned.
+            let end = behind + dir * dist;
             let start = if segs.is_empty() { *from } else { behind_pose };
             segs.push(style.move_to(&start, &down(end.x, end.y, low, yaw), true, 0.5, false));
             Some(segs)
