@@ -285,7 +285,15 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
     let data = dir.join("dataset");
     let mut child = teleop(&manifest, &config)
         .env("P_OVERRIDE_ACTIVE_CONFIG", "remote")
-        .args(["teleop", "--task", "reaching", "--xr", "--frames", "100000"])
+        .args([
+            "teleop",
+            "--task",
+            "reaching",
+            "--xr",
+            "--frames",
+            "100000",
+            "--validation",
+        ])
         .arg("--out")
         .arg(&data)
         .arg("--status-file")
@@ -374,6 +382,11 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
     remote.right(moved, 0.0, false);
     child.kill().unwrap();
     let _ = child.wait();
+    assert_eq!(
+        done["validation_errors"], 0,
+        "validation errors while driving: {}",
+        done["validation_messages"]
+    );
     let last = &done["status"]["last"];
     let path = PathBuf::from(last["path"].as_str().expect("the episode's file"));
     assert!(path.exists(), "{}", path.display());

@@ -228,7 +228,14 @@ fn drive(
 ) -> anyhow::Result<XrReport> {
     let gpu = headset.gpu().clone();
     let task = config.task.as_str().to_owned();
-    let session = Session::start(&gpu, config)?;
+    // The physics thread renders the recorded observations on a device of its own: the
+    // runtime submits to the headset device's queue from this thread (acquire, release,
+    // end frame), and a Vulkan queue may not be used by two threads at once (the
+    // validation layer's threading check caught the physics thread's submissions racing
+    // the runtime's while recording).
+    let physics_gpu = vril_render::Gpu::new(&vril_render::GpuConfig::default())
+        .context("a GPU (or Mesa's lavapipe) for the recorded head camera")?;
+    let session = Session::start(&physics_gpu, config)?;
     let (scene, _) = session.scene();
     let mut scene = scene.context("the session published no scene")?;
     let head_camera = scene.head_camera;
@@ -398,6 +405,8 @@ fn drive(
                 "tool": right.map(|g| pose7(&g.world_from_tool)),
                 "gripper_gap_m": right.map(|g| g.gap_m),
                 "status": session.status(),
+                "validation_errors": XrHeadset::validation_errors().0,
+                "validation_messages": XrHeadset::validation_errors().1,
             });
             vril_learn::policy::write_atomically(path, &serde_json::to_vec_pretty(&live)?)
                 .with_context(|| format!("writing the status file {}", path.display()))?;
