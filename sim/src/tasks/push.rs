@@ -123,7 +123,9 @@ fn plan(
             && (0.0..1.0).contains(&t)
             && (Vector3::new(closest.x - block.x, closest.y - block.y, 0.0)).norm() < 0.06
     };
-    if crosses || (behind - here).norm() > 0.12 {
+    // Otherwise the hand slides there at pushing height, as a person would: going
+    // over the top only when needed keeps the hand's height one mode, not two.
+    if crosses {
         let up = down(here.x, here.y, top + 0.07, yaw);
         let over = down(behind.x, behind.y, top + 0.07, yaw);
         segs.push(style.move_to(from, &up, true, 1.0, false));
