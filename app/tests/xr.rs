@@ -36,10 +36,19 @@ fn runtime() -> Option<PathBuf> {
     Some(manifest)
 }
 
-/// `vril teleop --xr` against the runtime: no display, the null compositor, Monado's
-/// configuration in a scratch directory.
-fn teleop(manifest: &Path, config_home: &Path) -> Command {
+/// `vril teleop --task reaching --xr --frames N --validation` against the runtime: no
+/// display, the null compositor, Monado's configuration in a scratch directory.
+fn teleop(manifest: &Path, config_home: &Path, frames: &str) -> Command {
     let mut c = common::vril();
+    c.args([
+        "teleop",
+        "--task",
+        "reaching",
+        "--xr",
+        "--validation",
+        "--frames",
+        frames,
+    ]);
     c.env("XR_RUNTIME_JSON", manifest)
         .env("XRT_COMPOSITOR_NULL", "1")
         .env("XDG_CONFIG_HOME", config_home)
@@ -70,19 +79,10 @@ fn a_headset_session_reaches_focused_and_draws_both_eyes_clean_under_validation(
     let Some(manifest) = runtime() else { return };
     let dir = common::temp_dir("xr", "session");
     std::fs::create_dir_all(&dir).unwrap();
-    let out = teleop(&manifest, &dir)
+    let out = teleop(&manifest, &dir, "60")
         .env("SIMULATED_ENABLE", "1")
         .env("SIMULATED_LEFT", "simple")
         .env("SIMULATED_RIGHT", "simple")
-        .args([
-            "teleop",
-            "--task",
-            "reaching",
-            "--xr",
-            "--frames",
-            "60",
-            "--validation",
-        ])
         .arg("--capture")
         .arg(&dir)
         .arg("--json")
@@ -283,17 +283,8 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
     .unwrap();
     let status_file = dir.join("status.json");
     let data = dir.join("dataset");
-    let mut child = teleop(&manifest, &config)
+    let mut child = teleop(&manifest, &config, "100000")
         .env("P_OVERRIDE_ACTIVE_CONFIG", "remote")
-        .args([
-            "teleop",
-            "--task",
-            "reaching",
-            "--xr",
-            "--frames",
-            "100000",
-            "--validation",
-        ])
         .arg("--out")
         .arg(&data)
         .arg("--status-file")

@@ -808,16 +808,19 @@ fn vulkan_through_runtime(
         .application_info(&app)
         .enabled_extension_names(&extension_ptrs)
         .enabled_layer_names(&layers);
+    // SAFETY: the same function type: the loader's own vkGetInstanceProcAddr, which the
+    // OpenXR binding declares with the same C signature under its own name.
+    let get_instance_proc_addr = unsafe {
+        std::mem::transmute::<vk::PFN_vkGetInstanceProcAddr, xr::sys::platform::VkGetInstanceProcAddr>(
+            vk_entry.static_fn().get_instance_proc_addr,
+        )
+    };
     // SAFETY: `create` and everything it points at live across the call; the
-    // function pointer is the loader's own vkGetInstanceProcAddr, whose type the
-    // OpenXR binding declares with the same C signature.
+    // function pointer is the loader's vkGetInstanceProcAddr (above).
     let raw_instance = unsafe {
         instance.create_vulkan_instance(
             system,
-            std::mem::transmute::<
-                vk::PFN_vkGetInstanceProcAddr,
-                xr::sys::platform::VkGetInstanceProcAddr,
-            >(vk_entry.static_fn().get_instance_proc_addr),
+            get_instance_proc_addr,
             &create as *const _ as *const _,
         )
     }
@@ -905,10 +908,7 @@ fn vulkan_through_runtime(
     let raw_device = unsafe {
         instance.create_vulkan_device(
             system,
-            std::mem::transmute::<
-                vk::PFN_vkGetInstanceProcAddr,
-                xr::sys::platform::VkGetInstanceProcAddr,
-            >(vk_entry.static_fn().get_instance_proc_addr),
+            get_instance_proc_addr,
             raw_phd,
             &device_create as *const _ as *const _,
         )
