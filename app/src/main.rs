@@ -162,6 +162,10 @@ enum Command {
         /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
         #[arg(long)]
         history_noise_past_only: bool,
+        /// How the learning rate changes over the run: constant (the paper's) or cosine
+        /// (half a cosine down to zero at the last step).
+        #[arg(long, default_value = "constant")]
+        lr_schedule: String,
         /// The first RGB layer's start: gabor (the default, a stand-in for ImageNet
         /// filters) or uniform.
         #[arg(long)]
@@ -271,6 +275,10 @@ enum Command {
         /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
         #[arg(long)]
         history_noise_past_only: bool,
+        /// How the learning rate changes over the run: constant (the paper's) or cosine
+        /// (half a cosine down to zero at the last step).
+        #[arg(long, default_value = "constant")]
+        lr_schedule: String,
         /// The convolutions' starting scale: he (the default: the depth and 5x5 layers
         /// in He's range, the Gabor filters at He's norm) or uniform (the paper's
         /// [-0.01, 0.01], the Gabor filters at norm 0.1).
@@ -389,6 +397,9 @@ struct ReproduceArgs {
     /// The history noise spares the current gripper points `p_t`.
     #[arg(long)]
     history_noise_past_only: bool,
+    /// How the learning rate changes over each run: constant (the paper's) or cosine.
+    #[arg(long, default_value = "constant")]
+    lr_schedule: String,
     /// The control head also reads whether the gripper is closed.
     #[arg(long)]
     gripper_input: bool,
@@ -729,6 +740,7 @@ fn main() -> anyhow::Result<()> {
             ema_decay,
             history_noise,
             history_noise_past_only,
+            lr_schedule,
             first_layer,
             conv_init,
             every,
@@ -762,6 +774,7 @@ fn main() -> anyhow::Result<()> {
             train_config.ema_decay = ema_decay;
             train_config.history_noise_m = history_noise;
             train_config.history_noise_past_only = history_noise_past_only;
+            train_config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
             train_config.validate_every = every;
             train_config.checkpoint_every = every;
             let args = vril::train_cli::TrainArgs {
@@ -863,6 +876,7 @@ fn main() -> anyhow::Result<()> {
             ema_decay,
             history_noise,
             history_noise_past_only,
+            lr_schedule,
             conv_init,
             seed,
             jobs,
@@ -884,6 +898,7 @@ fn main() -> anyhow::Result<()> {
             config.ema_decay = ema_decay;
             config.history_noise_m = history_noise;
             config.history_noise_past_only = history_noise_past_only;
+            config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
             if let Some(start) = conv_init {
                 config.conv_init =
                     Some(vril::train_cli::network_config("small", None, Some(&start))?.conv_init);
@@ -948,6 +963,7 @@ fn main() -> anyhow::Result<()> {
             recipe.eval_episodes = common.episodes;
             recipe.max_demos = common.max_demos;
             recipe.history_noise_past_only = common.history_noise_past_only;
+            recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
             recipe.gripper_input = common.gripper_input;
             let t = vril::reproduce::reproduce(
                 table,

@@ -82,6 +82,8 @@ pub struct QuickstartConfig {
     pub history_noise_m: f64,
     /// The history noise spares the current points `p_t`.
     pub history_noise_past_only: bool,
+    /// How the learning rate changes over the run.
+    pub schedule: vril_learn::train::Schedule,
     /// How the convolutions after the first RGB layer start (`None`: `small`'s, He's).
     pub conv_init: Option<vril_learn::policy::ConvInit>,
     /// The network configuration's name (`small`, or the paper's `paper`).
@@ -131,6 +133,7 @@ impl QuickstartConfig {
             ema_decay: DEFAULT_EMA_DECAY,
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
             history_noise_past_only: false,
+            schedule: vril_learn::train::Schedule::Constant,
             conv_init: None,
             network: "small".into(),
             device: "flex".into(),
@@ -385,6 +388,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
     train.ema_decay = config.ema_decay;
     train.history_noise_m = config.history_noise_m;
     train.history_noise_past_only = config.history_noise_past_only;
+    train.schedule = config.schedule;
     if !config.aux_losses {
         train.loss.aux = 0.0;
     }

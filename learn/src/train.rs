@@ -78,6 +78,58 @@ pub struct TrainConfig {
     /// seeds, it did not change the mean success (69 % either way), only its spread.
     #[serde(default)]
     pub history_noise_past_only: bool,
+    /// How the learning rate changes over the run.
+    #[serde(default)]
+    pub schedule: Schedule,
+}
+
+/// How the learning rate changes over a training run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Schedule {
+    /// The learning rate throughout (the paper's).
+    #[default]
+    Constant,
+    /// Half a cosine from the learning rate at the first step to zero at the last:
+    /// the late snapshots, the ones the snapshot choice scores, settle instead of
+    /// jumping with every batch.
+    Cosine,
+}
+
+impl Schedule {
+    /// The names [`Schedule::parse`] accepts.
+    pub const NAMES: [&'static str; 2] = ["constant", "cosine"];
+
+    /// The schedule called `name`.
+    pub fn parse(name: &str) -> Result<Self, LearnError> {
+        match name {
+            "constant" => Ok(Self::Constant),
+            "cosine" => Ok(Self::Cosine),
+            other => Err(LearnError::Config(format!(
+                "unknown learning-rate schedule {other:?} (one of: {})",
+                Self::NAMES.join(", ")
+            ))),
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Constant => "constant",
+            Self::Cosine => "cosine",
+        }
+    }
+
+    /// The learning rate of step `step` (0-based) of `steps`, from `rate`.
+    pub fn rate(self, rate: f64, step: u64, steps: u64) -> f64 {
+        match self {
+            Self::Constant => rate,
+            Self::Cosine => {
+                let t = step as f64 / steps.max(1) as f64;
+                rate * 0.5 * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos())
+            }
+        }
+    }
 }
 
 impl TrainConfig {
@@ -98,6 +150,7 @@ impl TrainConfig {
             ema_decay: 0.0,
             history_noise_m: 0.0,
             history_noise_past_only: false,
+            schedule: Schedule::Constant,
         }
     }
 
@@ -746,9 +799,13 @@ impl Trainer {
         let batch = self.data.batch_perturbed(&idx, &train_device, noise);
         let (loss, report) = batch_loss(&self.network, &self.data.heads, &self.config.loss, batch);
         let grads = GradientsParams::from_grads(loss.backward(), &self.network);
-        self.network = self
-            .optimizer
-            .step(self.config.learning_rate, self.network.clone(), grads);
+        self.network = self.optimizer.step(
+            self.config
+                .schedule
+                .rate(self.config.learning_rate, self.step, self.config.steps),
+            self.network.clone(),
+            grads,
+        );
         if let Some(avg) = self.average.take() {
             let mut trained = Collect(Vec::new());
             self.network.valid().visit(&mut trained);

@@ -18,6 +18,30 @@ pub struct Segment {
     pub ticks: u32,
     /// Whether path noise applies (free-space moves; not the last centimetres of a grasp).
     pub noisy: bool,
+    /// How progress along the move grows with time.
+    pub profile: Profile,
+}
+
+/// How a [`Segment`]'s progress grows with time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Profile {
+    /// Minimum jerk: from rest to rest, fastest in the middle.
+    #[default]
+    MinimumJerk,
+    /// Constant speed from the first tick to the last, then rest: a person's slow final
+    /// approach that stops on arrival. Its speed says nothing about how far is left, so
+    /// a policy must read that from where the hand is, not from how it slowed.
+    Cruise,
+}
+
+impl Profile {
+    /// Progress (0 to 1) at normalised time `tau` (0 to 1).
+    pub fn progress(self, tau: f64) -> f64 {
+        match self {
+            Self::MinimumJerk => minimum_jerk(tau),
+            Self::Cruise => tau.clamp(0.0, 1.0),
+        }
+    }
 }
 
 /// Personal style of one demonstration.
@@ -66,6 +90,21 @@ impl Style {
             closed,
             ticks,
             noisy,
+            profile: Profile::MinimumJerk,
+        }
+    }
+
+    /// [`Self::move_to`] at constant speed ([`Profile::Cruise`]), without path noise.
+    pub fn cruise_to(
+        &self,
+        from: &Isometry3<f64>,
+        to: &Isometry3<f64>,
+        closed: bool,
+        speed_scale: f64,
+    ) -> Segment {
+        Segment {
+            profile: Profile::Cruise,
+            ..self.move_to(from, to, closed, speed_scale, false)
         }
     }
 
@@ -76,6 +115,7 @@ impl Style {
             closed,
             ticks: ticks.max(1),
             noisy: false,
+            profile: Profile::MinimumJerk,
         }
     }
 }

@@ -16,7 +16,7 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::motion::{Segment, Style, interpolate, minimum_jerk};
+use crate::motion::{Segment, Style, interpolate};
 use crate::tasks::{Episode, Outcome, Split, TaskName, episode_rng};
 
 /// One 10 Hz command.
@@ -167,7 +167,7 @@ impl PrivilegedOperator for ScriptedOperator {
         let (from, seg, k) = self.current.as_mut()?;
         *k += 1;
         let tau = f64::from(*k) / f64::from(seg.ticks);
-        let on_path = interpolate(from, &seg.to, minimum_jerk(tau));
+        let on_path = interpolate(from, &seg.to, seg.profile.progress(tau));
         // Correlated (Ornstein-Uhlenbeck) noise, zero at the segment's ends.
         let a: f64 = (-0.1f64 / 0.4).exp();
         for i in 0..3 {

@@ -131,6 +131,9 @@ pub struct Recipe {
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
+    /// How the learning rate changes over a run.
+    #[serde(default)]
+    pub schedule: vril_learn::train::Schedule,
     /// Seeds the network, its batches and the validation split.
     pub train_seed: u64,
     /// The first test-split seed (`--seed`: another set of test states).
@@ -155,6 +158,7 @@ impl Recipe {
             history_noise_m: q.history_noise_m,
             history_noise_past_only: q.history_noise_past_only,
             gripper_input: q.gripper_input,
+            schedule: q.schedule,
             train_seed: q.seed,
             test_first_seed: 0,
             max_demos: None,
@@ -310,6 +314,7 @@ pub fn run_row(
     config.history_noise_m = recipe.history_noise_m;
     config.history_noise_past_only = recipe.history_noise_past_only;
     config.gripper_input = recipe.gripper_input;
+    config.schedule = recipe.schedule;
     config.seed = recipe.train_seed;
     config.network = recipe.network.clone();
     config.device = recipe.device.clone();

@@ -12,7 +12,7 @@ use super::{
 };
 use crate::SimError;
 use crate::kinematics::Arm;
-use crate::motion::{Segment, Style, straight_line};
+use crate::motion::{Profile, Segment, Style, straight_line};
 use crate::scene::ShapeKind;
 use crate::world::{BodyKind, ObjectPart, SnapFitSpec, World};
 
@@ -319,6 +319,7 @@ fn plan_cube(
                 closed: true,
                 ticks: 3,
                 noisy: false,
+                profile: Profile::MinimumJerk,
             }])
         }
         _ => None,
@@ -359,6 +360,7 @@ fn wiggle_down(xy: &Vector3<f64>, yaw: f64, z_from: f64, z_end: f64, steps: u32)
             closed: true,
             ticks: 1,
             noisy: false,
+            profile: Profile::MinimumJerk,
         });
     }
     segs.push(Style::hold(&last, true, 1));
@@ -798,6 +800,7 @@ fn plan_plane(
                     closed: true,
                     ticks: 2,
                     noisy: false,
+                    profile: Profile::MinimumJerk,
                 }
             };
             Some(vec![
@@ -842,6 +845,7 @@ fn plan_plane(
                             closed: true,
                             ticks: 2,
                             noisy: false,
+                            profile: Profile::MinimumJerk,
                         },
                     );
                 }

@@ -829,7 +829,9 @@ pub(crate) fn point_region(p: [f64; 2], r: f64) -> Region {
     ([p[0] - r, p[0] + r], [p[1] - r, p[1] + r])
 }
 
-/// Segments of a top-down pick at `at` (tool point), from `from`: over it, down, close
+/// Segments of a top-down pick at `at` (tool point), from `from`: over it, down at
+/// constant speed ([`crate::motion::Profile::Cruise`]: a policy trained on a
+/// minimum-jerk descent copied its own slowing and closed 2-4 cm above the handle), close
 /// for `close_ticks`, lift to `lift_z` at `lift_speed` (a fraction of the nominal speed).
 /// With `regrasp`, the operator opens once and grasps again.
 pub(crate) fn grasp_segments(
@@ -845,7 +847,7 @@ pub(crate) fn grasp_segments(
     above.translation.z += 0.10;
     let mut segs = vec![
         style.move_to(from, &above, false, 1.0, true),
-        style.move_to(&above, at, false, 0.4, false),
+        style.cruise_to(&above, at, false, 0.4),
     ];
     segs.push(Style::hold(at, false, 1));
     segs.push(Style::hold(at, true, close_ticks));
