@@ -127,12 +127,7 @@ pub fn episode_name(task: TaskName, split: Split, seed: u64) -> String {
 
 /// The noise model of an episode: seeded by its `(task, split, seed)`.
 pub fn noise_for(task: TaskName, split: Split, seed: u64) -> SensorNoise {
-    SensorNoise {
-        seed: seed
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(task.index() as u64 * 2 + u64::from(split == Split::Test)),
-        ..SensorNoise::default()
-    }
+    SensorNoise::for_episode(task, split, seed)
 }
 
 /// Records one scripted demonstration of `seed` into `dir/NAME.mcap`. Returns its path

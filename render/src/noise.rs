@@ -29,6 +29,24 @@ pub struct SensorNoise {
     pub edge_dropout: f64,
 }
 
+impl SensorNoise {
+    /// The noise model of episode `(task, split, seed)`: every driver of that episode
+    /// (scripted, a person, a policy in `vril eval` or through Python) sees the same
+    /// noisy frames.
+    pub fn for_episode(
+        task: vril_sim::tasks::TaskName,
+        split: vril_sim::tasks::Split,
+        seed: u64,
+    ) -> Self {
+        Self {
+            seed: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(
+                task.index() as u64 * 2 + u64::from(split == vril_sim::tasks::Split::Test),
+            ),
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for SensorNoise {
     fn default() -> Self {
         Self {
