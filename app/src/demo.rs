@@ -169,11 +169,6 @@ pub struct EpisodeRun {
     pub active_ticks: u32,
 }
 
-/// The target moved at least this fast (m/s) or turned this fast (rad/s): the driver is
-/// still acting.
-const ACTIVE_SPEED: f64 = 0.01;
-const ACTIVE_TURN: f64 = 0.05;
-
 /// Runs one episode of `seed` driven by `driver`, rendering what the head camera sees,
 /// and writes it into `dir/NAME.mcap` when `dir` is given.
 pub fn run_episode(
@@ -249,9 +244,7 @@ pub fn run_episode(
             recording.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
         }
         let control = recording.tick(&ep, &observation, &before, command.closed, operator)?;
-        let moved = control.v.norm() > ACTIVE_SPEED
-            || control.omega.norm() > ACTIVE_TURN
-            || command.closed != was_closed;
+        let moved = vril_sim::verdicts::is_active(&control, was_closed, command.closed);
         if moved {
             active_ticks = recording.ticks();
         }

@@ -15,6 +15,7 @@ use vril_learn::policy::TrainedPolicy;
 use vril_render::{Gpu, GpuConfig};
 use vril_sim::operator::ScriptedOperator;
 use vril_sim::tasks::{Split, TaskName};
+pub use vril_sim::verdicts::{EpisodeResult, EvalSummary, summarise, wilson_95};
 
 use crate::demo::{DemoConfig, Driver, EpisodeRun, in_parallel, run_episode};
 
@@ -98,42 +99,6 @@ pub struct EvalConfig {
     pub jobs: usize,
 }
 
-/// One episode's verdict.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeResult {
-    /// The initial state's seed.
-    pub seed: u64,
-    /// The judge's verdict.
-    pub success: bool,
-    /// Typical failures detected.
-    pub failures: Vec<String>,
-    /// What the judge measured.
-    pub detail: String,
-    /// Ticks until the policy last moved the gripper or changed its state.
-    pub length_ticks: u32,
-    /// The episode file, when recorded.
-    pub file: Option<String>,
-}
-
-/// Success over a set of episodes.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EvalSummary {
-    /// Episodes judged.
-    pub episodes: u64,
-    /// Successes.
-    pub successes: u64,
-    /// `successes / episodes`.
-    pub success_rate: f64,
-    /// The 95 % Wilson score interval of the rate.
-    pub wilson_95: [f64; 2],
-    /// Failure modes counted.
-    pub failure_modes: BTreeMap<String, u64>,
-    /// Failed episodes whose judge named no typical failure.
-    pub unexplained_failures: u64,
-    /// Mean episode length (10 Hz ticks).
-    pub mean_length_ticks: f64,
-}
-
 /// A report: what was evaluated and every verdict.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
@@ -159,52 +124,6 @@ pub struct EvalReport {
     pub model_info: serde_json::Value,
     /// Where it ran.
     pub machine: crate::machine::Machine,
-}
-
-/// The 95 % Wilson score interval of `k` successes in `n` trials.
-pub fn wilson_95(k: u64, n: u64) -> [f64; 2] {
-    if n == 0 {
-        return [0.0, 1.0];
-    }
-    let z = 1.959_963_984_540_054_f64;
-    let (n, p) = (n as f64, k as f64 / n as f64);
-    let denom = 1.0 + z * z / n;
-    let centre = (p + z * z / (2.0 * n)) / denom;
-    let half = z / denom * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
-}
-
-/// The summary of `results`.
-pub fn summarise(results: &[EpisodeResult]) -> EvalSummary {
-    let n = results.len() as u64;
-    let k = results.iter().filter(|r| r.success).count() as u64;
-    let mut failure_modes = BTreeMap::new();
-    let mut unexplained = 0;
-    for r in results.iter().filter(|r| !r.success) {
-        if r.failures.is_empty() {
-            unexplained += 1;
-        }
-        for f in &r.failures {
-            *failure_modes.entry(f.clone()).or_insert(0) += 1;
-        }
-    }
-    EvalSummary {
-        episodes: n,
-        successes: k,
-        success_rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
-        wilson_95: wilson_95(k, n),
-        failure_modes,
-        unexplained_failures: unexplained,
-        mean_length_ticks: if n == 0 {
-            0.0
-        } else {
-            results
-                .iter()
-                .map(|r| f64::from(r.length_ticks))
-                .sum::<f64>()
-                / n as f64
-        },
-    }
 }
 
 impl EvalReport {

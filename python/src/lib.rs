@@ -22,10 +22,11 @@ use vril_render::{
     CloudStyle, Frustum, Gpu, GpuConfig, OffscreenTarget, OperatorView, Overlays, PolicyCamera,
     RgbdTarget, SceneRenderer, SensorNoise, ViewCamera,
 };
-use vril_sim::control::{Control, integrate_control};
+use vril_sim::control::{Control, compute_control, integrate_control};
 use vril_sim::kinematics::Arm;
 use vril_sim::observation::{Observation, POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
 use vril_sim::tasks::{Episode, Outcome, Split, TaskName};
+use vril_sim::verdicts::is_active;
 
 /// Width and height of `render()`'s operator view.
 const VIEW_SIZE: (u32, u32) = (640, 480);
@@ -69,6 +70,8 @@ pub struct Env {
     observation: Option<Observation>,
     outcome: Option<Outcome>,
     view: Option<View>,
+    /// The last tick the driver moved the target or changed the gripper.
+    active_ticks: u32,
 }
 
 impl Env {
@@ -84,9 +87,16 @@ impl Env {
             return Err(PyRuntimeError::new_err("reset() the environment first"));
         };
         let u = Control::from_array(a);
-        let (target, closed) = integrate_control(&ep.world.robot().target(Arm::Right), &u);
+        let before = ep.world.robot().target(Arm::Right);
+        let was_closed = ep.world.robot().gripper_closed(Arm::Right);
+        let (target, closed) = integrate_control(&before, &u);
         ep.command(&target, closed)
             .map_err(|e| runtime("stepping the world", e))?;
+        // The control the governor let through, as a recording counts it.
+        let applied = compute_control(&before, &ep.world.robot().target(Arm::Right), closed);
+        if is_active(&applied, was_closed, closed) {
+            self.active_ticks = ep.ticks;
+        }
         if ep.timed_out() {
             let outcome = ep
                 .evaluate()
@@ -129,6 +139,7 @@ impl Env {
         let d = PyDict::new(py);
         if let Some(ep) = &self.episode {
             d.set_item("tick", ep.ticks)?;
+            d.set_item("active_ticks", self.active_ticks)?;
             let s = ep.world.robot().governor_stats(Arm::Right);
             let g = PyDict::new(py);
             g.set_item("accepted", s.accepted)?;
@@ -169,6 +180,7 @@ impl Env {
             observation: None,
             outcome: None,
             view: None,
+            active_ticks: 0,
         })
     }
 
@@ -223,6 +235,7 @@ impl Env {
         self.episode = Some(episode);
         self.camera = Some(camera);
         self.outcome = None;
+        self.active_ticks = 0;
         self.observe()?;
         Ok((self.observation_tuple(py)?, self.info(py)?))
     }
@@ -333,6 +346,16 @@ impl Env {
     }
 }
 
+/// The summary `vril eval` reports of a list of episode verdicts (JSON in, JSON out:
+/// the `results` and `summary` of an evaluation report).
+#[pyfunction]
+fn summarise(results_json: &str) -> PyResult<String> {
+    let results: Vec<vril_sim::verdicts::EpisodeResult> = serde_json::from_str(results_json)
+        .map_err(|e| PyValueError::new_err(format!("episode verdicts: {e}")))?;
+    serde_json::to_string(&vril_sim::verdicts::summarise(&results))
+        .map_err(|e| runtime("the summary", e))
+}
+
 /// The ten tasks' names, in the paper's order.
 #[pyfunction]
 fn tasks() -> Vec<&'static str> {
@@ -358,6 +381,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_function(wrap_pyfunction!(tasks, m)?)?;
     m.add_function(wrap_pyfunction!(task_info, m)?)?;
+    m.add_function(wrap_pyfunction!(summarise, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

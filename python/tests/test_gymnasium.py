@@ -5,6 +5,7 @@ Usage: test_gymnasium.py VRIL_BINARY SCRATCH_DIR
 """
 
 import glob
+import json
 import os
 import subprocess
 import sys
@@ -118,6 +119,41 @@ def test_bad_input_raises_python_errors_that_name_the_thing():
     # The NaN did not reach the world: the episode goes on.
     obs, *_ = env.step(np.zeros(7))
     assert np.isfinite(obs["gripper_history"]).all()
+
+
+def test_evaluate_reports_as_vril_eval_does_and_vril_eval_merge_reads_it():
+    stand_still = lambda obs: [0, 0, 0, 0, 0, 0, obs["gripper_closed"]]  # noqa: E731
+    report = vril.evaluate(stand_still, "reaching", episodes=3, split="test", seed=4,
+                           name="stand-still")
+    s = report["summary"]
+    assert [r["seed"] for r in report["results"]] == [4, 5, 6]
+    assert s["episodes"] == 3 and s["successes"] == 0 and s["success_rate"] == 0.0
+    lo, hi = s["wilson_95"]
+    assert lo == 0.0 and abs(hi - 1.96**2 / (3 + 1.96**2)) < 1e-3, s  # Wilson, 0 of 3
+    assert all(r["length_ticks"] == 0 for r in report["results"]), "it never moved"
+    assert sum(s["failure_modes"].values()) + s["unexplained_failures"] >= 3, s
+    path = os.path.join(SCRATCH, "python-report.json")
+    with open(path, "w") as f:
+        json.dump(report, f)
+    merged_path = os.path.join(SCRATCH, "merged-report.json")
+    subprocess.run([VRIL, "eval", "merge", path, "--report", merged_path],
+                   check=True, capture_output=True)
+    with open(merged_path) as f:
+        merged = json.load(f)
+    assert merged["summary"] == s, (merged["summary"], s)
+    assert merged["results"] == report["results"]
+    assert merged["complete"]
+    # The command-line form gives the same verdicts.
+    with open(os.path.join(SCRATCH, "still_policy.py"), "w") as f:
+        f.write("def act(obs):\n    return [0, 0, 0, 0, 0, 0, obs['gripper_closed']]\n")
+    cli_path = os.path.join(SCRATCH, "cli-report.json")
+    subprocess.run(
+        [sys.executable, "-m", "vril", "evaluate", "still_policy:act", "--task", "reaching",
+         "--episodes", "3", "--seed", "4", "--report", cli_path],
+        check=True, capture_output=True, env={**os.environ, "PYTHONPATH": SCRATCH},
+    )
+    with open(cli_path) as f:
+        assert json.load(f)["results"] == report["results"]
 
 
 def test_seeded_resets_reproduce_and_splits_differ():

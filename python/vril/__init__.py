@@ -15,7 +15,17 @@ plugin entry point that loads packages on its own: registration happens on impor
 
 from vril._native import __version__, task_info, tasks
 from vril.envs import ENV_IDS, VrilEnv, env_id, register_envs
+from vril.evaluation import evaluate
 
 register_envs()
 
-__all__ = ["ENV_IDS", "VrilEnv", "__version__", "env_id", "register_envs", "task_info", "tasks"]
+__all__ = [
+    "ENV_IDS",
+    "VrilEnv",
+    "__version__",
+    "env_id",
+    "evaluate",
+    "register_envs",
+    "task_info",
+    "tasks",
+]

@@ -28,6 +28,7 @@ pub mod robot;
 pub mod scene;
 pub mod tasks;
 pub mod urdf;
+pub mod verdicts;
 pub mod workspace;
 pub mod world;
 
