@@ -41,6 +41,6 @@ fn the_python_package_passes_its_gymnasium_tests() {
         "python/tests/test_gymnasium.py failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(stdout.contains("6 passed"), "{stdout}");
+    assert!(stdout.contains("7 passed"), "{stdout}");
     let _ = std::fs::remove_dir_all(&scratch);
 }

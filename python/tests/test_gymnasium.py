@@ -156,6 +156,22 @@ def test_evaluate_reports_as_vril_eval_does_and_vril_eval_merge_reads_it():
         assert json.load(f)["results"] == report["results"]
 
 
+def test_a_vector_of_environments_in_processes_steps_as_the_single_ones_do():
+    envs = gym.make_vec("vril/Pushing-v0", num_envs=2, vectorization_mode="async")
+    obs, info = envs.reset(seed=[5, 6], options={"split": "test"})
+    u = np.tile(np.asarray([0, 0, 0, 0.05, 0.0, -0.02, 1], np.float32), (2, 1))
+    for _ in range(3):
+        obs, *_ = envs.step(u)
+    envs.close()
+    for i, seed in enumerate([5, 6]):
+        env = gym.make("vril/Pushing-v0")
+        env.reset(seed=seed, options={"split": "test"})
+        for _ in range(3):
+            single, *_ = env.step(u[i])
+        assert np.array_equal(obs["rgb"][i], single["rgb"]), f"env {i}"
+        assert np.array_equal(obs["gripper_history"][i], single["gripper_history"]), f"env {i}"
+
+
 def test_seeded_resets_reproduce_and_splits_differ():
     env = vril.VrilEnv("pushing")
     a, _ = env.reset(seed=11, options={"split": "train"})
