@@ -10,6 +10,7 @@ pub mod bench_record;
 pub mod bench_render;
 pub mod demo;
 pub mod eval;
+pub mod export_cli;
 pub mod machine;
 pub mod quickstart;
 pub mod recorder;

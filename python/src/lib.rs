@@ -356,6 +356,78 @@ fn summarise(results_json: &str) -> PyResult<String> {
         .map_err(|e| runtime("the summary", e))
 }
 
+/// An episode file as vril reads it for training (`vril-learn`'s reader: every chunk's
+/// CRC checked, every length bounded): the header and verdict, and per tick the
+/// observation (RGB, depth, gripper-point history, gripper state), the control `u_t` and
+/// who was in control. Arrays come as little-endian bytes (`vril.read_episode` makes
+/// them numpy arrays).
+#[pyfunction]
+fn read_episode<'py>(py: Python<'py>, path: std::path::PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let ep = py
+        .detach(|| vril_learn::episode::read_episode(&path))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let d = PyDict::new(py);
+    let h = &ep.header;
+    d.set_item("path", ep.path.display().to_string())?;
+    d.set_item("task", &h.task)?;
+    d.set_item("split", &h.split)?;
+    d.set_item("seed", h.seed)?;
+    d.set_item("operator", &h.operator)?;
+    d.set_item("success", ep.outcome.success)?;
+    d.set_item("detail", &ep.outcome.detail)?;
+    d.set_item("failures", ep.outcome.failures.clone())?;
+    d.set_item("ticks", ep.samples.len())?;
+    let (w, hgt) = ep
+        .samples
+        .first()
+        .map_or((POLICY_FRAME_WIDTH, POLICY_FRAME_HEIGHT), |s| {
+            (
+                s.observation.frame().width(),
+                s.observation.frame().height(),
+            )
+        });
+    d.set_item("frame_shape", (hgt, w))?;
+    let (mut rgb, mut depth, mut history, mut action) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut closed = Vec::new();
+    let mut source = Vec::new();
+    for s in &ep.samples {
+        let f = s.observation.frame();
+        rgb.extend_from_slice(f.rgb());
+        depth.extend(f.depth_m().iter().flat_map(|x| x.to_le_bytes()));
+        history.extend(
+            s.observation
+                .gripper_history()
+                .iter()
+                .flat_map(|&x| (x as f32).to_le_bytes()),
+        );
+        action.extend(
+            s.control
+                .to_array()
+                .iter()
+                .flat_map(|&x| (x as f32).to_le_bytes()),
+        );
+        closed.push(s.observation.gripper_closed());
+        source.push(s.source.clone());
+    }
+    d.set_item("rgb", PyBytes::new(py, &rgb))?;
+    d.set_item("depth", PyBytes::new(py, &depth))?;
+    d.set_item("gripper_history", PyBytes::new(py, &history))?;
+    d.set_item("action", PyBytes::new(py, &action))?;
+    d.set_item("gripper_closed", closed)?;
+    d.set_item("source", source)?;
+    Ok(d)
+}
+
+/// A dataset directory's manifest (`dataset.json`, JSON text): its task and episodes,
+/// read without repairing anything.
+#[pyfunction]
+fn read_manifest(dir: std::path::PathBuf) -> PyResult<String> {
+    let manifest = vril_learn::dataset::Manifest::read(&dir)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    serde_json::to_string(&manifest).map_err(|e| runtime("the manifest", e))
+}
+
 /// The ten tasks' names, in the paper's order.
 #[pyfunction]
 fn tasks() -> Vec<&'static str> {
@@ -382,6 +454,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tasks, m)?)?;
     m.add_function(wrap_pyfunction!(task_info, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;
+    m.add_function(wrap_pyfunction!(read_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(read_manifest, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

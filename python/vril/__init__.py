@@ -14,6 +14,7 @@ plugin entry point that loads packages on its own: registration happens on impor
 """
 
 from vril._native import __version__, task_info, tasks
+from vril.dataset import Dataset, read_dataset, read_episode
 from vril.envs import ENV_IDS, VrilEnv, env_id, register_envs
 from vril.evaluation import evaluate
 
@@ -21,10 +22,13 @@ register_envs()
 
 __all__ = [
     "ENV_IDS",
+    "Dataset",
     "VrilEnv",
     "__version__",
     "env_id",
     "evaluate",
+    "read_dataset",
+    "read_episode",
     "register_envs",
     "task_info",
     "tasks",
