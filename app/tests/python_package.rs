@@ -154,6 +154,6 @@ fn vril_export_lerobot_writes_a_dataset_lerobot_opens_frame_for_frame_and_trains
         "python/tests/test_lerobot.py failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(stdout.contains("2 passed"), "{stdout}");
+    assert!(stdout.contains("3 passed"), "{stdout}");
     let _ = std::fs::remove_dir_all(&scratch);
 }

@@ -17,6 +17,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 import vril
 
 DATASET, OUT, SCRATCH = sys.argv[1], sys.argv[2], sys.argv[3]
+ACT = os.path.join(SCRATCH, "act")
 
 
 def test_lerobotdataset_opens_the_export_and_its_frames_are_vrils_episodes():
@@ -47,14 +48,14 @@ def test_lerobotdataset_opens_the_export_and_its_frames_are_vrils_episodes():
 
 
 def test_a_lerobot_act_policy_trains_on_the_export():
-    out = os.path.join(SCRATCH, "act")
+    out = ACT
     r = subprocess.run(
         [os.path.join(os.path.dirname(sys.executable), "lerobot-train"),
          "--dataset.repo_id=vril/test", f"--dataset.root={OUT}", "--policy.type=act",
          "--policy.device=cpu", "--policy.push_to_hub=false",
          "--policy.pretrained_backbone_weights=null", "--policy.chunk_size=10",
-         "--policy.n_action_steps=10", "--steps=4", "--batch_size=2", "--num_workers=0",
-         "--log_freq=1", "--save_checkpoint=false", "--eval_freq=0", "--wandb.enable=false",
+         "--policy.n_action_steps=10", "--steps=4", "--save_freq=4", "--batch_size=2",
+         "--num_workers=0", "--log_freq=1", "--eval_freq=0", "--wandb.enable=false",
          f"--output_dir={out}"],
         capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"},
     )
@@ -65,10 +66,36 @@ def test_a_lerobot_act_policy_trains_on_the_export():
     assert "End of training" in log
 
 
+def test_the_act_policy_is_judged_by_vril_evaluate_and_its_actions_replay_to_the_same_report():
+    from vril.lerobot import LeRobotPolicy
+
+    act = LeRobotPolicy(os.path.join(ACT, "checkpoints", "last", "pretrained_model"), "reaching")
+    actions = []
+
+    def recorded(obs):
+        a = act(obs)
+        assert a.shape == (7,) and np.isfinite(a).all(), a
+        actions.append(a)
+        return a
+
+    report = vril.evaluate(recorded, "reaching", episodes=2, split="test", seed=0,
+                           reset=act.reset, name="lerobot-act")
+    s = report["summary"]
+    assert report["complete"] and len(report["results"]) == 2 == s["episodes"]
+    assert s["successes"] + sum(1 for r in report["results"] if not r["success"]) == 2
+    assert len(actions) == 2 * 100, len(actions)  # every tick of both episodes
+    # The same actions, replayed without the network, give the same report.
+    replay = iter(actions)
+    again = vril.evaluate(lambda obs: next(replay), "reaching", episodes=2, split="test",
+                          seed=0, name="lerobot-act")
+    assert again["results"] == report["results"] and again["summary"] == s
+
+
 if __name__ == "__main__":
     tests = [
         test_lerobotdataset_opens_the_export_and_its_frames_are_vrils_episodes,
         test_a_lerobot_act_policy_trains_on_the_export,
+        test_the_act_policy_is_judged_by_vril_evaluate_and_its_actions_replay_to_the_same_report,
     ]
     for t in tests:
         t()

@@ -117,6 +117,55 @@ def export(dataset_dir: str, out: str, repo_id: str | None = None, successes_onl
     return summary
 
 
+class LeRobotPolicy:
+    """A policy LeRobot trained on an export (``lerobot-train``'s
+    ``OUTPUT/checkpoints/last/pretrained_model``) as a vril policy: a callable from vril's
+    observation to the 7-number control, with LeRobot's own pre- and post-processors
+    (normalisation with the export's stats) around ``select_action``. Pass
+    ``reset=policy.reset`` to ``vril.evaluate`` so its action queue starts empty each
+    episode."""
+
+    def __init__(self, pretrained: str, task: str):
+        import torch
+        from lerobot.configs.policies import PreTrainedConfig
+        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+        self._torch = torch
+        config = PreTrainedConfig.from_pretrained(pretrained)
+        config.device = "cpu"
+        self.policy = get_policy_class(config.type).from_pretrained(pretrained, config=config)
+        self.policy.eval()
+        self.pre, self.post = make_pre_post_processors(
+            policy_cfg=config,
+            pretrained_path=pretrained,
+            preprocessor_overrides={"device_processor": {"device": "cpu"}},
+        )
+        self.text = _native.task_info(task)["description"]
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        torch = self._torch
+        state = np.concatenate(
+            [np.asarray(obs["gripper_history"], np.float32).reshape(-1),
+             np.asarray([float(obs["gripper_closed"])], np.float32)]
+        )
+        batch = {
+            "observation.images.head": torch.from_numpy(obs["rgb"].copy())
+            .permute(2, 0, 1)
+            .float()
+            .div(255.0)
+            .unsqueeze(0),
+            "observation.depth": torch.from_numpy(np.asarray(obs["depth"], np.float32)).unsqueeze(0),
+            "observation.state": torch.from_numpy(state).unsqueeze(0),
+            "task": [self.text],
+        }
+        with torch.inference_mode():
+            action = self.post(self.policy.select_action(self.pre(batch)))
+        return action.reshape(-1).cpu().numpy().astype(np.float64)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m vril export-lerobot", description=__doc__.splitlines()[0]
