@@ -4,10 +4,6 @@
 //! only parses arguments and calls into here.
 
 pub mod bench;
-pub mod bench_app;
-pub mod bench_learn;
-pub mod bench_record;
-pub mod bench_render;
 pub mod demo;
 pub mod eval;
 pub mod export_cli;

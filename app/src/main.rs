@@ -1093,7 +1093,7 @@ fn main() -> anyhow::Result<()> {
             if !(1..=1000).contains(&episodes) {
                 anyhow::bail!("--episodes must be between 1 and 1000, got {episodes}");
             }
-            let result = vril::bench_record::record(task.parse()?, episodes)
+            let result = vril::bench::record::record(task.parse()?, episodes)
                 .context("running the record benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
@@ -1109,7 +1109,7 @@ fn main() -> anyhow::Result<()> {
             if !(1..=1000).contains(&steps) {
                 anyhow::bail!("--steps must be between 1 and 1000, got {steps}");
             }
-            let result = vril::bench_learn::learn(steps, !no_torch, &device)
+            let result = vril::bench::learn::learn(steps, !no_torch, &device)
                 .context("running the learn benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
@@ -1125,7 +1125,7 @@ fn main() -> anyhow::Result<()> {
             if !(20..=100_000).contains(&frames) {
                 anyhow::bail!("--frames must be between 20 and 100000, got {frames}");
             }
-            let result = vril::bench_app::app(frames, task.parse()?, policy.as_deref())
+            let result = vril::bench::app::app(frames, task.parse()?, policy.as_deref())
                 .context("running the desktop loop benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
@@ -1136,7 +1136,7 @@ fn main() -> anyhow::Result<()> {
                 anyhow::bail!("--frames must be between 1 and 10000, got {frames}");
             }
             let result =
-                vril::bench_render::render(frames).context("running the render benchmark")?;
+                vril::bench::render::render(frames).context("running the render benchmark")?;
             print_result(json, &result.report(), &result)?;
         }
     }

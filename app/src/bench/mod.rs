@@ -1,4 +1,11 @@
 //! `vril bench ...`: benchmarks that print a readable report and JSON, with the machine.
+//! This module holds `vril bench sim` and `vril bench tasks`; the others are its
+//! submodules, one per command.
+
+pub mod app;
+pub mod learn;
+pub mod record;
+pub mod render;
 
 use std::time::Instant;
 
