@@ -23,7 +23,7 @@ pub struct Segment {
 }
 
 /// How a [`Segment`]'s progress grows with time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Profile {
     /// Minimum jerk: from rest to rest, fastest in the middle.
     #[default]
@@ -32,6 +32,10 @@ pub enum Profile {
     /// approach that stops on arrival. Its speed says nothing about how far is left, so
     /// a policy must read that from where the hand is, not from how it slowed.
     Cruise,
+    /// From rest, ending at this multiple of the move's mean speed (0 to 3; a cubic):
+    /// a move that flows into the next without stopping (a person does not halt above
+    /// what they are about to grasp; a policy that saw them halt there closed there).
+    EaseIn(f64),
 }
 
 impl Profile {
@@ -40,6 +44,19 @@ impl Profile {
         match self {
             Self::MinimumJerk => minimum_jerk(tau),
             Self::Cruise => tau.clamp(0.0, 1.0),
+            Self::EaseIn(k) => {
+                let (t, k) = (tau.clamp(0.0, 1.0), k.clamp(0.0, 3.0));
+                (3.0 - k) * t * t + (k - 2.0) * t * t * t
+            }
+        }
+    }
+
+    /// Whether the hand is at rest when a move of this profile ends.
+    pub fn ends_at_rest(self) -> bool {
+        match self {
+            // A cruise stops on arrival.
+            Self::MinimumJerk | Self::Cruise => true,
+            Self::EaseIn(_) => false,
         }
     }
 }

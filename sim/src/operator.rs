@@ -151,7 +151,9 @@ impl PrivilegedOperator for ScriptedOperator {
                 self.stage += 1;
                 for s in segments {
                     self.queue.push_back(s);
+                    // No pause after a move that flows into the next.
                     if s.ticks > 1
+                        && s.profile.ends_at_rest()
                         && self
                             .rng
                             .random_bool(self.style.pause_probability.clamp(0.0, 1.0) / 3.0)

@@ -29,7 +29,7 @@ use rand_pcg::Pcg64Mcg;
 use crate::SimError;
 use crate::kinematics::{Arm, ArmVector};
 use crate::memo::Memo;
-use crate::motion::{Segment, Style, straight_line};
+use crate::motion::{Profile, Segment, Style, straight_line};
 use crate::scene::Marker;
 use crate::world::{ClothId, ObjectId, World, WorldConfig};
 
@@ -829,8 +829,9 @@ pub(crate) fn point_region(p: [f64; 2], r: f64) -> Region {
     ([p[0] - r, p[0] + r], [p[1] - r, p[1] + r])
 }
 
-/// Segments of a top-down pick at `at` (tool point), from `from`: over it, down at
-/// constant speed ([`crate::motion::Profile::Cruise`]: a policy trained on a
+/// Segments of a top-down pick at `at` (tool point), from `from`: over it without
+/// halting (the approach ends at the descent's speed, [`Profile::EaseIn`]: a policy that
+/// saw the hand halt above the apple closed there), down at constant speed ([`crate::motion::Profile::Cruise`]: a policy trained on a
 /// minimum-jerk descent copied its own slowing and closed 2-4 cm above the handle), close
 /// for `close_ticks`, lift to `lift_z` at `lift_speed` (a fraction of the nominal speed).
 /// With `regrasp`, the operator opens once and grasps again.
@@ -845,10 +846,16 @@ pub(crate) fn grasp_segments(
 ) -> Vec<Segment> {
     let mut above = *at;
     above.translation.z += 0.10;
-    let mut segs = vec![
-        style.move_to(from, &above, false, 1.0, true),
-        style.cruise_to(&above, at, false, 0.4),
-    ];
+    let descend = style.cruise_to(&above, at, false, 0.4);
+    let mut approach = style.move_to(from, &above, false, 1.0, true);
+    // The approach flows into the descent at the descent's speed: no halt above.
+    let approach_len = (above.translation.vector - from.translation.vector).norm();
+    if approach_len > 0.02 {
+        let descent_per_tick = 0.10 / f64::from(descend.ticks);
+        let mean_per_tick = approach_len / f64::from(approach.ticks);
+        approach.profile = Profile::EaseIn((descent_per_tick / mean_per_tick).min(2.5));
+    }
+    let mut segs = vec![approach, descend];
     segs.push(Style::hold(at, false, 1));
     segs.push(Style::hold(at, true, close_ticks));
     if regrasp {
