@@ -991,6 +991,21 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
     use super::*;
 
+    #[test]
+    fn the_cosine_schedule_starts_at_the_rate_halves_midway_and_ends_at_zero() {
+        let c = Schedule::Cosine;
+        assert_eq!(c.rate(1e-3, 0, 2000), 1e-3);
+        assert!((c.rate(1e-3, 1000, 2000) - 0.5e-3).abs() < 1e-12);
+        assert!(c.rate(1e-3, 1999, 2000) < 1e-8);
+        assert_eq!(Schedule::Constant.rate(1e-3, 1999, 2000), 1e-3);
+        assert_eq!(Schedule::parse("cosine").unwrap(), c);
+        let e = Schedule::parse("linear").unwrap_err().to_string();
+        assert!(
+            e.contains("linear") && e.contains("constant, cosine"),
+            "{e}"
+        );
+    }
+
     /// Two examples of a 2x2 frame whose histories are 0.1 * index (m), no heads.
     fn tiny_data() -> TrainingData {
         let example = |k: f32| Example {

@@ -164,3 +164,37 @@ pub fn minimum_jerk(tau: f64) -> f64 {
     let t = tau.clamp(0.0, 1.0);
     10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Profile;
+
+    /// Speed (progress per unit time) at `tau`, by a central difference.
+    fn speed(p: Profile, tau: f64) -> f64 {
+        let h = 1e-6;
+        (p.progress((tau + h).min(1.0)) - p.progress((tau - h).max(0.0)))
+            / ((tau + h).min(1.0) - (tau - h).max(0.0))
+    }
+
+    #[test]
+    fn every_profile_goes_from_start_to_end_and_only_minimum_jerk_arrives_slowing() {
+        for p in [Profile::MinimumJerk, Profile::Cruise, Profile::EaseIn(0.4)] {
+            assert!(p.progress(0.0).abs() < 1e-12 && (p.progress(1.0) - 1.0).abs() < 1e-12);
+            let mut last = 0.0;
+            for k in 1..=100 {
+                let x = p.progress(f64::from(k) / 100.0);
+                assert!(x >= last, "{p:?} goes backwards at {k}");
+                last = x;
+            }
+        }
+        assert!(speed(Profile::MinimumJerk, 1.0).abs() < 1e-3);
+        assert!(
+            (speed(Profile::Cruise, 0.999) - 1.0).abs() < 1e-6,
+            "cruise: constant speed"
+        );
+        // EaseIn(k): from rest to k times the mean speed.
+        assert!(speed(Profile::EaseIn(0.4), 0.0).abs() < 1e-3);
+        assert!((speed(Profile::EaseIn(0.4), 1.0) - 0.4).abs() < 1e-3);
+        assert!(!Profile::EaseIn(0.4).ends_at_rest() && Profile::Cruise.ends_at_rest());
+    }
+}
