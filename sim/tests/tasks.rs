@@ -227,6 +227,11 @@ fn typical_failures_are_detected_when_provoked() {
             }),
         ),
         (
+            TaskName::Cube,
+            "did not bring the block to the cube",
+            Box::new(|_| {}),
+        ),
+        (
             TaskName::GraspDropPush,
             "knocked the cup",
             Box::new(|ep| knock(ep, "cup", Vector3::new(0.0, 0.3, 0.0), 0.0)),

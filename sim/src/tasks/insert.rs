@@ -24,6 +24,7 @@ const CUBE_INFO: TaskInfo = TaskInfo {
         "dropped the block",
         "block half in the slot",
         "block still in the gripper",
+        "did not bring the block to the cube",
     ],
     train_states: Some(6),
     test_states: Some(9),
@@ -274,7 +275,15 @@ fn plan_cube(
                 top + 2.0 * BLOCK_HALF[2] - 0.012,
                 x_yaw(&b),
             );
-            Some(grasp_segments(style, from, &at, top + 0.17, 3, 0.8, false))
+            Some(halting_above(grasp_segments(
+                style,
+                from,
+                &at,
+                top + 0.17,
+                3,
+                0.8,
+                false,
+            )))
         }
         1 => {
             // Over the slot, the block's edges aligned with it, then down through it.
@@ -324,6 +333,16 @@ fn plan_cube(
         }
         _ => None,
     }
+}
+
+/// A pick whose approach halts above the part (minimum jerk, as before the flowing
+/// approach): an insertion needs the part grasped square, and with the flowing approach
+/// 3 of 40 scripted cube insertions jammed at the slot's mouth ("stopped short").
+fn halting_above(mut segs: Vec<Segment>) -> Vec<Segment> {
+    if let Some(approach) = segs.first_mut() {
+        approach.profile = Profile::MinimumJerk;
+    }
+    segs
 }
 
 /// Where the tool goes to put the held block into the cube's slot: the point over the
@@ -430,6 +449,21 @@ fn evaluate_cube(ep: &mut Episode) -> Result<Outcome, SimError> {
             failures.push(Failure {
                 name: "dropped the block",
                 detail: "block back on the table, away from its start".into(),
+            });
+        } else if planar_distance(&block, &cube) >= 0.05 {
+            // Never carried over: still at its start, or held away from the cube (a
+            // policy that lifts it, lets go and grasps it again does this).
+            failures.push(Failure {
+                name: "did not bring the block to the cube",
+                detail: format!(
+                    "block {:.1} cm from the cube",
+                    planar_distance(&block, &cube) * 100.0
+                ),
+            });
+        } else {
+            failures.push(Failure {
+                name: "stopped short of the slot",
+                detail: format!("block held {:.1} cm above the slot", above * 100.0),
             });
         }
     }
@@ -774,7 +808,15 @@ fn plan_plane(
                 w.translation.z + HUB_GRASP,
                 x_yaw(&w),
             );
-            Some(grasp_segments(style, from, &at, top + 0.22, 3, 0.6, false))
+            Some(halting_above(grasp_segments(
+                style,
+                from,
+                &at,
+                top + 0.22,
+                3,
+                0.6,
+                false,
+            )))
         }
         1..=4 => {
             // Align the base with the socket (rotation mod 180 degrees, measured grasp
