@@ -55,10 +55,49 @@ pub struct Shard {
     pub count: u64,
 }
 
+impl Shard {
+    /// This job's shard of a Slurm job array (`sbatch --array=0-3` gives shards 0/4 to
+    /// 3/4): `SLURM_ARRAY_TASK_ID` less `SLURM_ARRAY_TASK_MIN` (0 when unset) of
+    /// `SLURM_ARRAY_TASK_COUNT`, read through `var` (`std::env::var` on the command line).
+    pub fn from_slurm(var: impl Fn(&str) -> Option<String>) -> Result<Self, String> {
+        let number = |name: &str| -> Result<Option<u64>, String> {
+            var(name)
+                .map(|v| {
+                    v.trim()
+                        .parse::<u64>()
+                        .map_err(|_| format!("--shard slurm: {name} is {v:?}, not a number"))
+                })
+                .transpose()
+        };
+        let (Some(id), Some(count)) = (
+            number("SLURM_ARRAY_TASK_ID")?,
+            number("SLURM_ARRAY_TASK_COUNT")?,
+        ) else {
+            return Err(
+                "--shard slurm: SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set \
+                 (run it as an element of a job array: sbatch --array=0-N)"
+                    .into(),
+            );
+        };
+        let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let index = id.checked_sub(min).filter(|&k| k < count).ok_or_else(|| {
+            format!(
+                "--shard slurm: task {id} of an array from {min} with {count} tasks (use a \
+                 contiguous array, --array=0-{})",
+                count.saturating_sub(1)
+            )
+        })?;
+        Ok(Self { index, count })
+    }
+}
+
 impl std::str::FromStr for Shard {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let bad = || format!("--shard {s:?}: use K/N with 0 <= K < N, e.g. 0/4");
+        if s.trim() == "slurm" {
+            return Self::from_slurm(|name| std::env::var(name).ok());
+        }
+        let bad = || format!("--shard {s:?}: use K/N with 0 <= K < N, e.g. 0/4, or slurm");
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
         let (index, count): (u64, u64) = (
             k.trim().parse().map_err(|_| bad())?,
@@ -410,4 +449,60 @@ pub fn merge(reports: &[EvalReport]) -> anyhow::Result<EvalReport> {
         model_info: first.model_info.clone(),
         machine: crate::machine::Machine::detect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+    use super::Shard;
+
+    fn slurm(vars: &[(&str, &str)]) -> Result<Shard, String> {
+        Shard::from_slurm(|name| {
+            vars.iter()
+                .find(|(k, _)| *k == name)
+                .map(|(_, v)| (*v).to_owned())
+        })
+    }
+
+    #[test]
+    fn a_slurm_array_element_is_its_shard_and_a_bad_array_is_named() {
+        let s = slurm(&[
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ])
+        .unwrap();
+        assert_eq!((s.index, s.count), (2, 4));
+        let s = slurm(&[
+            ("SLURM_ARRAY_TASK_ID", "7"),
+            ("SLURM_ARRAY_TASK_MIN", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ])
+        .unwrap();
+        assert_eq!(
+            (s.index, s.count),
+            (2, 3),
+            "an array from 5: task 7 is the third"
+        );
+        let e = slurm(&[]).unwrap_err();
+        assert!(
+            e.contains("SLURM_ARRAY_TASK_ID") && e.contains("sbatch --array"),
+            "{e}"
+        );
+        let e = slurm(&[
+            ("SLURM_ARRAY_TASK_ID", "x"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ])
+        .unwrap_err();
+        assert!(e.contains("\"x\""), "{e}");
+        let e = slurm(&[
+            ("SLURM_ARRAY_TASK_ID", "9"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ])
+        .unwrap_err();
+        assert!(e.contains("contiguous"), "{e}");
+        assert_eq!(
+            "1/3".parse::<Shard>().unwrap(),
+            Shard { index: 1, count: 3 }
+        );
+    }
 }

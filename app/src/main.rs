@@ -211,7 +211,9 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Run every N-th episode starting at K (K/N), for batch schedulers; join the
-        /// reports with `vril eval merge`.
+        /// reports with `vril eval merge`. `slurm`: this job-array element's shard
+        /// (SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT), so one `sbatch --array=0-N` line
+        /// runs it.
         #[arg(long, default_value = "0/1")]
         shard: vril::eval::Shard,
         /// Write the JSON report here.

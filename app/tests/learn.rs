@@ -214,6 +214,34 @@ fn shard_reports_merge_into_the_single_runs_table() {
     args.push("--json");
     let merged = json_of(&args);
     assert_eq!(merged, whole, "merged shards differ from one run");
+    // `--shard slurm` in a job array's second element is shard 1/2.
+    let slurm = dir.join("slurm.json");
+    let out = vril()
+        .args([
+            "eval",
+            "--model",
+            "scripted",
+            "--task",
+            "reaching",
+            "--episodes",
+            "5",
+        ])
+        .args(["--shard", "slurm", "--report"])
+        .arg(&slurm)
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .env("SLURM_ARRAY_TASK_COUNT", "2")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    assert_eq!(read(&slurm)["results"], read(&reports[1])["results"]);
+    assert_eq!(read(&slurm)["shards"], read(&reports[1])["shards"]);
     // The scripted ceiling on reaching: every test state.
     assert_eq!(whole["successes"].as_u64(), Some(5), "{whole}");
     let w = whole["wilson_95"].as_array().unwrap();
