@@ -125,11 +125,6 @@ pub fn episode_name(task: TaskName, split: Split, seed: u64) -> String {
     format!("{}-{}-{seed:06}", task.as_str(), split.as_str())
 }
 
-/// The noise model of an episode: seeded by its `(task, split, seed)`.
-pub fn noise_for(task: TaskName, split: Split, seed: u64) -> SensorNoise {
-    SensorNoise::for_episode(task, split, seed)
-}
-
 /// Records one scripted demonstration of `seed` into `dir/NAME.mcap`. Returns its path
 /// and whether it succeeded.
 pub fn record_one(
@@ -179,7 +174,9 @@ pub fn run_episode(
     mut driver: Driver<'_>,
 ) -> anyhow::Result<EpisodeRun> {
     let (task, split) = (config.task, config.split);
-    let noise = config.noise.then(|| noise_for(task, split, seed));
+    let noise = config
+        .noise
+        .then(|| SensorNoise::for_episode(task, split, seed));
     let mut camera = PolicyCamera::new(gpu, noise).context("the head camera")?;
     let mut hd_camera = if config.hd_camera {
         Some(

@@ -237,11 +237,9 @@ fn shard_reports_merge_into_the_single_runs_table() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let read = |p: &std::path::Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-    };
-    assert_eq!(read(&slurm)["results"], read(&reports[1])["results"]);
-    assert_eq!(read(&slurm)["shards"], read(&reports[1])["shards"]);
+    let (slurm, second) = (common::read_json(&slurm), common::read_json(&reports[1]));
+    assert_eq!(slurm["results"], second["results"]);
+    assert_eq!(slurm["shards"], second["shards"]);
     // The scripted ceiling on reaching: every test state.
     assert_eq!(whole["successes"].as_u64(), Some(5), "{whole}");
     let w = whole["wilson_95"].as_array().unwrap();

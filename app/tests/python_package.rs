@@ -69,27 +69,8 @@ fn lerobot_python() -> std::path::PathBuf {
 fn vril_export_lerobot_writes_a_dataset_lerobot_opens_frame_for_frame_and_trains_act_on() {
     let scratch = common::temp_dir("python", "lerobot");
     let data = scratch.join("demos");
-    let run = |args: &[&str]| {
-        let out = common::vril().args(args).output().expect("running vril");
-        assert!(
-            out.status.success(),
-            "vril {args:?}: {}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
+    common::record_demos("reaching", 2, &data);
     let data_s = data.to_str().expect("a UTF-8 path");
-    run(&[
-        "demo",
-        "--task",
-        "reaching",
-        "--episodes",
-        "2",
-        "--jobs",
-        "1",
-        "--out",
-        data_s,
-    ]);
     let export = scratch.join("lerobot");
     let python = lerobot_python();
     let export_s = export.to_str().expect("a UTF-8 path");
@@ -125,16 +106,24 @@ fn vril_export_lerobot_writes_a_dataset_lerobot_opens_frame_for_frame_and_trains
         "a refused export left {}",
         export.display()
     );
-    run(&[
-        "export",
-        "lerobot",
-        data_s,
-        export_s,
-        "--repo-id",
-        "vril/test",
-        "--python",
-        python_s,
-    ]);
+    let out = common::vril()
+        .args([
+            "export",
+            "lerobot",
+            data_s,
+            export_s,
+            "--repo-id",
+            "vril/test",
+        ])
+        .args(["--python", python_s])
+        .output()
+        .expect("running vril export lerobot");
+    assert!(
+        out.status.success(),
+        "vril export lerobot: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../python/tests/test_lerobot.py"

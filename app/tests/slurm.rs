@@ -47,10 +47,6 @@ impl Drop for Cluster {
     }
 }
 
-fn read(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).expect("a report")).expect("JSON")
-}
-
 #[test]
 fn a_sharded_evaluation_run_as_a_slurm_job_array_merges_into_one_machines_report() {
     let dir = common::temp_dir("slurm", "eval");
@@ -107,7 +103,12 @@ fn a_sharded_evaluation_run_as_a_slurm_job_array_merges_into_one_machines_report
     merge.args(["eval", "merge", "--report"]).arg(&merged);
     for k in 0..3 {
         let r = reports.join(format!("r-{k}.json"));
-        assert_eq!(read(&r)["shards"][0]["index"], k, "{}", r.display());
+        assert_eq!(
+            common::read_json(&r)["shards"][0]["index"],
+            k,
+            "{}",
+            r.display()
+        );
         merge.arg(r);
     }
     let out = merge.output().unwrap();
@@ -116,7 +117,7 @@ fn a_sharded_evaluation_run_as_a_slurm_job_array_merges_into_one_machines_report
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let (one, many) = (read(&single), read(&merged));
+    let (one, many) = (common::read_json(&single), common::read_json(&merged));
     assert_eq!(
         many["results"], one["results"],
         "the same verdicts, seed for seed"

@@ -12,8 +12,6 @@ Usage: python python/bench/step_overhead.py [--task reaching] [--ticks 60] [--re
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import time
 
@@ -21,17 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import vril
-
-
-def cpu_name():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from vril.evaluation import machine
 
 
 def main():
@@ -61,20 +49,14 @@ def main():
         "native_tick_ms": n_ms,
         "python_step_ms": p_ms,
         "overhead": overhead,
-        "machine": {
-            "cpu": cpu_name(),
-            "cores": os.cpu_count(),
-            "os": f"{platform.system().lower()} {platform.release()}",
-            "python": platform.python_version(),
-            "adapter": env.unwrapped._env.adapter,
-        },
+        "machine": machine(env.unwrapped._env.adapter),
         "vril": vril.__version__,
     }
     print(
         f"vril Python step on {args.task}: {p_ms:.2f} ms a step through gymnasium, "
         f"{n_ms:.2f} ms the same tick inside Rust: {overhead * 100:+.1f} % "
         f"(median of {args.repeats} x {args.ticks} ticks; {report['machine']['cpu']}, "
-        f"{report['machine']['cores']} cores, {report['machine']['adapter']})"
+        f"{report['machine']['cores']} cores, {report['machine']['gpu']})"
     )
     print(json.dumps(report))
 

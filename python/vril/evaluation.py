@@ -28,7 +28,8 @@ from vril import _native
 from vril.envs import VrilEnv
 
 
-def _machine(adapter: str) -> dict[str, Any]:
+def machine(adapter: str) -> dict[str, Any]:
+    """The host as `vril eval` reports it (cpu, cores, memory_gib, os) and the adapter."""
     cpu = platform.processor() or "unknown"
     try:
         with open("/proc/cpuinfo") as f:
@@ -102,7 +103,7 @@ def evaluate(
         "summary": summary,
         "complete": True,
         "model_info": None,
-        "machine": _machine(env._env.adapter),
+        "machine": machine(env._env.adapter),
     }
 
 

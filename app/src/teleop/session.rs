@@ -20,7 +20,7 @@ use vril_render::{Gpu, PolicyCamera};
 use vril_sim::tasks::{Episode, Split, TaskName};
 use vril_sim::{Arm, Scene, integrate_control};
 
-use crate::demo::{episode_name, noise_for};
+use crate::demo::episode_name;
 use crate::recorder::{self, Operator, Recording};
 
 use super::mind::{self, MindView, ReplayPolicy};
@@ -531,10 +531,9 @@ impl Physics {
     /// Resets and starts recording an episode driven by `operator`.
     fn start_recording(&mut self, operator: Operator) -> anyhow::Result<()> {
         self.reset()?;
-        let noise = self
-            .config
-            .noise
-            .then(|| noise_for(self.config.task, self.config.split, self.seed));
+        let noise = self.config.noise.then(|| {
+            vril_render::SensorNoise::for_episode(self.config.task, self.config.split, self.seed)
+        });
         let camera = PolicyCamera::new(&self.camera_gpu, noise).context("the head camera")?;
         let header = recorder::header(
             &self.episode,

@@ -98,6 +98,13 @@ pub fn wait_for_status(
     }
 }
 
+/// The JSON file at `path` (a report a command wrote), failing the test if unreadable.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON: {e}", path.display()))
+}
+
 /// Records `episodes` scripted demonstrations of `task` into the dataset `out` (`vril
 /// demo`), failing the test with its error otherwise.
 pub fn record_demos(task: &str, episodes: u32, out: &Path) {
