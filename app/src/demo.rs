@@ -9,20 +9,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
 use vril_learn::dataset::{Dataset, OpenReport};
 use vril_learn::episode::EpisodeOutcome;
-use vril_learn::labels::ObjectHandling;
-use vril_render::{Gpu, GpuConfig, PolicyCamera, SensorNoise};
-use vril_sim::observation::Camera as _;
-use vril_sim::operator::{Command, PrivilegedOperator, ScriptedOperator};
-use vril_sim::policy::Policy;
-use vril_sim::tasks::{Episode, Split, TaskName};
-use vril_sim::{Arm, integrate_control};
+use vril_render::{Gpu, GpuConfig};
+use vril_sim::operator::ScriptedOperator;
+use vril_sim::tasks::{Split, TaskName};
 
-use crate::recorder::{self, HD_HEIGHT, HD_WIDTH, Operator, Recording};
+use crate::episodes::{Driver, EpisodeSetup, Shard, in_parallel, run_episode};
 
 /// What `vril demo` does.
-#[derive(Clone, serde::Serialize)]
+#[derive(Clone, Serialize)]
 pub struct DemoConfig {
     /// The task.
     pub task: TaskName,
@@ -36,6 +33,10 @@ pub struct DemoConfig {
     pub out: PathBuf,
     /// Episodes run at once.
     pub jobs: usize,
+    /// This run's share of the seeds (every N-th from the K-th): a shard records
+    /// `ceil(episodes / N)` successes of its own seeds into a directory of its own, and
+    /// [`merge`] assembles the dataset one run gives.
+    pub shard: Shard,
     /// Depth through the structured-light noise model.
     pub noise: bool,
     /// Keep failed demonstrations in `failures/`.
@@ -47,8 +48,34 @@ pub struct DemoConfig {
     pub rerun: Option<rerun::RecordingStream>,
 }
 
+impl DemoConfig {
+    /// What its episodes share.
+    pub fn setup(&self) -> EpisodeSetup {
+        EpisodeSetup {
+            task: self.task,
+            split: self.split,
+            noise: self.noise,
+            hd_camera: self.hd_camera,
+            rerun: self.rerun.clone(),
+        }
+    }
+
+    /// What a shard of it is asked for.
+    fn plan(&self) -> ShardPlan {
+        ShardPlan {
+            task: self.task.as_str().to_owned(),
+            split: self.split.as_str().to_owned(),
+            first_seed: self.first_seed,
+            episodes: self.episodes,
+            noise: self.noise,
+            hd_camera: self.hd_camera,
+            shard: self.shard,
+        }
+    }
+}
+
 /// What `vril demo` did.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct DemoSummary {
     /// The task.
     pub task: String,
@@ -101,30 +128,6 @@ impl DemoSummary {
     }
 }
 
-/// How the task's object moves, for the inferred-position label (appendix B: pushing,
-/// grasp-and-place and grasp-drop-push).
-pub fn object_handling(task: TaskName) -> Option<ObjectHandling> {
-    match task {
-        // Fingertips' front 2 cm ahead of the tool point; a pushed 6.4 x 3.2 cm brick
-        // turns its long axis along the push, so its centre is 3.2 cm beyond; the tool
-        // point 2.8 cm above the table, the brick's centre 1.2 cm.
-        TaskName::Pushing => Some(ObjectHandling::Pushed {
-            contact_ahead_m: 0.052,
-            below_tool_m: 0.016,
-        }),
-        TaskName::GraspAndPlace | TaskName::GraspDropPush => Some(ObjectHandling::Carried),
-        _ => None,
-    }
-}
-
-/// Its frames within a 100 ms tick, as 1 ms physics steps: 30 Hz.
-const HD_STEPS: [u32; 3] = [0, 33, 67];
-
-/// The file name of an episode.
-pub fn episode_name(task: TaskName, split: Split, seed: u64) -> String {
-    format!("{}-{}-{seed:06}", task.as_str(), split.as_str())
-}
-
 /// Records one scripted demonstration of `seed` into `dir/NAME.mcap`. Returns its path
 /// and whether it succeeded.
 pub fn record_one(
@@ -134,166 +137,116 @@ pub fn record_one(
     dir: &Path,
 ) -> anyhow::Result<(PathBuf, EpisodeOutcome)> {
     let op = ScriptedOperator::new(config.task, config.split, seed);
-    let run = run_episode(gpu, config, seed, Some(dir), Driver::Scripted(Box::new(op)))?;
+    let run = run_episode(
+        gpu,
+        &config.setup(),
+        seed,
+        Some(dir),
+        Driver::Scripted(Box::new(op)),
+    )?;
     let path = run.path.context("the episode was not written")?;
     Ok((path, run.outcome))
 }
 
-/// Who drives an episode.
-pub enum Driver<'a> {
-    /// The scripted demonstrator (privileged: it reads the simulator).
-    Scripted(Box<ScriptedOperator>),
-    /// A policy, from observations alone; `operator` names it in the file (`policy`),
-    /// `about` describes it in the header's config.
-    Policy {
-        /// The policy.
-        policy: &'a mut dyn Policy,
-        /// What it is, for the episode header.
-        about: serde_json::Value,
-    },
+/// The file a shard's directory keeps its [`ShardPlan`] in.
+pub const SHARD_FILE: &str = "shard.json";
+
+/// What one shard of a sharded `vril demo` was asked for, kept in its directory
+/// ([`SHARD_FILE`]) so that [`merge`] knows which seeds each shard tried.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardPlan {
+    /// The task.
+    pub task: String,
+    /// The split.
+    pub split: String,
+    /// The first seed of the whole run.
+    pub first_seed: u64,
+    /// Successful demonstrations the whole run wants.
+    pub episodes: u64,
+    /// Depth through the structured-light noise model.
+    pub noise: bool,
+    /// The full-resolution camera recorded too.
+    pub hd_camera: bool,
+    /// This shard.
+    pub shard: Shard,
 }
 
-/// One episode's run.
-pub struct EpisodeRun {
-    /// The episode file, when one was written.
-    pub path: Option<PathBuf>,
-    /// The verdict (`length_ticks`: ticks run).
-    pub outcome: EpisodeOutcome,
-    /// Ticks until the driver last moved the gripper or changed its state (the
-    /// episode's length for a policy, which runs to the time limit).
-    pub active_ticks: u32,
-}
-
-/// Runs one episode of `seed` driven by `driver`, rendering what the head camera sees,
-/// and writes it into `dir/NAME.mcap` when `dir` is given.
-pub fn run_episode(
-    gpu: &Gpu,
-    config: &DemoConfig,
-    seed: u64,
-    dir: Option<&Path>,
-    mut driver: Driver<'_>,
-) -> anyhow::Result<EpisodeRun> {
-    let (task, split) = (config.task, config.split);
-    let noise = config
-        .noise
-        .then(|| SensorNoise::for_episode(task, split, seed));
-    let mut camera = PolicyCamera::new(gpu, noise).context("the head camera")?;
-    let mut hd_camera = if config.hd_camera {
-        Some(
-            PolicyCamera::with_size(gpu, noise, HD_WIDTH, HD_HEIGHT)
-                .context("the full-resolution head camera")?,
-        )
-    } else {
-        None
-    };
-    let mut ep = Episode::new(task, split, seed)?;
-    let (operator, about) = match &driver {
-        Driver::Scripted(op) => (
-            Operator::Scripted,
-            serde_json::json!({ "style": format!("{:?}", op.style()) }),
-        ),
-        Driver::Policy { about, .. } => (Operator::Policy, about.clone()),
-    };
-    let header = recorder::header(&ep, operator, noise.as_ref(), config.hd_camera, about);
-    let name = episode_name(task, split, seed);
-    let mut recording = Recording::start(dir, &name, &header, config.rerun.clone())?;
-    let mut active_ticks = 0u32;
-    while !ep.timed_out() {
-        let observation = ep.observe(&mut camera)?;
-        let before = ep.world.robot().target(Arm::Right);
-        let was_closed = ep.world.robot().gripper_closed(Arm::Right);
-        let command = match &mut driver {
-            Driver::Scripted(op) => match op.next(&ep) {
-                Some(c) => c,
-                None => break,
-            },
-            Driver::Policy { policy, .. } => {
-                let u = policy.act(&observation)?;
-                if !u.to_array().iter().all(|x| x.is_finite()) {
-                    anyhow::bail!(
-                        "the policy's control at tick {} is not finite: {:?}",
-                        ep.ticks,
-                        u.to_array()
-                    );
-                }
-                let (target, closed) = integrate_control(&before, &u);
-                Command { target, closed }
-            }
-        };
-        let tick = ep.ticks;
-        let mut hd_frames = Vec::new();
-        match hd_camera.as_mut() {
-            Some(cam) => {
-                ep.command_observing(&command.target, command.closed, &HD_STEPS, &mut |world| {
-                    hd_frames.push(cam.capture(&world.scene())?);
-                    Ok(())
-                })?
-            }
-            None => ep.command(&command.target, command.closed)?,
-        }
-        let hd_k = ep
-            .world
-            .head_camera()
-            .intrinsics
-            .scaled(HD_WIDTH, HD_HEIGHT);
-        for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
-            let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
-            recording.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
-        }
-        let control = recording.tick(&ep, &observation, &before, command.closed, operator)?;
-        let moved = vril_sim::verdicts::is_active(&control, was_closed, command.closed);
-        if moved {
-            active_ticks = recording.ticks();
-        }
+impl ShardPlan {
+    /// The same run, whatever the shard.
+    fn same_run(&self, other: &Self) -> bool {
+        Self {
+            shard: other.shard,
+            ..self.clone()
+        } == *other
     }
-    let (path, outcome) = recording.finish(&mut ep)?;
-    Ok(EpisodeRun {
-        path,
-        outcome,
-        active_ticks,
-    })
+
+    /// Successes this shard records: an even share of the run's.
+    pub fn wanted(&self) -> u64 {
+        self.episodes.div_ceil(self.shard.count)
+    }
 }
 
-/// Runs `f` on every seed at once, one named thread each; the results in seed order.
-pub fn in_parallel<R: Send>(
-    seeds: &[u64],
-    name: &str,
-    f: impl Fn(&u64) -> anyhow::Result<R> + Sync,
-) -> Vec<anyhow::Result<R>> {
-    std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .iter()
-            .map(|sd| {
-                let f = &f;
-                std::thread::Builder::new()
-                    .name(format!("{name}-{sd}"))
-                    .spawn_scoped(s, move || f(sd))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| match h {
-                Ok(h) => h
-                    .join()
-                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a {name} thread panicked"))),
-                Err(e) => Err(anyhow::anyhow!("starting a {name} thread: {e}")),
-            })
-            .collect()
-    })
+/// Records that `config.out` is `config`'s shard, or checks that it already is.
+fn claim_shard_dir(config: &DemoConfig, dataset: &Dataset) -> anyhow::Result<()> {
+    let path = config.out.join(SHARD_FILE);
+    let plan = config.plan();
+    match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            let found: ShardPlan = serde_json::from_str(&text)
+                .with_context(|| format!("{} is not a shard plan of vril demo", path.display()))?;
+            if found != plan {
+                anyhow::bail!(
+                    "{} holds shard {} of a run of {} {} demonstrations of {} from seed {}, \
+                     not shard {} of this one: give each shard a directory of its own",
+                    config.out.display(),
+                    found.shard,
+                    found.episodes,
+                    found.split,
+                    found.task,
+                    found.first_seed,
+                    plan.shard
+                );
+            }
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if !dataset.manifest().episodes.is_empty() {
+                anyhow::bail!(
+                    "{} holds demonstrations of an unsharded run: give shard {} a directory \
+                     of its own",
+                    config.out.display(),
+                    plan.shard
+                );
+            }
+            let text = serde_json::to_string_pretty(&plan)?;
+            let tmp = config.out.join(format!("{SHARD_FILE}.tmp"));
+            std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+            std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))
+        }
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
 }
 
-/// Runs `vril demo`.
+/// Runs `vril demo`: the successful demonstrations of the first seeds (from
+/// `first_seed`, in order) until the dataset has `episodes` of them; a shard K/N the
+/// first `ceil(episodes / N)` of its own seeds (every N-th from the K-th), in a
+/// directory of its own.
 pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> {
     let task = config.task.as_str();
     let (mut dataset, opened) = Dataset::open(&config.out, task)
         .with_context(|| format!("opening the dataset {}", config.out.display()))?;
+    let sharded = config.shard != Shard::ALL;
+    if sharded {
+        claim_shard_dir(config, &dataset)?;
+    }
+    let wanted = config.plan().wanted();
     let gpu = Gpu::new(&GpuConfig::default())
         .context("a GPU (or Mesa's lavapipe) for the head camera")?;
     let failures_dir = config.out.join("failures");
     let work_dir = dataset.work_dir();
     let have = |d: &Dataset| d.manifest().episodes.iter().filter(|e| e.success).count() as u64;
     let bar = if progress {
-        ProgressBar::new(config.episodes)
+        ProgressBar::new(wanted)
     } else {
         ProgressBar::hidden()
     };
@@ -301,24 +254,31 @@ pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> 
         ProgressStyle::with_template("{msg:>16} [{bar:30}] {pos}/{len} demonstrations ({eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    bar.set_message(task.to_owned());
-    bar.set_position(have(&dataset).min(config.episodes));
+    bar.set_message(if sharded {
+        format!("{task} {}", config.shard)
+    } else {
+        task.to_owned()
+    });
+    bar.set_position(have(&dataset).min(wanted));
     let (mut recorded, mut failures) = (0u64, 0u64);
-    let mut seed = config.first_seed;
+    // The i-th seed of the run is first_seed + i; this shard's are every count-th.
+    let mut i = config.shard.index;
     let jobs = config.jobs.max(1);
-    while have(&dataset) < config.episodes {
-        // The next `jobs` seeds not yet in the dataset, run at once, committed in order.
+    while have(&dataset) < wanted {
+        // The next `jobs` seeds of this shard not yet in the dataset, run at once,
+        // committed in order.
         let mut batch = Vec::new();
         while batch.len() < jobs {
+            let seed = config.first_seed + i;
             if !dataset.contains(config.split.as_str(), seed) {
                 batch.push(seed);
             }
-            seed += 1;
-            if seed > config.first_seed + 100 * config.episodes.max(1) + 1000 {
+            i += config.shard.count;
+            if i > 100 * config.episodes.max(1) + 1000 {
                 anyhow::bail!(
-                    "{task}: {} seeds tried without {} successful demonstrations",
-                    seed - config.first_seed,
-                    config.episodes
+                    "{task}: the seeds from {} to {seed} tried without {wanted} successful \
+                     demonstrations",
+                    config.first_seed
                 );
             }
         }
@@ -331,7 +291,7 @@ pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> 
                 .file_name()
                 .map(|n| n.to_owned())
                 .context("an episode file without a name")?;
-            if outcome.success && have(&dataset) < config.episodes {
+            if outcome.success && have(&dataset) < wanted {
                 dataset.add(&path)?;
                 recorded += 1;
                 bar.inc(1);
@@ -360,4 +320,377 @@ pub fn demo(config: &DemoConfig, progress: bool) -> anyhow::Result<DemoSummary> 
         opened,
         dir: config.out.display().to_string(),
     })
+}
+
+/// Which of the shards' successful seeds one run would have kept, and the seeds every
+/// shard tried: a shard tries its seeds in order and stops on its last success, so it
+/// has tried every seed of its own up to its last success, and none after. `shards`
+/// gives each shard's successful seeds (any order; a shard not given tried none).
+/// Returns the first `episodes` successes among the seeds before the first one some
+/// shard has not tried (in seed order, as one run records them), and that seed.
+pub fn chosen_seeds(
+    first_seed: u64,
+    episodes: u64,
+    count: u64,
+    shards: &[(Shard, Vec<u64>)],
+) -> (Vec<u64>, u64) {
+    // For each shard, the run index of its last success.
+    let mut reach: Vec<Option<u64>> = vec![None; count as usize];
+    for (shard, seeds) in shards {
+        if let Some(r) = reach.get_mut(shard.index as usize) {
+            for &s in seeds {
+                let i = s.saturating_sub(first_seed);
+                *r = Some(r.map_or(i, |x| x.max(i)));
+            }
+        }
+    }
+    let tried = |i: u64| reach[(i % count) as usize].is_some_and(|r| i <= r);
+    let mut covered = 0u64;
+    while tried(covered) {
+        covered += 1;
+    }
+    let mut kept: Vec<u64> = shards
+        .iter()
+        .flat_map(|(_, seeds)| seeds.iter().copied())
+        .filter(|&s| s >= first_seed && s - first_seed < covered)
+        .collect();
+    kept.sort_unstable();
+    kept.dedup();
+    kept.truncate(episodes as usize);
+    (kept, first_seed + covered)
+}
+
+/// What `vril dataset merge` did.
+#[derive(Clone, Debug, Serialize)]
+pub struct MergeSummary {
+    /// The task.
+    pub task: String,
+    /// Successful demonstrations the run wants.
+    pub wanted: u64,
+    /// Episodes in the merged dataset now.
+    pub episodes: usize,
+    /// Episodes this merge copied in.
+    pub copied: usize,
+    /// Every shard tried every seed before this one.
+    pub tried_before_seed: u64,
+    /// The command that records what the shards did not (`None`: complete).
+    pub complete_with: Option<String>,
+    /// The merged dataset.
+    pub dir: String,
+}
+
+impl MergeSummary {
+    /// A readable account.
+    pub fn report(&self) -> String {
+        let mut s = format!(
+            "{}: {} of {} demonstrations in {} ({} copied from the shards; every shard tried \
+             every seed before {})\n",
+            self.task, self.episodes, self.wanted, self.dir, self.copied, self.tried_before_seed
+        );
+        if let Some(cmd) = &self.complete_with {
+            s += &format!(
+                "the shards stopped short of the run's seeds: `{cmd}` records the rest in seed \
+                 order, as one run would\n"
+            );
+        }
+        s
+    }
+}
+
+/// Assembles the dataset one `vril demo` run gives from the directories of its shards
+/// (`vril demo --shard K/N`): every shard's plan must be of one run and every shard
+/// there; the files are copied (the shards are left as they are) into `out`, one at a
+/// time through its work directory, so a merge killed half-way is completed by running
+/// it again. When the shards' seeds leave the run's last demonstrations untried, the
+/// summary names the `vril demo` command that records them.
+pub fn merge(out: &Path, shard_dirs: &[PathBuf]) -> anyhow::Result<MergeSummary> {
+    let mut plans: Vec<(ShardPlan, Dataset)> = Vec::new();
+    for dir in shard_dirs {
+        let path = dir.join(SHARD_FILE);
+        let text = std::fs::read_to_string(&path).with_context(|| {
+            format!(
+                "{} is not a shard of vril demo --shard (no readable {SHARD_FILE})",
+                dir.display()
+            )
+        })?;
+        let plan: ShardPlan = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a shard plan of vril demo", path.display()))?;
+        let (dataset, _) = Dataset::open(dir, &plan.task)
+            .with_context(|| format!("opening the shard {}", dir.display()))?;
+        plans.push((plan, dataset));
+    }
+    let first = plans
+        .first()
+        .map(|(p, _)| p.clone())
+        .context("no shard to merge")?;
+    for ((plan, _), dir) in plans.iter().zip(shard_dirs) {
+        if !first.same_run(plan) {
+            anyhow::bail!(
+                "{} is shard {} of another run ({} {} of {} from seed {}, noise {}, hd camera \
+                 {}) than {} ({} {} of {} from seed {}, noise {}, hd camera {})",
+                dir.display(),
+                plan.shard,
+                plan.episodes,
+                plan.split,
+                plan.task,
+                plan.first_seed,
+                plan.noise,
+                plan.hd_camera,
+                shard_dirs[0].display(),
+                first.episodes,
+                first.split,
+                first.task,
+                first.first_seed,
+                first.noise,
+                first.hd_camera
+            );
+        }
+    }
+    let count = first.shard.count;
+    let mut missing = Vec::new();
+    for k in 0..count {
+        match plans.iter().filter(|(p, _)| p.shard.index == k).count() {
+            0 => missing.push(format!("{k}/{count}")),
+            1 => {}
+            _ => anyhow::bail!("shard {k}/{count} is given twice"),
+        }
+    }
+    if !missing.is_empty() {
+        anyhow::bail!(
+            "shards {} of the run are not given (each shard's directory is needed)",
+            missing.join(", ")
+        );
+    }
+    let successes = |d: &Dataset| -> Vec<u64> {
+        d.manifest()
+            .episodes
+            .iter()
+            .filter(|e| e.success && e.split == first.split)
+            .map(|e| e.seed)
+            .collect()
+    };
+    let shards: Vec<(Shard, Vec<u64>)> =
+        plans.iter().map(|(p, d)| (p.shard, successes(d))).collect();
+    let (seeds, tried_before) = chosen_seeds(first.first_seed, first.episodes, count, &shards);
+    let (mut merged, _) = Dataset::open(out, &first.task)
+        .with_context(|| format!("opening the dataset {}", out.display()))?;
+    let work = merged.work_dir();
+    let mut copied = 0;
+    for seed in seeds {
+        if merged.contains(&first.split, seed) {
+            continue;
+        }
+        let (file, from) = plans
+            .iter()
+            .find_map(|(_, d)| {
+                d.manifest()
+                    .episodes
+                    .iter()
+                    .find(|e| e.seed == seed && e.split == first.split)
+                    .map(|e| (e.file.clone(), d.dir().join(&e.file)))
+            })
+            .context("a chosen seed without its shard's file")?;
+        std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
+        let staged = work.join(&file);
+        std::fs::copy(&from, &staged)
+            .with_context(|| format!("copying {} to {}", from.display(), staged.display()))?;
+        merged.add(&staged)?;
+        copied += 1;
+    }
+    let _ = std::fs::remove_dir(&work);
+    let have = merged.manifest().episodes.len();
+    let complete_with = (have < first.episodes as usize).then(|| {
+        format!(
+            "vril demo --task {} --split {} --seed {} --episodes {} --out {}{}{}",
+            first.task,
+            first.split,
+            first.first_seed,
+            first.episodes,
+            out.display(),
+            if first.noise { "" } else { " --no-noise" },
+            if first.hd_camera { " --hd-camera" } else { "" }
+        )
+    });
+    Ok(MergeSummary {
+        task: first.task.clone(),
+        wanted: first.episodes,
+        episodes: have,
+        copied,
+        tried_before_seed: tried_before,
+        complete_with,
+        dir: out.display().to_string(),
+    })
+}
+
+/// Record scripted demonstrations into a dataset (MCAP episodes + dataset.json); run
+/// it again after a crash to complete the dataset.
+#[derive(clap::Args)]
+pub struct DemoCli {
+    /// The task (kebab-case name, see `vril tasks`).
+    #[arg(long)]
+    pub task: String,
+    /// Successful demonstrations wanted in the dataset.
+    #[arg(long)]
+    pub episodes: u64,
+    /// Dataset directory.
+    #[arg(long)]
+    pub out: std::path::PathBuf,
+    /// `train` or `test`.
+    #[arg(long, default_value = "train")]
+    pub split: String,
+    /// The first initial-state seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Episodes run at once (default: the number of cores); the files are the same.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Record every N-th seed starting at the K-th (K/N) into a directory of its own,
+    /// for batch schedulers: each shard records ceil(EPISODES / N) successes, and
+    /// `vril dataset merge` assembles the dataset one run gives. `slurm`: this
+    /// job-array element's shard (SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT).
+    #[arg(long, default_value = "0/1")]
+    pub shard: crate::episodes::Shard,
+    /// Record noise-free depth (the structured-light model is on by default).
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Keep failed demonstrations in OUT/failures/.
+    #[arg(long)]
+    pub keep_failures: bool,
+    /// Also record the full 640x480 head camera at 30 Hz (the paper's Carmine rate).
+    #[arg(long)]
+    pub hd_camera: bool,
+    /// Stream to Rerun while recording: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+    /// the web viewer on loopback and prints its URL).
+    #[arg(long)]
+    pub rerun: Option<crate::rerun_sink::RerunTarget>,
+    /// Print JSON instead of the readable summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl DemoCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self {
+            task,
+            episodes,
+            out,
+            split,
+            seed,
+            jobs,
+            shard,
+            no_noise,
+            keep_failures,
+            hd_camera,
+            rerun,
+            json,
+        } = self;
+        if !(1..=100_000).contains(&episodes) {
+            anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
+        }
+        let jobs = crate::cli::default_jobs(jobs)?;
+        let config = DemoConfig {
+            task: task.parse()?,
+            split: crate::cli::parse_split(&split)?,
+            first_seed: seed,
+            episodes,
+            out,
+            jobs,
+            shard,
+            noise: !no_noise,
+            keep_failures,
+            hd_camera,
+            rerun: rerun
+                .as_ref()
+                .map(|r| crate::rerun_sink::open(r, "vril demo"))
+                .transpose()?,
+        };
+        let summary = demo(&config, !json)?;
+        if let Some(rec) = &config.rerun {
+            rec.flush_blocking()?;
+        }
+        crate::cli::print_result(json, &summary.report(), &summary)?;
+        crate::rerun_sink::linger(rerun.as_ref());
+        Ok(())
+    }
+}
+
+/// What is done to datasets.
+#[derive(clap::Subcommand)]
+pub enum DatasetCommand {
+    /// Assemble the dataset one `vril demo` run gives from the directories its shards
+    /// (`vril demo --shard K/N`) recorded into; the shards are left as they are.
+    Merge {
+        /// The merged dataset's directory.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// The shards' directories, every shard of the run.
+        #[arg(required = true)]
+        shards: Vec<std::path::PathBuf>,
+        /// Print JSON instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Work on datasets.
+#[derive(clap::Args)]
+pub struct DatasetCli {
+    /// What is done.
+    #[command(subcommand)]
+    pub what: DatasetCommand,
+}
+
+impl DatasetCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Self {
+                what: DatasetCommand::Merge { out, shards, json },
+            } => {
+                let summary = merge(&out, &shards)?;
+                crate::cli::print_result(json, &summary.report(), &summary)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shard(index: u64, count: u64) -> Shard {
+        Shard { index, count }
+    }
+
+    #[test]
+    fn merged_shards_keep_the_first_successes_in_seed_order_as_one_run() {
+        // Seeds from 10, 5 wanted, 2 shards of 3 each; seed 11 failed (shard 1 went on to
+        // 15), seed 14 was never needed by shard 0 (it stopped at 14: 10, 12, 14).
+        let shards = [(shard(0, 2), vec![10, 12, 14]), (shard(1, 2), vec![13, 15])];
+        // Shard 1 tried 11, 13, 15; shard 0 10, 12, 14: 10..=15 tried, 16 not.
+        let (kept, before) = chosen_seeds(10, 5, 2, &shards);
+        assert_eq!(kept, vec![10, 12, 13, 14, 15]);
+        assert_eq!(before, 16);
+    }
+
+    #[test]
+    fn a_shard_that_stopped_early_leaves_the_rest_to_one_run() {
+        // Shard 0 succeeded on 0 and 2 and stopped; shard 1 failed 1 and took 3 and 5.
+        // Seed 4 (shard 0's) was never tried, so only 0, 2 and 3 are certainly one run's
+        // first four: the run itself goes on from 4 (and 5 is not taken).
+        let shards = [(shard(0, 2), vec![0, 2]), (shard(1, 2), vec![3, 5])];
+        let (kept, before) = chosen_seeds(0, 4, 2, &shards);
+        assert_eq!(kept, vec![0, 2, 3]);
+        assert_eq!(before, 4);
+    }
+
+    #[test]
+    fn a_shard_with_no_success_yet_covers_nothing() {
+        let shards = [(shard(0, 3), vec![0, 3]), (shard(1, 3), vec![1, 4])];
+        let (kept, before) = chosen_seeds(0, 4, 3, &shards);
+        assert_eq!(kept, vec![0, 1]);
+        assert_eq!(before, 2);
+    }
 }

@@ -17,7 +17,7 @@ use vril_sim::operator::ScriptedOperator;
 use vril_sim::tasks::{Split, TaskName};
 pub use vril_sim::verdicts::{EpisodeResult, EvalSummary, summarise, wilson_95};
 
-use crate::demo::{DemoConfig, Driver, EpisodeRun, in_parallel, run_episode};
+use crate::episodes::{Driver, EpisodeRun, EpisodeSetup, Shard, in_parallel, run_episode};
 
 /// What is evaluated.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,70 +43,6 @@ impl EvalModel {
             Self::Scripted => "scripted".into(),
             Self::Trained(p) => p.display().to_string(),
         }
-    }
-}
-
-/// Every `count`-th episode starting at `index` (`K/N` on the command line).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    /// `K`.
-    pub index: u64,
-    /// `N`.
-    pub count: u64,
-}
-
-impl Shard {
-    /// This job's shard of a Slurm job array (`sbatch --array=0-3` gives shards 0/4 to
-    /// 3/4): `SLURM_ARRAY_TASK_ID` less `SLURM_ARRAY_TASK_MIN` (0 when unset) of
-    /// `SLURM_ARRAY_TASK_COUNT`, read through `var` (`std::env::var` on the command line).
-    pub fn from_slurm(var: impl Fn(&str) -> Option<String>) -> Result<Self, String> {
-        let number = |name: &str| -> Result<Option<u64>, String> {
-            var(name)
-                .map(|v| {
-                    v.trim()
-                        .parse::<u64>()
-                        .map_err(|_| format!("--shard slurm: {name} is {v:?}, not a number"))
-                })
-                .transpose()
-        };
-        let (Some(id), Some(count)) = (
-            number("SLURM_ARRAY_TASK_ID")?,
-            number("SLURM_ARRAY_TASK_COUNT")?,
-        ) else {
-            return Err(
-                "--shard slurm: SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set \
-                 (run it as an element of a job array: sbatch --array=0-N)"
-                    .into(),
-            );
-        };
-        let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-        let index = id.checked_sub(min).filter(|&k| k < count).ok_or_else(|| {
-            format!(
-                "--shard slurm: task {id} of an array from {min} with {count} tasks (use a \
-                 contiguous array, --array=0-{})",
-                count.saturating_sub(1)
-            )
-        })?;
-        Ok(Self { index, count })
-    }
-}
-
-impl std::str::FromStr for Shard {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        if s.trim() == "slurm" {
-            return Self::from_slurm(|name| std::env::var(name).ok());
-        }
-        let bad = || format!("--shard {s:?}: use K/N with 0 <= K < N, e.g. 0/4, or slurm");
-        let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count): (u64, u64) = (
-            k.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
-        if count == 0 || index >= count {
-            return Err(bad());
-        }
-        Ok(Self { index, count })
     }
 }
 
@@ -216,29 +152,21 @@ impl EvalReport {
     }
 }
 
-/// The seeds of `shard` of `episodes` starting at `first_seed`.
-pub fn shard_seeds(first_seed: u64, episodes: u64, shard: Shard) -> Vec<u64> {
-    (0..episodes)
-        .filter(|i| i % shard.count == shard.index)
-        .map(|i| first_seed + i)
-        .collect()
-}
-
 fn run_one(
     gpu: &Gpu,
     config: &EvalConfig,
     trained: Option<&TrainedPolicy>,
-    demo: &DemoConfig,
+    setup: &EpisodeSetup,
     seed: u64,
     dir: Option<&Path>,
 ) -> anyhow::Result<EpisodeRun> {
     let streamed;
-    let demo = if seed - config.first_seed < config.rerun_first {
-        demo
+    let setup = if seed - config.first_seed < config.rerun_first {
+        setup
     } else {
-        streamed = DemoConfig {
+        streamed = EpisodeSetup {
             rerun: None,
-            ..demo.clone()
+            ..setup.clone()
         };
         &streamed
     };
@@ -253,7 +181,7 @@ fn run_one(
             });
             run_episode(
                 gpu,
-                demo,
+                setup,
                 seed,
                 dir,
                 Driver::Policy {
@@ -264,7 +192,7 @@ fn run_one(
         }
         _ => {
             let op = ScriptedOperator::new(config.task, config.split, seed);
-            run_episode(gpu, demo, seed, dir, Driver::Scripted(Box::new(op)))
+            run_episode(gpu, setup, seed, dir, Driver::Scripted(Box::new(op)))
         }
     }
 }
@@ -311,15 +239,10 @@ pub fn eval_with(
     };
     let gpu = Gpu::new(&GpuConfig::default())
         .context("a GPU (or Mesa's lavapipe) for the head camera")?;
-    let demo = DemoConfig {
+    let setup = EpisodeSetup {
         task: config.task,
         split: config.split,
-        first_seed: config.first_seed,
-        episodes: config.episodes,
-        out: config.record.clone().unwrap_or_default(),
-        jobs: 1,
         noise: config.noise,
-        keep_failures: false,
         hd_camera: false,
         rerun: config.rerun.clone(),
     };
@@ -332,7 +255,7 @@ pub fn eval_with(
         None => None,
     };
     let work = dataset.as_ref().map(vril_learn::dataset::Dataset::work_dir);
-    let seeds = shard_seeds(config.first_seed, config.episodes, config.shard);
+    let seeds = config.shard.seeds(config.first_seed, config.episodes);
     let bar = if progress {
         ProgressBar::new(seeds.len() as u64)
     } else {
@@ -349,7 +272,14 @@ pub fn eval_with(
             break;
         }
         let runs = in_parallel(chunk, "eval", |&seed| {
-            run_one(&gpu, config, trained.as_ref(), &demo, seed, work.as_deref())
+            run_one(
+                &gpu,
+                config,
+                trained.as_ref(),
+                &setup,
+                seed,
+                work.as_deref(),
+            )
         });
         for (&seed, run) in chunk.iter().zip(runs) {
             let run = run.with_context(|| format!("{} seed {seed}", config.task.as_str()))?;
@@ -451,58 +381,153 @@ pub fn merge(reports: &[EvalReport]) -> anyhow::Result<EvalReport> {
     })
 }
 
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
-    use super::Shard;
+/// `vril eval`'s subcommand.
+#[derive(clap::Subcommand)]
+pub enum EvalCommand {
+    /// Join shard reports into the table one run gives.
+    Merge {
+        /// The reports (JSON files written by `vril eval --report`).
+        #[arg(required = true)]
+        reports: Vec<std::path::PathBuf>,
+        /// Write the merged JSON report here.
+        #[arg(long)]
+        report: Option<std::path::PathBuf>,
+        /// Print JSON instead of the readable table.
+        #[arg(long)]
+        json: bool,
+    },
+}
 
-    fn slurm(vars: &[(&str, &str)]) -> Result<Shard, String> {
-        Shard::from_slurm(|name| {
-            vars.iter()
-                .find(|(k, _)| *k == name)
-                .map(|(_, v)| (*v).to_owned())
-        })
-    }
+/// Closed-loop evaluation of a model (or the scripted operator) on seeded initial
+/// states: success with a 95% Wilson interval, failure modes, mean length.
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct EvalCli {
+    /// `merge`, or none: an evaluation.
+    #[command(subcommand)]
+    pub merge: Option<EvalCommand>,
+    /// A model directory, or `scripted` for the ceiling row.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// The task (kebab-case name, see `vril tasks`).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Episodes of the whole evaluation.
+    #[arg(long, default_value_t = 50)]
+    pub episodes: u64,
+    /// `test` or `train`.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// The first initial-state seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run every N-th episode starting at K (K/N), for batch schedulers; join the
+    /// reports with `vril eval merge`. `slurm`: this job-array element's shard
+    /// (SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT), so one `sbatch --array=0-N` line
+    /// runs it.
+    #[arg(long, default_value = "0/1")]
+    pub shard: crate::episodes::Shard,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub report: Option<std::path::PathBuf>,
+    /// Record each rollout as an episode (operator kind `policy`) into this dataset.
+    #[arg(long)]
+    pub record: Option<std::path::PathBuf>,
+    /// Stream the rollouts to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+    /// the web viewer on loopback and prints its URL).
+    #[arg(long)]
+    pub rerun: Option<crate::rerun_sink::RerunTarget>,
+    /// Render noise-free depth (the structured-light model is on by default).
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Episodes run at once (default: the number of cores); the verdicts are the same.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.
+    #[arg(long, default_value = "flex")]
+    pub device: String,
+    /// Print JSON instead of the readable table.
+    #[arg(long)]
+    pub json: bool,
+}
 
-    #[test]
-    fn a_slurm_array_element_is_its_shard_and_a_bad_array_is_named() {
-        let s = slurm(&[
-            ("SLURM_ARRAY_TASK_ID", "2"),
-            ("SLURM_ARRAY_TASK_COUNT", "4"),
-        ])
-        .unwrap();
-        assert_eq!((s.index, s.count), (2, 4));
-        let s = slurm(&[
-            ("SLURM_ARRAY_TASK_ID", "7"),
-            ("SLURM_ARRAY_TASK_MIN", "5"),
-            ("SLURM_ARRAY_TASK_COUNT", "3"),
-        ])
-        .unwrap();
-        assert_eq!(
-            (s.index, s.count),
-            (2, 3),
-            "an array from 5: task 7 is the third"
-        );
-        let e = slurm(&[]).unwrap_err();
-        assert!(
-            e.contains("SLURM_ARRAY_TASK_ID") && e.contains("sbatch --array"),
-            "{e}"
-        );
-        let e = slurm(&[
-            ("SLURM_ARRAY_TASK_ID", "x"),
-            ("SLURM_ARRAY_TASK_COUNT", "4"),
-        ])
-        .unwrap_err();
-        assert!(e.contains("\"x\""), "{e}");
-        let e = slurm(&[
-            ("SLURM_ARRAY_TASK_ID", "9"),
-            ("SLURM_ARRAY_TASK_COUNT", "4"),
-        ])
-        .unwrap_err();
-        assert!(e.contains("contiguous"), "{e}");
-        assert_eq!(
-            "1/3".parse::<Shard>().unwrap(),
-            Shard { index: 1, count: 3 }
-        );
+impl EvalCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Self {
+                merge:
+                    Some(EvalCommand::Merge {
+                        reports,
+                        report,
+                        json,
+                    }),
+                ..
+            } => {
+                let mut parsed = Vec::new();
+                for p in &reports {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading the report {}", p.display()))?;
+                    parsed.push(
+                        serde_json::from_str::<EvalReport>(&text).with_context(|| {
+                            format!("{} is not a vril eval report", p.display())
+                        })?,
+                    );
+                }
+                let merged = merge(&parsed)?;
+                crate::cli::write_report(report.as_deref(), &merged)?;
+                crate::cli::print_result(json, &merged.report(), &merged.summary)?;
+            }
+            Self {
+                merge: None,
+                model,
+                task,
+                episodes,
+                split,
+                seed,
+                shard,
+                report,
+                record,
+                rerun,
+                no_noise,
+                jobs,
+                device,
+                json,
+            } => {
+                let (Some(model), Some(task)) = (model, task) else {
+                    anyhow::bail!(
+                        "vril eval needs --model (a model directory or scripted) and --task"
+                    );
+                };
+                if !(1..=1_000_000).contains(&episodes) {
+                    anyhow::bail!("--episodes must be between 1 and 1000000, got {episodes}");
+                }
+                let config = EvalConfig {
+                    model: EvalModel::parse(&model),
+                    task: task.parse()?,
+                    split: crate::cli::parse_split(&split)?,
+                    first_seed: seed,
+                    episodes,
+                    shard,
+                    noise: !no_noise,
+                    record,
+                    rerun: rerun
+                        .as_ref()
+                        .map(|r| crate::rerun_sink::open(r, "vril eval"))
+                        .transpose()?,
+                    rerun_first: u64::MAX,
+                    device,
+                    jobs: crate::cli::default_jobs(jobs)?,
+                };
+                let result = eval(&config, !json)?;
+                if let Some(rec) = &config.rerun {
+                    rec.flush_blocking()?;
+                }
+                crate::cli::write_report(report.as_deref(), &result)?;
+                crate::cli::print_result(json, &result.report(), &result.summary)?;
+                crate::rerun_sink::linger(rerun.as_ref());
+            }
+        }
+        Ok(())
     }
 }

@@ -73,3 +73,57 @@ pub fn lerobot(
     }
     Ok(())
 }
+
+/// The formats.
+#[derive(clap::Subcommand)]
+pub enum ExportCommand {
+    /// As a LeRobot dataset (LeRobotDataset v3.0, written by LeRobot's own writer through
+    /// the `vril` Python package): the head camera's RGB and depth, the gripper-point
+    /// history and gripper state as `observation.state`, the control as `action`, 10 Hz.
+    /// Needs a Python with `lerobot` (0.4.4) and `vril` (`pip install ./python`)
+    Lerobot {
+        /// The vril dataset directory.
+        dataset: std::path::PathBuf,
+        /// The LeRobot dataset's root (a new directory).
+        out: std::path::PathBuf,
+        /// Its repo id (default: vril/TASK).
+        #[arg(long)]
+        repo_id: Option<String>,
+        /// Export failed episodes too.
+        #[arg(long)]
+        with_failures: bool,
+        /// The Python with `lerobot` and `vril` (default: VRIL_LEROBOT_PYTHON, else python3).
+        #[arg(long)]
+        python: Option<std::path::PathBuf>,
+    },
+}
+
+/// A dataset in another ecosystem's format.
+#[derive(clap::Args)]
+pub struct ExportCli {
+    /// Which format.
+    #[command(subcommand)]
+    pub what: ExportCommand,
+}
+
+impl ExportCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Self {
+                what:
+                    ExportCommand::Lerobot {
+                        dataset,
+                        out,
+                        repo_id,
+                        with_failures,
+                        python,
+                    },
+            } => {
+                let python = python.unwrap_or_else(default_python);
+                lerobot(&dataset, &out, repo_id.as_deref(), with_failures, &python)?;
+            }
+        }
+        Ok(())
+    }
+}

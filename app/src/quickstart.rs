@@ -41,7 +41,8 @@ use anyhow::Context;
 use vril_sim::tasks::{Split, TaskName};
 
 use crate::demo::DemoConfig;
-use crate::eval::{EvalConfig, EvalModel, EvalReport, Shard};
+use crate::episodes::Shard;
+use crate::eval::{EvalConfig, EvalModel, EvalReport};
 use crate::rerun_sink::RerunTarget;
 use crate::train_cli::{Snapshots, TrainArgs, network_config};
 
@@ -297,7 +298,7 @@ fn score_snapshot(
         split: Split::Train,
         first_seed: SELECTION_FIRST_SEED,
         episodes: config.select_episodes,
-        shard: Shard { index: 0, count: 1 },
+        shard: Shard::ALL,
         noise: true,
         record: None,
         rerun: None,
@@ -367,6 +368,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         episodes: config.demos,
         out: dataset.clone(),
         jobs: config.jobs,
+        shard: crate::episodes::Shard::ALL,
         noise: true,
         keep_failures: false,
         hd_camera: false,
@@ -454,7 +456,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         split: Split::Test,
         first_seed: config.test_first_seed,
         episodes: config.eval_episodes,
-        shard: Shard { index: 0, count: 1 },
+        shard: Shard::ALL,
         noise: true,
         record: None,
         rerun: Some(rec.clone()),
@@ -486,6 +488,120 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         rrd: rrd.display().to_string(),
         machine: crate::machine::Machine::detect(),
     })
+}
+
+/// The whole loop on an embedded default: scripted reaching demonstrations, the
+/// small network trained on them, 50 test episodes, the Table I row. Resumes.
+#[derive(clap::Args)]
+pub struct QuickstartCli {
+    /// Everything is written under this directory.
+    #[arg(long, default_value = "vril-quickstart")]
+    pub out: std::path::PathBuf,
+    /// Scripted demonstrations.
+    #[arg(long, default_value_t = 200)]
+    pub demos: u64,
+    /// Training steps.
+    #[arg(long, default_value_t = DEFAULT_STEPS)]
+    pub steps: u64,
+    /// A snapshot of the policy every this many steps (and at the end) is a
+    /// candidate; the one that does best on held-out train-split states is kept.
+    #[arg(long, default_value_t = 200)]
+    pub select_every: u64,
+    /// Only the snapshots from this step on are candidates (and the last step's
+    /// always). Default: half of --steps.
+    #[arg(long)]
+    pub select_from: Option<u64>,
+    /// Closed-loop episodes per candidate (train-split states no demonstration
+    /// started from).
+    #[arg(long, default_value_t = 20)]
+    pub select_episodes: u64,
+    /// Test episodes.
+    #[arg(long, default_value_t = 50)]
+    pub episodes: u64,
+    /// The policy is an exponential moving average of the trained weights with this
+    /// decay per step (0: the trained weights themselves).
+    #[arg(long, default_value_t = DEFAULT_EMA_DECAY)]
+    pub ema_decay: f64,
+    /// Standard deviation (m) of noise on the training batches' gripper-point
+    /// history (0: none).
+    #[arg(long, default_value_t = DEFAULT_HISTORY_NOISE_M)]
+    pub history_noise: f64,
+    /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
+    #[arg(long)]
+    pub history_noise_past_only: bool,
+    /// How the learning rate changes over the run: constant (the paper's) or cosine
+    /// (half a cosine down to zero at the last step).
+    #[arg(long, default_value = "constant")]
+    pub lr_schedule: String,
+    /// The convolutions' starting scale: he (the default: the depth and 5x5 layers
+    /// in He's range, the Gabor filters at He's norm) or uniform (the paper's
+    /// [-0.01, 0.01], the Gabor filters at norm 0.1).
+    #[arg(long)]
+    pub conv_init: Option<String>,
+    /// Seeds the network's initial weights, its batches, the history noise and the
+    /// validation split (the demonstrations are always seeds 0 on).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Episodes run at once (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Print JSON instead of the readable summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl QuickstartCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self {
+            out,
+            demos,
+            steps,
+            select_every,
+            select_from,
+            select_episodes,
+            episodes,
+            ema_decay,
+            history_noise,
+            history_noise_past_only,
+            lr_schedule,
+            conv_init,
+            seed,
+            jobs,
+            json,
+        } = self;
+        if !(1..=100_000).contains(&demos) || !(1..=10_000_000).contains(&steps) {
+            anyhow::bail!("--demos and --steps must be at least 1");
+        }
+        if select_every == 0 || !(1..=100_000).contains(&select_episodes) {
+            anyhow::bail!(
+                "--select-every must be at least 1 and --select-episodes between 1 and 100000"
+            );
+        }
+        if !(1..=100_000).contains(&episodes) {
+            anyhow::bail!("--episodes must be between 1 and 100000, got {episodes}");
+        }
+        crate::cli::check_average_and_noise(ema_decay, history_noise)?;
+        let mut config = QuickstartConfig::new(out, crate::cli::default_jobs(jobs)?);
+        config.ema_decay = ema_decay;
+        config.history_noise_m = history_noise;
+        config.history_noise_past_only = history_noise_past_only;
+        config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
+        if let Some(start) = conv_init {
+            config.conv_init =
+                Some(crate::train_cli::network_config("small", None, Some(&start))?.conv_init);
+        }
+        config.seed = seed;
+        config.demos = demos;
+        config.steps = steps;
+        config.select_every = select_every;
+        config.select_from = select_from;
+        config.select_episodes = select_episodes;
+        config.eval_episodes = episodes;
+        let summary = quickstart(&config, !json)?;
+        crate::cli::print_result(json, &summary.report(), &summary)?;
+        Ok(())
+    }
 }
 
 #[cfg(test)]

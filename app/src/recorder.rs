@@ -11,18 +11,32 @@ use vril_learn::episode::{
     CAMERA_FRAME, EpisodeHeader, EpisodeOutcome, EpisodeWriter, FORMAT_VERSION, HdCameraHeader,
     NoiseHeader, Sample, TickRecord,
 };
-use vril_learn::labels::infer_object_positions;
+use vril_learn::labels::{ObjectHandling, infer_object_positions};
 use vril_render::SensorNoise;
 use vril_sim::observation::{Observation, POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH};
-use vril_sim::tasks::Episode;
+use vril_sim::tasks::{Episode, TaskName};
 use vril_sim::{Arm, Control, compute_control};
-
-use crate::demo::object_handling;
 
 /// The full-resolution camera: the Carmine's 640x480.
 pub const HD_WIDTH: u32 = 640;
 /// Its height.
 pub const HD_HEIGHT: u32 = 480;
+
+/// How the task's object moves, for the inferred-position label (appendix B: pushing,
+/// grasp-and-place and grasp-drop-push).
+pub fn object_handling(task: TaskName) -> Option<ObjectHandling> {
+    match task {
+        // Fingertips' front 2 cm ahead of the tool point; a pushed 6.4 x 3.2 cm brick
+        // turns its long axis along the push, so its centre is 3.2 cm beyond; the tool
+        // point 2.8 cm above the table, the brick's centre 1.2 cm.
+        TaskName::Pushing => Some(ObjectHandling::Pushed {
+            contact_ahead_m: 0.052,
+            below_tool_m: 0.016,
+        }),
+        TaskName::GraspAndPlace | TaskName::GraspDropPush => Some(ObjectHandling::Carried),
+        _ => None,
+    }
+}
 
 /// Who drives the episode, as the header and every tick name it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -324,3 +324,45 @@ pub fn log_episode(rec: &rerun::RecordingStream, file: &EpisodeFile) -> anyhow::
     }
     Ok(())
 }
+
+/// Show episodes (a file, or every episode of a dataset directory) in Rerun.
+#[derive(clap::Args)]
+pub struct ViewCli {
+    /// An episode file or a dataset directory.
+    pub path: std::path::PathBuf,
+    /// spawn (a native viewer), save:OUT.rrd, connect:HOST:PORT or web (the web viewer,
+    /// served on loopback).
+    #[arg(long, default_value = "spawn")]
+    pub rerun: RerunTarget,
+}
+
+impl ViewCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self { path, rerun } = self;
+        let files = if path.is_dir() {
+            let mut v: Vec<_> = std::fs::read_dir(&path)
+                .with_context(|| format!("reading {}", path.display()))?
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+                .collect();
+            v.sort();
+            v
+        } else {
+            vec![path.clone()]
+        };
+        if files.is_empty() {
+            anyhow::bail!("{} holds no episode files (*.mcap)", path.display());
+        }
+        let rec = open(&rerun, "vril")?;
+        for f in &files {
+            let episode = vril_learn::episode::read_episode(f)?;
+            log_episode(&rec, &episode)?;
+        }
+        rec.flush_blocking()?;
+        println!("{} episode(s) sent to Rerun ({rerun:?})", files.len());
+        linger(Some(&rerun));
+        Ok(())
+    }
+}

@@ -1,5 +1,8 @@
 //! `vril tasks`: the ten tasks, what each asks, its splits and its success rule.
 
+use std::io::Write;
+
+use anyhow::Context;
 use vril_sim::tasks::TaskName;
 
 /// The listing, one block per task.
@@ -120,5 +123,63 @@ impl ScriptedRun {
             self.state_hash,
             self.state_bytes
         )
+    }
+}
+
+/// The ten tasks: description, splits, success rule, typical failures.
+#[derive(clap::Args)]
+pub struct TasksCli {
+    /// Print JSON instead of the readable listing.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl TasksCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self { json } = self;
+        let mut out = std::io::stdout().lock();
+        if json {
+            writeln!(out, "{}", serde_json::to_string_pretty(&self::json())?)?;
+        } else {
+            write!(out, "{}", listing())?;
+        }
+        Ok(())
+    }
+}
+
+/// One scripted demonstration: its verdict and a hash of the whole final state
+/// (run it twice, or on two machines, to check determinism).
+#[derive(clap::Args)]
+pub struct ScriptedCli {
+    /// The task (kebab-case name, see `vril tasks`).
+    #[arg(long)]
+    pub task: String,
+    /// `train` or `test`.
+    #[arg(long, default_value = "train")]
+    pub split: String,
+    /// The initial state's seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print JSON instead of the readable line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ScriptedCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self {
+            task,
+            split,
+            seed,
+            json,
+        } = self;
+        let task = task.parse::<vril_sim::tasks::TaskName>()?;
+        let split = crate::cli::parse_split(&split)?;
+        let run = scripted(task, split, seed)
+            .with_context(|| format!("running the scripted {task} demonstration"))?;
+        crate::cli::print_result(json, &run.report(), &run)?;
+        Ok(())
     }
 }

@@ -316,3 +316,139 @@ pub fn train_with(
         policy,
     ))
 }
+
+/// Train a visuomotor policy on datasets of one task (behavioural cloning); run it
+/// again with the same arguments after a kill and it resumes from its checkpoint.
+#[derive(clap::Args)]
+pub struct TrainCli {
+    /// Dataset directories.
+    #[arg(long, num_args = 1.., required = true)]
+    pub data: Vec<std::path::PathBuf>,
+    /// The model directory written.
+    #[arg(long)]
+    pub out: std::path::PathBuf,
+    /// The network: paper or small.
+    #[arg(long, default_value = "small")]
+    pub config: String,
+    /// Optimiser steps in all.
+    #[arg(long, default_value_t = 2000)]
+    pub steps: u64,
+    /// Samples per batch.
+    #[arg(long, default_value_t = 64)]
+    pub batch: usize,
+    /// L2 weight decay (the paper: 0 or 0.0001).
+    #[arg(long, default_value_t = 0.0)]
+    pub weight_decay: f32,
+    /// Seeds the weights, the validation split and the batches.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The policy is an exponential moving average of the trained weights with this
+    /// decay per step (0: the trained weights themselves).
+    #[arg(long, default_value_t = 0.0)]
+    pub ema_decay: f64,
+    /// Standard deviation (m) of noise on the training batches' gripper-point
+    /// history (0: none).
+    #[arg(long, default_value_t = 0.0)]
+    pub history_noise: f64,
+    /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
+    #[arg(long)]
+    pub history_noise_past_only: bool,
+    /// How the learning rate changes over the run: constant (the paper's) or cosine
+    /// (half a cosine down to zero at the last step).
+    #[arg(long, default_value = "constant")]
+    pub lr_schedule: String,
+    /// The first RGB layer's start: gabor (the default, a stand-in for ImageNet
+    /// filters) or uniform.
+    #[arg(long)]
+    pub first_layer: Option<String>,
+    /// The convolutions' starting scale: he (the depth and 5x5 layers in He's range,
+    /// the Gabor filters at He's norm) or uniform (the paper's [-0.01, 0.01], the
+    /// Gabor filters at norm 0.1). Default: the config's (small: he, paper: uniform).
+    #[arg(long)]
+    pub conv_init: Option<String>,
+    /// Validate and checkpoint every this many steps.
+    #[arg(long, default_value_t = 250)]
+    pub every: u64,
+    /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.
+    #[arg(long, default_value = "flex")]
+    pub device: String,
+    /// Stream every loss term to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+    /// the web viewer on loopback and prints its URL).
+    #[arg(long)]
+    pub rerun: Option<crate::rerun_sink::RerunTarget>,
+    /// Print JSON instead of the readable summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl TrainCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self {
+            data,
+            out,
+            config,
+            steps,
+            batch,
+            weight_decay,
+            seed,
+            ema_decay,
+            history_noise,
+            history_noise_past_only,
+            lr_schedule,
+            first_layer,
+            conv_init,
+            every,
+            device,
+            rerun,
+            json,
+        } = self;
+        if !(1..=10_000_000).contains(&steps) {
+            anyhow::bail!("--steps must be between 1 and 10000000, got {steps}");
+        }
+        if !(1..=4096).contains(&batch) {
+            anyhow::bail!("--batch must be between 1 and 4096, got {batch}");
+        }
+        if !(weight_decay.is_finite() && weight_decay >= 0.0) {
+            anyhow::bail!("--weight-decay must be >= 0, got {weight_decay}");
+        }
+        if every == 0 {
+            anyhow::bail!("--every must be at least 1");
+        }
+        crate::cli::check_average_and_noise(ema_decay, history_noise)?;
+        let mut train_config = vril_learn::train::TrainConfig::new(network_config(
+            &config,
+            first_layer.as_deref(),
+            conv_init.as_deref(),
+        )?);
+        train_config.steps = steps;
+        train_config.batch = batch;
+        train_config.weight_decay = weight_decay;
+        train_config.seed = seed;
+        train_config.ema_decay = ema_decay;
+        train_config.history_noise_m = history_noise;
+        train_config.history_noise_past_only = history_noise_past_only;
+        train_config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
+        train_config.validate_every = every;
+        train_config.checkpoint_every = every;
+        let args = TrainArgs {
+            data,
+            out,
+            config: train_config,
+            device,
+            rerun: rerun
+                .as_ref()
+                .map(|r| crate::rerun_sink::open_training(r, "vril train"))
+                .transpose()?,
+            time_limit_s: None,
+            snapshots: None,
+        };
+        let (summary, _) = train(&args, !json)?;
+        if let Some(rec) = &args.rerun {
+            rec.flush_blocking()?;
+        }
+        crate::cli::print_result(json, &summary.report(), &summary)?;
+        crate::rerun_sink::linger(rerun.as_ref());
+        Ok(())
+    }
+}

@@ -20,6 +20,7 @@ fn worst_error(task: TaskName, role: &str, seed: u64) -> (f64, usize) {
         episodes: 1,
         out: dir.clone(),
         jobs: 1,
+        shard: vril::episodes::Shard::ALL,
         noise: true,
         keep_failures: false,
         hd_camera: false,

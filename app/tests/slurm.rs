@@ -1,7 +1,9 @@
 //! Past one machine, against a real Slurm: a one-node cluster (munge, slurmctld, slurmd;
 //! `scripts/slurm-test-cluster`, configured in a private directory) runs `vril eval
-//! --shard slurm` as a job array, and `vril eval merge` of the array's reports is the
-//! report one machine gives.
+//! --shard slurm` and `vril demo --shard slurm` as job arrays: `vril eval merge` of the
+//! array's reports is the report one machine gives, and `vril dataset merge` of the
+//! array's directories the dataset one machine records, byte for byte. One test starts
+//! one cluster (two at once would share Slurm's ports).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // a test fails loudly
 
@@ -47,11 +49,43 @@ impl Drop for Cluster {
     }
 }
 
+/// Runs `command` (with `$SLURM_ARRAY_TASK_ID` in it) as an array of `n` elements, each
+/// logging to `logs/NAME-K.log`, and waits for it; panics with the logs on failure.
+fn run_array(cluster: &Cluster, n: u32, name: &str, logs: &Path, command: &str) {
+    std::fs::create_dir_all(logs).unwrap();
+    let out = Command::new("sbatch")
+        .args(["--parsable", "--wait"])
+        .arg(format!("--array=0-{}", n - 1))
+        .arg(format!("--output={}/{name}-%a.log", logs.display()))
+        .args(["--wrap", command])
+        .env("SLURM_CONF", &cluster.conf)
+        .output()
+        .expect("running sbatch");
+    let logs: String = (0..n)
+        .map(|k| std::fs::read_to_string(logs.join(format!("{name}-{k}.log"))).unwrap_or_default())
+        .collect();
+    assert!(
+        out.status.success(),
+        "the {name} job array failed: {}{}\n{logs}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 #[test]
-fn a_sharded_evaluation_run_as_a_slurm_job_array_merges_into_one_machines_report() {
-    let dir = common::temp_dir("slurm", "eval");
+fn sharded_evaluations_and_demonstrations_run_as_slurm_job_arrays_equal_one_machines() {
+    let dir = common::temp_dir("slurm", "arrays");
     std::fs::create_dir_all(&dir).unwrap();
     let cluster = Cluster::start(&dir.join("cluster"));
+    an_evaluation_array_merges_into_one_machines_report(&cluster, &dir.join("eval"));
+    a_demonstration_array_merges_into_one_machines_dataset(&cluster, &dir.join("demo"));
+    a_reproduction_submitted_to_slurm_runs_every_stage_and_resumes(&cluster, &dir.join("rep"));
+    drop(cluster);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn an_evaluation_array_merges_into_one_machines_report(cluster: &Cluster, dir: &Path) {
+    std::fs::create_dir_all(dir).unwrap();
     let vril = env!("CARGO_BIN_EXE_vril");
     let single = dir.join("single.json");
     let eval = [
@@ -82,22 +116,7 @@ fn a_sharded_evaluation_run_as_a_slurm_job_array_merges_into_one_machines_report
         eval.join(" "),
         reports.display()
     );
-    let out = Command::new("sbatch")
-        .args(["--parsable", "--wait", "--array=0-2"])
-        .arg(format!("--output={}/eval-%a.log", reports.display()))
-        .args(["--wrap", &wrap])
-        .env("SLURM_CONF", &cluster.conf)
-        .output()
-        .expect("running sbatch");
-    let logs: String = (0..3)
-        .map(|k| std::fs::read_to_string(reports.join(format!("eval-{k}.log"))).unwrap_or_default())
-        .collect();
-    assert!(
-        out.status.success(),
-        "the job array failed: {}{}\n{logs}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_array(cluster, 3, "eval", &reports, &wrap);
     let merged = dir.join("merged.json");
     let mut merge = common::vril();
     merge.args(["eval", "merge", "--report"]).arg(&merged);
@@ -124,6 +143,252 @@ fn a_sharded_evaluation_run_as_a_slurm_job_array_merges_into_one_machines_report
     );
     assert_eq!(many["summary"], one["summary"]);
     assert_eq!(many["complete"], true);
-    drop(cluster);
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the cluster has no job left (queued or running).
+fn wait_for_queue(cluster: &Cluster) {
+    for _ in 0..1200 {
+        let out = Command::new("squeue")
+            .args(["--noheader", "--format=%i %T"])
+            .env("SLURM_CONF", &cluster.conf)
+            .output()
+            .expect("running squeue");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        if String::from_utf8_lossy(&out.stdout).trim().is_empty() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    panic!("the cluster's jobs did not finish within 10 minutes");
+}
+
+fn a_reproduction_submitted_to_slurm_runs_every_stage_and_resumes(cluster: &Cluster, dir: &Path) {
+    let out_dir = dir.join("out");
+    let submit = || {
+        let out = common::vril()
+            .args([
+                "reproduce",
+                "table1",
+                "--task",
+                "reaching",
+                "--json",
+                "--out",
+            ])
+            .arg(&out_dir)
+            .args([
+                "--max-demos",
+                "2",
+                "--steps",
+                "2",
+                "--select-every",
+                "2",
+                "--select-episodes",
+                "1",
+                "--episodes",
+                "2",
+                "--slurm",
+                "--demo-shards",
+                "2",
+            ])
+            .env("SLURM_CONF", &cluster.conf)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let first = submit();
+    let names: Vec<&str> = first["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j[0].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["demo-reaching", "row-reaching", "report"],
+        "{first}"
+    );
+    assert!(
+        first["jobs"][0][1]
+            .as_str()
+            .is_some_and(|id| !id.is_empty())
+    );
+    wait_for_queue(cluster);
+    let row = out_dir.join("table1/reaching");
+    let log = |name: &str| std::fs::read_to_string(row.join(name)).unwrap_or_default();
+    let table = out_dir.join("table1.json");
+    assert!(
+        table.exists(),
+        "no table after the jobs; logs:\n{}\n{}\n{}\n{}",
+        log("slurm-demo-0.log"),
+        log("slurm-demo-1.log"),
+        log("slurm-row.log"),
+        std::fs::read_to_string(out_dir.join("slurm-report.log")).unwrap_or_default()
+    );
+    let t = common::read_json(&table);
+    assert_eq!(t["reaching"]["demos"], 2, "{t}");
+    assert_eq!(t["reaching"]["episodes"], 2, "{t}");
+    // The demonstrations came from the array's shards, merged.
+    for k in 0..2 {
+        assert!(
+            row.join(format!("demo-shards/shard-{k}/shard.json"))
+                .exists()
+        );
+    }
+    let demos = common::read_json(&row.join("demos/dataset.json"));
+    assert_eq!(demos["episodes"].as_array().unwrap().len(), 2, "{demos}");
+    // Submitted again, the finished row gets no job.
+    let again = submit();
+    assert_eq!(again["finished_rows"][0], "reaching", "{again}");
+    assert_eq!(again["jobs"].as_array().unwrap().len(), 1, "{again}");
+    wait_for_queue(cluster);
+}
+
+/// The files of a dataset directory (no subdirectories), by name.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn a_demonstration_array_merges_into_one_machines_dataset(cluster: &Cluster, dir: &Path) {
+    let vril = env!("CARGO_BIN_EXE_vril");
+    let demo = [
+        "demo",
+        "--task",
+        "reaching",
+        "--episodes",
+        "6",
+        "--jobs",
+        "1",
+    ];
+    let single = dir.join("single");
+    let out = common::vril()
+        .args(demo)
+        .arg("--out")
+        .arg(&single)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let shards = dir.join("shards");
+    let wrap = format!(
+        "{vril} {} --shard slurm --out {}/shard-$SLURM_ARRAY_TASK_ID",
+        demo.join(" "),
+        shards.display()
+    );
+    // Cancelled once a shard has a demonstration (scancel: SIGTERM, then SIGKILL), the
+    // array leaves finished episodes only; submitted again, it completes.
+    std::fs::create_dir_all(&shards).unwrap();
+    let out = Command::new("sbatch")
+        .args(["--parsable", "--array=0-1"])
+        .arg(format!("--output={}/cancelled-%a.log", shards.display()))
+        .args(["--wrap", &wrap])
+        .env("SLURM_CONF", &cluster.conf)
+        .output()
+        .expect("running sbatch");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let job = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    let recorded = |k: u32| {
+        std::fs::read(shards.join(format!("shard-{k}/dataset.json")))
+            .ok()
+            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+            .and_then(|m| m["episodes"].as_array().map(Vec::len))
+            .unwrap_or(0)
+    };
+    let mut waited = 0;
+    while recorded(0) == 0 {
+        assert!(waited < 1200, "shard 0 recorded nothing in 10 minutes");
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        waited += 1;
+    }
+    let status = Command::new("scancel")
+        .arg(&job)
+        .env("SLURM_CONF", &cluster.conf)
+        .status()
+        .expect("running scancel");
+    assert!(status.success());
+    wait_for_queue(cluster);
+    assert!(
+        recorded(0) < 3,
+        "shard 0 finished before it was cancelled: the test would not test a cancel"
+    );
+    run_array(cluster, 2, "demo", &shards, &wrap);
+    let merged = dir.join("merged");
+    let out = common::vril()
+        .args(["dataset", "merge", "--json", "--out"])
+        .arg(&merged)
+        .arg(shards.join("shard-0"))
+        .arg(shards.join("shard-1"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    if !summary["complete_with"].is_null() {
+        // The shards left the run's last seeds untried: one run records the rest.
+        let out = common::vril()
+            .args(demo)
+            .arg("--out")
+            .arg(&merged)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (one, many) = (files(&single), files(&merged));
+    assert_eq!(
+        many.iter().map(|(n, _)| n).collect::<Vec<_>>(),
+        one.iter().map(|(n, _)| n).collect::<Vec<_>>(),
+        "the same episode files and manifest"
+    );
+    for ((name, a), (_, b)) in one.iter().zip(&many) {
+        assert!(
+            a == b,
+            "{name} differs between one machine and the merged shards"
+        );
+    }
+    // A shard directory is not a second run's: recording another shard into it is refused.
+    let out = common::vril()
+        .args(demo)
+        .args(["--shard", "1/2", "--out"])
+        .arg(shards.join("shard-0"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("shard 0/2") && err.contains("of its own"),
+        "{err}"
+    );
 }

@@ -117,6 +117,7 @@ pub fn app(
             episodes: 10,
             out: data.clone(),
             jobs: 2,
+            shard: crate::episodes::Shard::ALL,
             noise: true,
             keep_failures: false,
             hd_camera: false,

@@ -9,6 +9,7 @@ pub mod render;
 
 use std::time::Instant;
 
+use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use vril_sim::rapier3d::prelude::ColliderHandle;
@@ -473,5 +474,192 @@ impl TasksBench {
             );
         }
         s
+    }
+}
+
+/// The benchmarks.
+#[derive(clap::Subcommand)]
+pub enum BenchArea {
+    /// Real-time factor of physics + controller at 1 kHz, tracking error and contacts
+    /// per scene, with the threads measured.
+    Sim {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Simulated seconds per scene.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    /// Scripted episodes per second per task (physics only), with train and test
+    /// success (the same number of seeds of each split) and length.
+    Tasks {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Episodes per task.
+        #[arg(long, default_value_t = 5)]
+        episodes: u64,
+        /// Only this task (kebab-case name, see `vril tasks`).
+        #[arg(long)]
+        task: Option<String>,
+        /// Threads of the all-cores figures (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Episode files: samples written and read per second, bytes per demonstration minute.
+    Record {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Episodes recorded.
+        #[arg(long, default_value_t = 5)]
+        episodes: u64,
+        /// The task recorded.
+        #[arg(long, default_value = "reaching")]
+        task: String,
+    },
+    /// The policy network: Adam step at batch 64 and batch-1 inference for the paper and
+    /// small configurations, against the PyTorch peer when `torch` imports
+    /// (VRIL_TORCH_PYTHON picks the interpreter).
+    Learn {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Timed training steps per configuration (median reported).
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
+        /// Skip the PyTorch peer.
+        #[arg(long)]
+        no_torch: bool,
+        /// Compute device measured: flex (CPU), or wgpu in a build with `--features wgpu`.
+        #[arg(long, default_value = "flex")]
+        device: String,
+    },
+    /// The desktop teleoperation loop at 1280x720 with physics running and a moving
+    /// hand: frame time, physics real-time factor, input-to-target latency (needs a
+    /// display; Xvfb does).
+    App {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Frames drawn.
+        #[arg(long, default_value_t = 200)]
+        frames: u64,
+        /// The task shown.
+        #[arg(long, default_value = "reaching")]
+        task: String,
+        /// A trained model to time the replay with (default: a policy that stands still).
+        #[arg(long)]
+        policy: Option<std::path::PathBuf>,
+    },
+    /// Head camera, operator view and stereo pair timings, and the surface's hole fraction.
+    Render {
+        /// Print JSON instead of the readable report.
+        #[arg(long)]
+        json: bool,
+        /// Timed frames per figure (median reported).
+        #[arg(long, default_value_t = 10)]
+        frames: usize,
+    },
+}
+
+/// Benchmarks; each prints a readable report, or JSON with --json.
+#[derive(clap::Args)]
+pub struct BenchCli {
+    /// Which benchmark.
+    #[command(subcommand)]
+    pub area: BenchArea,
+}
+
+impl BenchCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Self {
+                area:
+                    BenchArea::Tasks {
+                        json,
+                        episodes,
+                        task,
+                        jobs,
+                    },
+            } => {
+                if !(1..=10_000).contains(&episodes) {
+                    anyhow::bail!("--episodes must be between 1 and 10000, got {episodes}");
+                }
+                let only = task
+                    .map(|t| t.parse::<vril_sim::tasks::TaskName>())
+                    .transpose()?;
+                let result = tasks(episodes, only, crate::cli::default_jobs(jobs)?, !json)
+                    .context("running the tasks benchmark")?;
+                crate::cli::print_result(json, &result.report(), &result)?;
+            }
+            Self {
+                area: BenchArea::Sim { json, seconds },
+            } => {
+                if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+                    anyhow::bail!("--seconds must be between 0 and 3600, got {seconds}");
+                }
+                let result = sim(seconds, !json).context("running the sim benchmark")?;
+                crate::cli::print_result(json, &result.report(), &result)?;
+            }
+            Self {
+                area:
+                    BenchArea::Record {
+                        json,
+                        episodes,
+                        task,
+                    },
+            } => {
+                if !(1..=1000).contains(&episodes) {
+                    anyhow::bail!("--episodes must be between 1 and 1000, got {episodes}");
+                }
+                let result = record::record(task.parse()?, episodes)
+                    .context("running the record benchmark")?;
+                crate::cli::print_result(json, &result.report(), &result)?;
+            }
+            Self {
+                area:
+                    BenchArea::Learn {
+                        json,
+                        steps,
+                        no_torch,
+                        device,
+                    },
+            } => {
+                if !(1..=1000).contains(&steps) {
+                    anyhow::bail!("--steps must be between 1 and 1000, got {steps}");
+                }
+                let result = learn::learn(steps, !no_torch, &device)
+                    .context("running the learn benchmark")?;
+                crate::cli::print_result(json, &result.report(), &result)?;
+            }
+            Self {
+                area:
+                    BenchArea::App {
+                        json,
+                        frames,
+                        task,
+                        policy,
+                    },
+            } => {
+                if !(20..=100_000).contains(&frames) {
+                    anyhow::bail!("--frames must be between 20 and 100000, got {frames}");
+                }
+                let result = app::app(frames, task.parse()?, policy.as_deref())
+                    .context("running the desktop loop benchmark")?;
+                crate::cli::print_result(json, &result.report(), &result)?;
+            }
+            Self {
+                area: BenchArea::Render { json, frames },
+            } => {
+                if !(1..=10_000).contains(&frames) {
+                    anyhow::bail!("--frames must be between 1 and 10000, got {frames}");
+                }
+                let result = render::render(frames).context("running the render benchmark")?;
+                crate::cli::print_result(json, &result.report(), &result)?;
+            }
+        }
+        Ok(())
     }
 }

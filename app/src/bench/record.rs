@@ -47,6 +47,7 @@ pub fn record(task: TaskName, episodes: u64) -> anyhow::Result<RecordBench> {
         episodes,
         out: dir.clone(),
         jobs: 1,
+        shard: crate::episodes::Shard::ALL,
         noise: true,
         keep_failures: true,
         hd_camera: false,

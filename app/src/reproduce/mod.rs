@@ -17,8 +17,10 @@
 //! (`tableN.json`, `.md`, `.png`) are written anew from the rows present, and
 //! `vril reproduce report DIR...` joins rows run on different machines.
 
+pub mod cli;
 pub mod figure;
 pub mod report;
+pub mod slurm;
 
 use std::path::{Path, PathBuf};
 
@@ -167,6 +169,35 @@ impl Recipe {
 }
 
 impl Recipe {
+    /// The `vril reproduce` flags that give this recipe (the history noise and the
+    /// training seed have no flag: they are the quickstart's), for the jobs of a Slurm
+    /// reproduction.
+    pub fn cli_args(&self) -> Vec<String> {
+        let mut a: Vec<String> = [
+            ("--config", self.network.clone()),
+            ("--device", self.device.clone()),
+            ("--steps", self.steps.to_string()),
+            ("--select-every", self.select_every.to_string()),
+            ("--select-episodes", self.select_episodes.to_string()),
+            ("--episodes", self.eval_episodes.to_string()),
+            ("--seed", (self.test_first_seed / 100_000).to_string()),
+            ("--lr-schedule", self.schedule.name().to_owned()),
+        ]
+        .into_iter()
+        .flat_map(|(k, v)| [k.to_owned(), v])
+        .collect();
+        if let Some(m) = self.max_demos {
+            a.extend(["--max-demos".to_owned(), m.to_string()]);
+        }
+        if self.history_noise_past_only {
+            a.push("--history-noise-past-only".to_owned());
+        }
+        if self.gripper_input {
+            a.push("--gripper-input".to_owned());
+        }
+        a
+    }
+
     /// The recipe with what may differ between the rows of one table (the device they
     /// ran on) taken out.
     pub fn learning(&self) -> Self {
@@ -254,6 +285,11 @@ pub fn row_dir(out: &Path, plan: &Plan) -> PathBuf {
     out.join(plan.table.as_str()).join(&plan.key)
 }
 
+/// The demonstrations a row records: the paper's number, or `--max-demos` when less.
+pub fn row_demos(plan: &Plan, recipe: &Recipe) -> u64 {
+    recipe.max_demos.map_or(plan.demos, |m| m.min(plan.demos))
+}
+
 /// The file a finished row leaves.
 pub const ROW_FILE: &str = "row.json";
 
@@ -306,7 +342,7 @@ pub fn run_row(
     }
     let mut config = QuickstartConfig::new(dir.clone(), jobs);
     config.task = plan.task;
-    config.demos = recipe.max_demos.map_or(plan.demos, |m| m.min(plan.demos));
+    config.demos = row_demos(plan, recipe);
     config.steps = recipe.steps;
     config.select_every = recipe.select_every;
     config.select_episodes = recipe.select_episodes;
@@ -376,11 +412,45 @@ fn row_of(plan: &Plan, recipe: &Recipe, s: &QuickstartSummary, command: &str, di
     }
 }
 
+/// Which rows of a table a run takes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Selection {
+    /// Table I's rows of these tasks (all when empty).
+    pub tasks: Vec<TaskName>,
+    /// Only the rows with these keys (all when empty): then only their `row.json` files
+    /// are written, not the table's.
+    pub rows: Vec<String>,
+}
+
+/// The rows of `table` that `which` selects; a key that is not one of the table's is an
+/// error that lists them.
+pub fn chosen_plans(table: Table, which: &Selection) -> anyhow::Result<Vec<Plan>> {
+    let rows = &which.rows;
+    let all = plans(table, &which.tasks);
+    if let Some(bad) = rows.iter().find(|r| !all.iter().any(|p| &p.key == *r)) {
+        anyhow::bail!(
+            "{} has no row {bad:?} (its rows: {})",
+            table.as_str(),
+            all.iter()
+                .map(|p| p.key.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(all
+        .into_iter()
+        .filter(|p| rows.is_empty() || rows.contains(&p.key))
+        .collect())
+}
+
 /// Runs the rows of `table` under `out` one after the other, writing the table's files
-/// after each, and returns the table of every row present.
+/// after each, and returns the table of every row present. With rows named
+/// ([`Selection::rows`]), only those rows run and only their `row.json` files are
+/// written (what a Slurm row job does: rows running at once on different nodes would
+/// race for the table's files; `vril reproduce report` writes them).
 pub fn reproduce(
     table: Table,
-    tasks: &[TaskName],
+    which: &Selection,
     out: &Path,
     recipe: &Recipe,
     jobs: usize,
@@ -388,12 +458,16 @@ pub fn reproduce(
     progress: bool,
 ) -> anyhow::Result<TableReport> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    for plan in plans(table, tasks) {
+    let write_tables = which.rows.is_empty();
+    for plan in chosen_plans(table, which)? {
         run_row(out, &plan, recipe, jobs, command, progress)?;
-        let t = report::collect(table, &[out.to_path_buf()])?;
-        t.write(out)?;
+        if write_tables {
+            report::collect(table, &[out.to_path_buf()])?.write(out)?;
+        }
     }
     let t = report::collect(table, &[out.to_path_buf()])?;
-    t.write(out)?;
+    if write_tables {
+        t.write(out)?;
+    }
     Ok(t)
 }

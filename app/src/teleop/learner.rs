@@ -216,7 +216,7 @@ impl BackgroundEvaluation {
             split: vril_sim::tasks::Split::Test,
             first_seed: 0,
             episodes,
-            shard: crate::eval::Shard { index: 0, count: 1 },
+            shard: crate::episodes::Shard::ALL,
             noise: true,
             record: None,
             rerun: None,

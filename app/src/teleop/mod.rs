@@ -265,3 +265,140 @@ pub fn run(mut options: TeleopOptions) -> anyhow::Result<Ran> {
     report.xr_fallback = fallback;
     Ok(Ran::Desktop(Box::new(report)))
 }
+
+/// Demonstrate a task yourself: a window (or a headset with --xr) shows the head
+/// camera's cloud from a free camera; the mouse drives the right gripper; Enter
+/// records an episode into the dataset, Enter again stops and judges it.
+#[derive(clap::Args)]
+pub struct TeleopCli {
+    /// The task (kebab-case name, see `vril tasks`).
+    #[arg(long)]
+    pub task: String,
+    /// Dataset directory episodes are recorded into (none: practice only).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// The first initial-state seed of the train split.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Record noise-free depth (the structured-light model is on by default).
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Use an OpenXR headset (without one: says what is missing, opens the window).
+    /// The right controller's grip moves the gripper target, its trigger closes the
+    /// gripper, squeeze is the clutch (the target holds while the hand moves), the
+    /// menu (Touch and Index: A) records and stops, the left menu (Index: B) resets.
+    /// On a simple controller (select and menu only): right select closes the
+    /// gripper, left select is the clutch, right menu records, left menu resets.
+    #[arg(long)]
+    pub xr: bool,
+    /// With --xr: write both eyes' last images as xr-left.png and xr-right.png here.
+    #[arg(long)]
+    pub capture: Option<std::path::PathBuf>,
+    /// With --xr: run under the Vulkan validation layer and count its errors.
+    #[arg(long)]
+    pub validation: bool,
+    /// Draw this many frames, then stop (a recording in progress is kept).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Draw the cloud from every N-th camera pixel (1 to 4; default: chosen from
+    /// the frame rate, 1 on a GPU).
+    #[arg(long)]
+    pub stride: Option<u32>,
+    /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
+    /// the web viewer on loopback and prints its URL).
+    #[arg(long)]
+    pub rerun: Option<crate::rerun_sink::RerunTarget>,
+    /// A trained model to replay (P in the window) and take over from (T or any drag).
+    #[arg(long)]
+    pub policy: Option<std::path::PathBuf>,
+    /// Write the run's report to this file five times a second (for programs that
+    /// watch the session).
+    #[arg(long)]
+    pub status_file: Option<std::path::PathBuf>,
+    /// The learner's training steps (L or the panel's button trains the small
+    /// network on the `--out` dataset; the panel can change them).
+    #[arg(long, default_value_t = 400)]
+    pub train_steps: u64,
+    /// Test states the panel's evaluation (V) runs the model on.
+    #[arg(long, default_value_t = 20)]
+    pub eval_episodes: u64,
+    /// Print the run's report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl TeleopCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        let Self {
+            task,
+            out,
+            seed,
+            no_noise,
+            xr,
+            frames,
+            stride,
+            policy,
+            status_file,
+            train_steps,
+            eval_episodes,
+            capture,
+            validation,
+            rerun,
+            json,
+        } = self;
+        if !(1..=10_000_000).contains(&train_steps) || !(1..=100_000).contains(&eval_episodes) {
+            anyhow::bail!(
+                "--train-steps must be between 1 and 10000000 and --eval-episodes between 1 and 100000"
+            );
+        }
+        if stride.is_some_and(|s| !(1..=vril_render::MAX_STRIDE).contains(&s)) {
+            anyhow::bail!("--stride must be between 1 and {}", vril_render::MAX_STRIDE);
+        }
+        let rerun_target = rerun;
+        let rerun = rerun_target
+            .as_ref()
+            .map(|r| crate::rerun_sink::open(r, "vril teleop"))
+            .transpose()?;
+        let options = TeleopOptions {
+            session: session::SessionConfig {
+                task: task.parse()?,
+                split: vril_sim::tasks::Split::Train,
+                first_seed: seed,
+                out,
+                noise: !no_noise,
+                realtime: true,
+                input: session::Input::Mouse,
+                rerun: rerun.clone(),
+                policy: policy.as_deref().map(policy_maker).transpose()?,
+            },
+            xr,
+            desktop: desktop::DesktopOptions {
+                frames,
+                stride,
+                status_file: status_file.clone(),
+                circle_input: false,
+                train_at_frame: None,
+                model: policy.clone(),
+                train_steps: Some(train_steps),
+                eval_episodes: Some(eval_episodes),
+            },
+            headset: headset::HeadsetOptions {
+                frames,
+                capture,
+                validation,
+                status_file,
+            },
+        };
+        let ran = run(options)?;
+        if let Some(rec) = &rerun {
+            rec.flush_blocking()?;
+        }
+        match ran {
+            Ran::Desktop(r) => crate::cli::print_result(json, &r.summary(), &r)?,
+            Ran::Headset(r) => crate::cli::print_result(json, &r.summary(), &r)?,
+        }
+        crate::rerun_sink::linger(rerun_target.as_ref());
+        Ok(())
+    }
+}

@@ -20,7 +20,7 @@ use vril_render::{Gpu, PolicyCamera};
 use vril_sim::tasks::{Episode, Split, TaskName};
 use vril_sim::{Arm, Scene, integrate_control};
 
-use crate::demo::episode_name;
+use crate::episodes::episode_name;
 use crate::recorder::{self, Operator, Recording};
 
 use super::mind::{self, MindView, ReplayPolicy};

@@ -1,0 +1,223 @@
+//! `vril reproduce`'s command line: the tables, the report and the flags every table
+//! takes.
+
+use anyhow::Context;
+
+/// The tables and the report.
+#[derive(clap::Subcommand)]
+#[allow(missing_docs)] // the variants' fields: their flags are documented where they are declared
+pub enum ReproduceCommand {
+    /// Table I: each task with the paper's number of demonstrations.
+    Table1 {
+        /// Only these tasks (repeat the flag; default: all ten).
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        #[command(flatten)]
+        common: ReproduceArgs,
+    },
+    /// Table II: nail on 193, 115 and 67 demonstrations (nested), the same test states.
+    Table2 {
+        #[command(flatten)]
+        common: ReproduceArgs,
+    },
+    /// Table III: grasp-and-place on 109, 55 and 11 demonstrations, with and without
+    /// the auxiliary losses.
+    Table3 {
+        #[command(flatten)]
+        common: ReproduceArgs,
+    },
+    /// Join the rows under one or more `--out` directories into the tables' files.
+    Report {
+        /// `vril reproduce --out` directories.
+        #[arg(required = true)]
+        dirs: Vec<std::path::PathBuf>,
+        /// Write table1/2/3 .json, .md and .png here (default: the first directory).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Print JSON instead of the readable tables.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// The flags every table takes: where, the recipe, and how it runs.
+#[derive(clap::Args)]
+pub struct ReproduceArgs {
+    /// Every row's work and the tables' files go under this directory.
+    #[arg(long, default_value = "vril-reproduce")]
+    pub out: std::path::PathBuf,
+    /// The network configuration: small or paper.
+    #[arg(long, default_value = "small")]
+    pub config: String,
+    /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.
+    #[arg(long, default_value = "flex")]
+    pub device: String,
+    /// Episodes run at once (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Another set of test states: the evaluation's seeds start at SEED x 100000.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Training steps (the recipe's; change it for every row or for none).
+    #[arg(long, default_value_t = crate::quickstart::DEFAULT_STEPS)]
+    pub steps: u64,
+    /// A snapshot every this many steps is a candidate (those from half the steps on).
+    #[arg(long, default_value_t = 200)]
+    pub select_every: u64,
+    /// Closed-loop episodes per candidate, on train-split states no demonstration used.
+    #[arg(long, default_value_t = 20)]
+    pub select_episodes: u64,
+    /// Test episodes per row (at least 50 for a reported table).
+    #[arg(long, default_value_t = 50)]
+    pub episodes: u64,
+    /// At most this many demonstrations per row (a quick check; the table is the
+    /// paper's numbers).
+    #[arg(long)]
+    pub max_demos: Option<u64>,
+    /// The history noise spares the current gripper points `p_t`.
+    #[arg(long)]
+    pub history_noise_past_only: bool,
+    /// How the learning rate changes over each run: constant (the paper's) or cosine.
+    #[arg(long, default_value = "constant")]
+    pub lr_schedule: String,
+    /// The control head also reads whether the gripper is closed.
+    #[arg(long)]
+    pub gripper_input: bool,
+    /// Only this row, by its key in the table's JSON (repeat the flag): its `row.json`
+    /// only, not the table's files (`vril reproduce report` joins the rows). What a
+    /// `--slurm` row job runs.
+    #[arg(long = "row")]
+    pub rows: Vec<String>,
+    /// Submit the reproduction to Slurm instead of running it here: per unfinished row
+    /// a demonstration job array and the row's job after it, and a report job after
+    /// every row (`--dependency=afterok`); prints the job ids. Submitting again after a
+    /// failure resumes. Scripts go under OUT/slurm/, logs beside each job's output.
+    #[arg(long)]
+    pub slurm: bool,
+    /// The partition of every job (with --slurm; default: the cluster's).
+    #[arg(long, requires = "slurm")]
+    pub partition: Option<String>,
+    /// Elements of each row's demonstration job array (with --slurm).
+    #[arg(long, default_value_t = 4, requires = "slurm")]
+    pub demo_shards: u64,
+    /// Print the job scripts and how they would be submitted; write and submit nothing
+    /// (with --slurm).
+    #[arg(long, requires = "slurm")]
+    pub dry_run: bool,
+    /// Print JSON instead of the readable table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The paper's result tables in simulation, one recipe for every task: each row is
+/// the quickstart's pipeline (scripted demonstrations, training, snapshot choice,
+/// test evaluation). Every stage resumes; finished rows are not run again.
+#[derive(clap::Args)]
+pub struct ReproduceCli {
+    /// Which table, or the report.
+    #[command(subcommand)]
+    pub what: ReproduceCommand,
+}
+
+impl ReproduceCli {
+    /// Runs the command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Self { what } => {
+                let command = std::env::args().collect::<Vec<_>>().join(" ");
+                let (table, tasks, common) = match what {
+                    ReproduceCommand::Table1 { tasks, common } => {
+                        let tasks = tasks
+                            .iter()
+                            .map(|t| t.parse::<vril_sim::tasks::TaskName>())
+                            .collect::<Result<Vec<_>, _>>()?;
+                        (super::Table::One, tasks, common)
+                    }
+                    ReproduceCommand::Table2 { common } => (super::Table::Two, vec![], common),
+                    ReproduceCommand::Table3 { common } => (super::Table::Three, vec![], common),
+                    ReproduceCommand::Report { dirs, out, json } => {
+                        let out = out.unwrap_or_else(|| dirs[0].clone());
+                        let tables = super::report::join(&dirs, &out)?;
+                        let text: String = tables.iter().map(|t| t.text() + "\n").collect();
+                        let value: serde_json::Map<String, serde_json::Value> = tables
+                            .iter()
+                            .map(|t| (t.table.as_str().to_owned(), t.json()))
+                            .collect();
+                        crate::cli::print_result(json, &text, &value)?;
+                        return Ok(());
+                    }
+                };
+                if !(0..=10_000).contains(&common.seed) {
+                    anyhow::bail!("--seed must be between 0 and 10000, got {}", common.seed);
+                }
+                if !(1..=10_000_000).contains(&common.steps)
+                    || common.select_every == 0
+                    || !(1..=100_000).contains(&common.select_episodes)
+                    || !(1..=100_000).contains(&common.episodes)
+                    || common.max_demos == Some(0)
+                {
+                    anyhow::bail!(
+                        "--steps, --select-every, --select-episodes, --episodes and --max-demos must be at least 1"
+                    );
+                }
+                vril_learn::policy::NetworkConfig::named(&common.config)?;
+                let mut recipe = super::Recipe::new(&common.config, &common.device);
+                recipe.test_first_seed = common.seed * 100_000;
+                recipe.steps = common.steps;
+                recipe.select_every = common.select_every;
+                recipe.select_episodes = common.select_episodes;
+                recipe.eval_episodes = common.episodes;
+                recipe.max_demos = common.max_demos;
+                recipe.history_noise_past_only = common.history_noise_past_only;
+                recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
+                recipe.gripper_input = common.gripper_input;
+                if common.slurm {
+                    if !(1..=10_000).contains(&common.demo_shards) {
+                        anyhow::bail!(
+                            "--demo-shards must be between 1 and 10000, got {}",
+                            common.demo_shards
+                        );
+                    }
+                    let cwd = std::env::current_dir().context("the current directory")?;
+                    let out = cwd.join(&common.out);
+                    let which = super::Selection {
+                        tasks: tasks.clone(),
+                        rows: common.rows.clone(),
+                    };
+                    let plans = super::chosen_plans(table, &which)?;
+                    let opts = super::slurm::SlurmOptions {
+                        partition: common.partition.clone(),
+                        demo_shards: common.demo_shards,
+                        vril: std::env::current_exe().context("the path of this vril binary")?,
+                        chdir: cwd,
+                    };
+                    let (jobs, finished) =
+                        super::slurm::jobs(table, &plans, &out, &recipe, common.jobs, &opts);
+                    let submitted = super::slurm::submit(&jobs, finished, common.dry_run)?;
+                    let text = if common.dry_run {
+                        super::slurm::dry_run_text(&jobs) + &submitted.report()
+                    } else {
+                        submitted.report()
+                    };
+                    crate::cli::print_result(common.json, &text, &submitted)?;
+                    return Ok(());
+                }
+                let which = super::Selection {
+                    tasks,
+                    rows: common.rows.clone(),
+                };
+                let t = super::reproduce(
+                    table,
+                    &which,
+                    &common.out,
+                    &recipe,
+                    crate::cli::default_jobs(common.jobs)?,
+                    &command,
+                    !common.json,
+                )?;
+                crate::cli::print_result(common.json, &t.text(), &t.json())?;
+            }
+        }
+        Ok(())
+    }
+}

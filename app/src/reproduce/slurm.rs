@@ -1,0 +1,380 @@
+//! `vril reproduce ... --slurm`: a whole reproduction as Slurm jobs, with the
+//! dependencies between its stages given to Slurm (`--dependency=afterok`). For every
+//! row not finished yet:
+//!
+//! 1. a demonstration job array (`vril demo --shard slurm`, one directory per shard under
+//!    the row's `demo-shards/`), unless the row's demonstrations are recorded already;
+//! 2. the row's job, after it: `vril dataset merge` of the shards into the row's
+//!    `demos/` (the dataset one machine records), then the row itself (`vril reproduce
+//!    TABLE --row KEY`: it records what the shards left untried, trains, chooses the
+//!    snapshot and evaluates on the test states, each stage resuming);
+//!
+//! and one report job after every row's (`vril reproduce report`) that writes the
+//! tables. Every job's script is written under `OUT/slurm/` and its log beside its
+//! output (`ROW/slurm-demo-K.log`, `ROW/slurm-row.log`, `OUT/slurm-report.log`). A
+//! second submission after a failure resumes: finished rows get no job, a row whose
+//! demonstrations are recorded gets no demonstration array, and every job resumes its
+//! own stage. A job that fails or is cancelled leaves nothing a later stage reads as
+//! whole: episodes, snapshots and reports are written aside and renamed when finished.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use serde::Serialize;
+
+use super::{Plan, ROW_FILE, Recipe, Table, row_demos, row_dir};
+
+/// How the jobs are submitted.
+#[derive(Clone, Debug)]
+pub struct SlurmOptions {
+    /// `--partition`, when given.
+    pub partition: Option<String>,
+    /// Elements of each row's demonstration array.
+    pub demo_shards: u64,
+    /// The `vril` binary the jobs run (an absolute path every node can read).
+    pub vril: PathBuf,
+    /// The directory the jobs run in.
+    pub chdir: PathBuf,
+}
+
+/// One job of the reproduction.
+#[derive(Clone, Debug, Serialize)]
+pub struct Job {
+    /// Its name (`demo-KEY`, `row-KEY`, `report`).
+    pub name: String,
+    /// Its batch script.
+    pub script: String,
+    /// The jobs (by their index in the list) it runs after, all of them successful.
+    pub after: Vec<usize>,
+    /// Where its script is written.
+    pub path: PathBuf,
+    /// Where its log goes (`%a`: the array element).
+    pub log: PathBuf,
+}
+
+/// What a submission did.
+#[derive(Clone, Debug, Serialize)]
+pub struct Submitted {
+    /// Each job's name and Slurm job id (`None` in a dry run).
+    pub jobs: Vec<(String, Option<String>)>,
+    /// Rows finished before, given no job.
+    pub finished_rows: Vec<String>,
+}
+
+impl Submitted {
+    /// A readable account.
+    pub fn report(&self) -> String {
+        let mut s = String::new();
+        for (name, id) in &self.jobs {
+            s += &format!("{name:<36} {}\n", id.as_deref().unwrap_or("(dry run)"));
+        }
+        if !self.finished_rows.is_empty() {
+            s += &format!(
+                "finished before, no job: {}\n",
+                self.finished_rows.join(", ")
+            );
+        }
+        s
+    }
+}
+
+/// A word for the shell: quoted unless it is plainly safe.
+fn sh(word: &str) -> String {
+    let safe = !word.is_empty()
+        && word
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+%@".contains(c));
+    if safe {
+        word.to_owned()
+    } else {
+        format!("'{}'", word.replace('\'', "'\\''"))
+    }
+}
+
+fn line(words: &[String]) -> String {
+    words.iter().map(|w| sh(w)).collect::<Vec<_>>().join(" ")
+}
+
+fn header(name: &str, log: &Path, array: Option<u64>, opts: &SlurmOptions) -> String {
+    let mut s = format!(
+        "#!/bin/bash\n#SBATCH --job-name=vril-{name}\n#SBATCH --chdir={}\n#SBATCH --output={}\n",
+        sh(&opts.chdir.display().to_string()),
+        sh(&log.display().to_string())
+    );
+    if let Some(n) = array {
+        s += &format!("#SBATCH --array=0-{}\n", n.saturating_sub(1));
+    }
+    if let Some(p) = &opts.partition {
+        s += &format!("#SBATCH --partition={}\n", sh(p));
+    }
+    s + "set -euo pipefail\n"
+}
+
+/// Whether the row's demonstrations are all recorded: its dataset holds `demos`
+/// successes.
+fn demos_recorded(row: &Path, demos: u64) -> bool {
+    vril_learn::dataset::Manifest::read(&row.join("demos"))
+        .map(|m| m.episodes.iter().filter(|e| e.success).count() as u64 >= demos)
+        .unwrap_or(false)
+}
+
+/// The jobs of a reproduction of `plans` of `table` under `out` (absolute) with `recipe`,
+/// and the rows finished before (no job). `jobs` is passed on as `--jobs` when given.
+pub fn jobs(
+    table: Table,
+    plans: &[Plan],
+    out: &Path,
+    recipe: &Recipe,
+    jobs_per_row: Option<usize>,
+    opts: &SlurmOptions,
+) -> (Vec<Job>, Vec<String>) {
+    let vril = opts.vril.display().to_string();
+    let scripts = out.join("slurm");
+    let mut list: Vec<Job> = Vec::new();
+    let mut finished = Vec::new();
+    let mut rows = Vec::new();
+    for plan in plans {
+        let row = row_dir(out, plan);
+        if row.join(ROW_FILE).exists() {
+            finished.push(plan.key.clone());
+            continue;
+        }
+        let demos = row_demos(plan, recipe);
+        let shards = opts.demo_shards.max(1);
+        let shard_dirs: Vec<String> = (0..shards)
+            .map(|k| {
+                row.join("demo-shards")
+                    .join(format!("shard-{k}"))
+                    .display()
+                    .to_string()
+            })
+            .collect();
+        let mut after = Vec::new();
+        if !demos_recorded(&row, demos) {
+            let mut words: Vec<String> = [
+                vril.as_str(),
+                "demo",
+                "--task",
+                plan.task.as_str(),
+                "--split",
+                "train",
+                "--seed",
+                "0",
+                "--episodes",
+            ]
+            .map(str::to_owned)
+            .to_vec();
+            words.push(demos.to_string());
+            words.extend(["--jobs", "1", "--shard", "slurm", "--out"].map(str::to_owned));
+            let out_dir = row.join("demo-shards").display().to_string();
+            let log = row.join("slurm-demo-%a.log");
+            let script = header(&format!("demo-{}", plan.key), &log, Some(shards), opts)
+                + &format!(
+                    "exec {} {}/shard-\"$SLURM_ARRAY_TASK_ID\"\n",
+                    line(&words),
+                    sh(&out_dir)
+                );
+            list.push(Job {
+                name: format!("demo-{}", plan.key),
+                script,
+                after: vec![],
+                path: scripts.join(format!("{}-demo.sh", plan.key)),
+                log,
+            });
+            after.push(list.len() - 1);
+        }
+        let log = row.join("slurm-row.log");
+        let mut script = header(&format!("row-{}", plan.key), &log, None, opts);
+        if !after.is_empty() {
+            let mut merge = vec![
+                vril.clone(),
+                "dataset".into(),
+                "merge".into(),
+                "--out".into(),
+                row.join("demos").display().to_string(),
+            ];
+            merge.extend(shard_dirs);
+            script += &format!("{}\n", line(&merge));
+        }
+        let mut words = vec![
+            vril.clone(),
+            "reproduce".into(),
+            table.as_str().into(),
+            "--row".into(),
+            plan.key.clone(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        words.extend(recipe.cli_args());
+        if let Some(j) = jobs_per_row {
+            words.extend(["--jobs".to_owned(), j.to_string()]);
+        }
+        script += &format!("exec {}\n", line(&words));
+        list.push(Job {
+            name: format!("row-{}", plan.key),
+            script,
+            after,
+            path: scripts.join(format!("{}-row.sh", plan.key)),
+            log,
+        });
+        rows.push(list.len() - 1);
+    }
+    let log = out.join("slurm-report.log");
+    let script = header("report", &log, None, opts)
+        + &format!(
+            "exec {}\n",
+            line(&[
+                vril,
+                "reproduce".into(),
+                "report".into(),
+                out.display().to_string()
+            ])
+        );
+    list.push(Job {
+        name: "report".into(),
+        script,
+        after: rows,
+        path: scripts.join("report.sh"),
+        log,
+    });
+    (list, finished)
+}
+
+/// Writes every job's script and submits it with `sbatch`, each after the jobs it
+/// depends on; with `dry_run`, writes and submits nothing.
+pub fn submit(
+    list: &[Job],
+    finished_rows: Vec<String>,
+    dry_run: bool,
+) -> anyhow::Result<Submitted> {
+    let mut ids: Vec<Option<String>> = Vec::new();
+    for job in list {
+        if dry_run {
+            ids.push(None);
+            continue;
+        }
+        // Slurm opens the log before the job starts: its directory must exist.
+        for dir in [job.path.parent(), job.log.parent()].into_iter().flatten() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        vril_learn::policy::write_atomically(&job.path, job.script.as_bytes())
+            .with_context(|| format!("writing {}", job.path.display()))?;
+        let mut cmd = std::process::Command::new("sbatch");
+        cmd.arg("--parsable");
+        let deps: Vec<String> = job
+            .after
+            .iter()
+            .filter_map(|&i| ids.get(i).cloned().flatten())
+            .collect();
+        if !deps.is_empty() {
+            cmd.arg(format!("--dependency=afterok:{}", deps.join(":")));
+        }
+        cmd.arg(&job.path);
+        let out = cmd.output().context(
+            "running sbatch (is Slurm's client installed and SLURM_CONF or /etc/slurm set up?)",
+        )?;
+        if !out.status.success() {
+            anyhow::bail!(
+                "sbatch refused {} ({}): {}",
+                job.name,
+                job.path.display(),
+                String::from_utf8_lossy(&out.stderr).trim()
+            );
+        }
+        let text = String::from_utf8_lossy(&out.stdout);
+        let id = text.trim().split(';').next().unwrap_or_default().to_owned();
+        if id.is_empty() {
+            anyhow::bail!("sbatch gave no job id for {}", job.name);
+        }
+        ids.push(Some(id));
+    }
+    Ok(Submitted {
+        jobs: list.iter().map(|j| j.name.clone()).zip(ids).collect(),
+        finished_rows,
+    })
+}
+
+/// The dry run's text: each script, and the `sbatch` line that submits it after its
+/// dependencies (`$ID_OF_name` standing for their ids).
+pub fn dry_run_text(list: &[Job]) -> String {
+    let mut s = String::new();
+    for job in list {
+        let deps: Vec<String> = job
+            .after
+            .iter()
+            .filter_map(|&i| list.get(i))
+            .map(|d| format!("$ID_OF_{}", d.name.replace('-', "_")))
+            .collect();
+        s += &format!("# {} ({})\n", job.name, job.path.display());
+        s += &job.script;
+        s += &format!(
+            "# submitted as: ID_OF_{}=$(sbatch --parsable{} {})\n\n",
+            job.name.replace('-', "_"),
+            if deps.is_empty() {
+                String::new()
+            } else {
+                format!(" --dependency=afterok:{}", deps.join(":"))
+            },
+            job.path.display()
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+    use super::*;
+
+    #[test]
+    fn each_row_runs_after_its_demonstrations_and_the_report_after_every_row() {
+        let out = std::env::temp_dir().join(format!("vril-slurm-plan-{}", std::process::id()));
+        let plans = super::super::plans(
+            Table::One,
+            &[
+                vril_sim::tasks::TaskName::Reaching,
+                vril_sim::tasks::TaskName::Cloth,
+            ],
+        );
+        let recipe = Recipe::new("small", "flex");
+        let opts = SlurmOptions {
+            partition: Some("debug".into()),
+            demo_shards: 4,
+            vril: "/opt/vril/bin/vril".into(),
+            chdir: "/work/x y".into(),
+        };
+        let (list, finished) = jobs(Table::One, &plans, &out, &recipe, None, &opts);
+        assert!(finished.is_empty());
+        let names: Vec<&str> = list.iter().map(|j| j.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "demo-reaching",
+                "row-reaching",
+                "demo-cloth",
+                "row-cloth",
+                "report"
+            ]
+        );
+        assert_eq!(list[1].after, [0]);
+        assert_eq!(list[3].after, [2]);
+        assert_eq!(list[4].after, [1, 3]);
+        let demo = &list[0].script;
+        assert!(demo.contains("#SBATCH --array=0-3"), "{demo}");
+        assert!(demo.contains("--episodes 200"), "{demo}");
+        assert!(demo.contains("--shard slurm"), "{demo}");
+        assert!(demo.contains("#SBATCH --partition=debug"), "{demo}");
+        assert!(demo.contains("#SBATCH --chdir='/work/x y'"), "{demo}");
+        assert!(demo.contains("slurm-demo-%a.log"), "{demo}");
+        let row = &list[1].script;
+        assert!(row.contains("dataset merge --out"), "{row}");
+        assert!(row.contains("shard-3"), "{row}");
+        assert!(row.contains("reproduce table1 --row reaching"), "{row}");
+        assert!(row.contains("--steps 2000") && row.contains("--lr-schedule constant"));
+        let text = dry_run_text(&list);
+        assert!(
+            text.contains("--dependency=afterok:$ID_OF_row_reaching:$ID_OF_row_cloth"),
+            "{text}"
+        );
+    }
+}
