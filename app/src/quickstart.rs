@@ -335,6 +335,65 @@ fn copy_model(from: &std::path::Path, to: &std::path::Path) -> anyhow::Result<()
 }
 /// Runs `vril quickstart`.
 pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<QuickstartSummary> {
+    stages(config, progress, false)?.context("the quickstart stopped before its evaluation")
+}
+
+/// Runs the quickstart's stages up to the choice of the policy (demonstrations, training,
+/// the choice among the snapshots), leaving it in `OUT/model/`: what a Slurm row's
+/// training job does before the test evaluation runs as an array of shards. Their
+/// merged report, written to `OUT/report.json`, is what the quickstart's last stage then
+/// reads instead of evaluating again.
+pub fn choose_policy(config: &QuickstartConfig, progress: bool) -> anyhow::Result<()> {
+    stages(config, progress, true).map(|_| ())
+}
+
+/// The test evaluation's plan for the policy in `model`, as `vril eval` takes it.
+pub fn test_evaluation(config: &QuickstartConfig, model: PathBuf) -> EvalConfig {
+    EvalConfig {
+        model: EvalModel::Trained(model),
+        task: config.task,
+        split: Split::Test,
+        first_seed: config.test_first_seed,
+        episodes: config.eval_episodes,
+        shard: Shard::ALL,
+        noise: true,
+        record: None,
+        rerun: None,
+        rerun_first: config.rrd_rollouts,
+        device: config.device.clone(),
+        jobs: config.jobs,
+    }
+}
+
+/// The report at `path`, when it is a whole test evaluation of the policy now in
+/// `model` as `eval` plans it (the same model, task, split, seeds and episodes; the
+/// model's steps, network and validation loss as the policy's): the merge of a Slurm
+/// row's evaluation shards, or an earlier run's.
+fn finished_evaluation(
+    path: &std::path::Path,
+    eval: &EvalConfig,
+    model: &std::path::Path,
+) -> Option<EvalReport> {
+    let report: EvalReport = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    let meta = vril_learn::policy::PolicyMeta::read(model).ok()?;
+    let same = report.complete
+        && report.model == model.display().to_string()
+        && report.task == eval.task.as_str()
+        && report.split == eval.split.as_str()
+        && report.first_seed == eval.first_seed
+        && report.planned_episodes == eval.episodes
+        && report.model_info["task"] == meta.task.as_str()
+        && report.model_info["steps"] == meta.steps
+        && report.model_info["validation_loss"] == serde_json::json!(meta.validation_loss)
+        && report.model_info["network"] == serde_json::to_value(&meta.network).ok()?;
+    same.then_some(report)
+}
+
+fn stages(
+    config: &QuickstartConfig,
+    progress: bool,
+    stop_after_choice: bool,
+) -> anyhow::Result<Option<QuickstartSummary>> {
     let started = Instant::now();
     std::fs::create_dir_all(&config.out)
         .with_context(|| format!("creating {}", config.out.display()))?;
@@ -447,29 +506,34 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         .context("the training run left no snapshot")?;
     copy_model(std::path::Path::new(&chosen.model), &model).context("keeping the chosen policy")?;
     let choice_minutes = t.elapsed().as_secs_f64() / 60.0;
+    if stop_after_choice {
+        rec.flush_blocking()?;
+        return Ok(None);
+    }
 
-    // 4. Evaluation.
+    // 4. Evaluation (read back when a whole one of this policy is there already).
     let t = Instant::now();
     let eval = EvalConfig {
-        model: EvalModel::Trained(model.clone()),
-        task: config.task,
-        split: Split::Test,
-        first_seed: config.test_first_seed,
-        episodes: config.eval_episodes,
-        shard: Shard::ALL,
-        noise: true,
-        record: None,
         rerun: Some(rec.clone()),
-        rerun_first: config.rrd_rollouts,
-        device: config.device.clone(),
-        jobs: config.jobs,
+        ..test_evaluation(config, model.clone())
     };
-    let report: EvalReport = crate::eval::eval(&eval, progress).context("evaluating the policy")?;
-    let json = serde_json::to_vec_pretty(&report)?;
-    vril_learn::policy::write_atomically(&report_path, &json)?;
+    let report = match finished_evaluation(&report_path, &eval, &model) {
+        Some(report) => {
+            if progress {
+                eprintln!("evaluation: done before ({})", report_path.display());
+            }
+            report
+        }
+        None => {
+            let report = crate::eval::eval(&eval, progress).context("evaluating the policy")?;
+            let json = serde_json::to_vec_pretty(&report)?;
+            vril_learn::policy::write_atomically(&report_path, &json)?;
+            report
+        }
+    };
     rec.flush_blocking()?;
     let eval_minutes = t.elapsed().as_secs_f64() / 60.0;
-    Ok(QuickstartSummary {
+    Ok(Some(QuickstartSummary {
         task: config.task.as_str().to_owned(),
         demos: demos.episodes,
         demo_minutes: demos.total_minutes,
@@ -487,7 +551,7 @@ pub fn quickstart(config: &QuickstartConfig, progress: bool) -> anyhow::Result<Q
         report: report_path.display().to_string(),
         rrd: rrd.display().to_string(),
         machine: crate::machine::Machine::detect(),
-    })
+    }))
 }
 
 /// The whole loop on an embedded default: scripted reaching demonstrations, the

@@ -2,8 +2,11 @@
 //! `scripts/slurm-test-cluster`, configured in a private directory) runs `vril eval
 //! --shard slurm` and `vril demo --shard slurm` as job arrays: `vril eval merge` of the
 //! array's reports is the report one machine gives, and `vril dataset merge` of the
-//! array's directories the dataset one machine records, byte for byte. One test starts
-//! one cluster (two at once would share Slurm's ports).
+//! array's directories the dataset one machine records, byte for byte; and `vril
+//! reproduce --slurm` submits a small reproduction whose table, datasets, models and
+//! verdicts are one machine's, and which, with an evaluation shard cancelled mid-run,
+//! writes no report until it is submitted again. One test starts one cluster (two at
+//! once would share Slurm's ports).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // a test fails loudly
 
@@ -79,7 +82,10 @@ fn sharded_evaluations_and_demonstrations_run_as_slurm_job_arrays_equal_one_mach
     let cluster = Cluster::start(&dir.join("cluster"));
     an_evaluation_array_merges_into_one_machines_report(&cluster, &dir.join("eval"));
     a_demonstration_array_merges_into_one_machines_dataset(&cluster, &dir.join("demo"));
-    a_reproduction_submitted_to_slurm_runs_every_stage_and_resumes(&cluster, &dir.join("rep"));
+    a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelled_shard(
+        &cluster,
+        &dir.join("rep"),
+    );
     drop(cluster);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -166,34 +172,83 @@ fn wait_for_queue(cluster: &Cluster) {
     panic!("the cluster's jobs did not finish within 10 minutes");
 }
 
-fn a_reproduction_submitted_to_slurm_runs_every_stage_and_resumes(cluster: &Cluster, dir: &Path) {
-    let out_dir = dir.join("out");
+/// The small reproduction both ways: two tasks, two demonstrations, two training steps,
+/// six test episodes.
+const SMALL_REPRODUCTION: [&str; 16] = [
+    "reproduce",
+    "table1",
+    "--task",
+    "reaching",
+    "--task",
+    "grasping",
+    "--max-demos",
+    "2",
+    "--steps",
+    "2",
+    "--select-every",
+    "2",
+    "--select-episodes",
+    "1",
+    "--episodes",
+    "6",
+];
+
+/// What a row must have the same on one machine and on the cluster (its bookkeeping,
+/// the machine, the command and the minutes, differs).
+fn row_result(row: &serde_json::Value) -> serde_json::Value {
+    let keys = [
+        "successes",
+        "episodes",
+        "success_rate",
+        "failure_modes",
+        "unexplained_failures",
+        "test_mean_length_ticks",
+        "chosen_step",
+        "candidates",
+        "demos",
+        "demo_minutes",
+        "demo_mean_length_ticks",
+    ];
+    keys.iter()
+        .map(|k| ((*k).to_owned(), row[*k].clone()))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelled_shard(
+    cluster: &Cluster,
+    dir: &Path,
+) {
+    // One machine.
+    let one = dir.join("one");
+    let started = std::time::Instant::now();
+    let out = common::vril()
+        .args(SMALL_REPRODUCTION)
+        .arg("--out")
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let one_machine_s = started.elapsed().as_secs_f64();
+    // The cluster: one command submits it all.
+    let on_slurm = dir.join("slurm");
     let submit = || {
         let out = common::vril()
+            .args(SMALL_REPRODUCTION)
             .args([
-                "reproduce",
-                "table1",
-                "--task",
-                "reaching",
-                "--json",
-                "--out",
-            ])
-            .arg(&out_dir)
-            .args([
-                "--max-demos",
-                "2",
-                "--steps",
-                "2",
-                "--select-every",
-                "2",
-                "--select-episodes",
-                "1",
-                "--episodes",
-                "2",
                 "--slurm",
                 "--demo-shards",
                 "2",
+                "--eval-shards",
+                "2",
+                "--json",
+                "--out",
             ])
+            .arg(&on_slurm)
             .env("SLURM_CONF", &cluster.conf)
             .output()
             .unwrap();
@@ -204,52 +259,160 @@ fn a_reproduction_submitted_to_slurm_runs_every_stage_and_resumes(cluster: &Clus
         );
         serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
     };
+    let names = |s: &serde_json::Value| -> Vec<String> {
+        s["jobs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j[0].as_str().unwrap().to_owned())
+            .collect()
+    };
+    let started = std::time::Instant::now();
     let first = submit();
-    let names: Vec<&str> = first["jobs"]
+    assert_eq!(
+        names(&first),
+        [
+            "demo-reaching",
+            "choose-reaching",
+            "eval-reaching",
+            "row-reaching",
+            "demo-grasping",
+            "choose-grasping",
+            "eval-grasping",
+            "row-grasping",
+            "report"
+        ],
+        "{first}"
+    );
+    wait_for_queue(cluster);
+    let cluster_s = started.elapsed().as_secs_f64();
+    eprintln!(
+        "the small reproduction: {one_machine_s:.1} s on one machine, {cluster_s:.1} s on the \
+         one-node test cluster"
+    );
+    let row_dir = |base: &Path, task: &str| base.join("table1").join(task);
+    let logs = |task: &str| -> String {
+        [
+            "slurm-demo-0.log",
+            "slurm-choose.log",
+            "slurm-eval-0.log",
+            "slurm-row.log",
+        ]
+        .iter()
+        .map(|l| std::fs::read_to_string(row_dir(&on_slurm, task).join(l)).unwrap_or_default())
+        .collect()
+    };
+    let table = on_slurm.join("table1.json");
+    assert!(
+        table.exists(),
+        "no table after the jobs; logs:\n{}",
+        logs("reaching")
+    );
+    let (a, b) = (
+        common::read_json(&one.join("table1.json")),
+        common::read_json(&table),
+    );
+    for task in ["reaching", "grasping"] {
+        assert_eq!(
+            row_result(&b[task]),
+            row_result(&a[task]),
+            "{task}: the same row"
+        );
+        // The same datasets byte for byte (the merged shards), the same model, the same
+        // verdicts.
+        let (x, y) = (row_dir(&one, task), row_dir(&on_slurm, task));
+        assert!(
+            files(&x.join("demos")) == files(&y.join("demos")),
+            "{task}: the datasets differ"
+        );
+        // The same weights; the description names where the datasets were.
+        assert!(
+            std::fs::read(x.join("model/weights.bpk")).unwrap()
+                == std::fs::read(y.join("model/weights.bpk")).unwrap(),
+            "{task}: the models' weights differ"
+        );
+        let (mx, my) = (
+            common::read_json(&x.join("model/policy.json")),
+            common::read_json(&y.join("model/policy.json")),
+        );
+        for key in ["steps", "validation_loss", "normalizer"] {
+            assert_eq!(my[key], mx[key], "{task}: the models' {key} differ");
+        }
+        let (rx, ry) = (
+            common::read_json(&x.join("report.json")),
+            common::read_json(&y.join("report.json")),
+        );
+        assert_eq!(ry["results"], rx["results"], "{task}: the verdicts differ");
+        assert!(y.join("demo-shards/shard-1/shard.json").exists());
+    }
+    // A fault: the reaching row evaluated again, one evaluation shard cancelled mid-run.
+    let reaching = row_dir(&on_slurm, "reaching");
+    for stale in [
+        reaching.join("row.json"),
+        reaching.join("report.json"),
+        reaching.join("eval-shards/r-0.json"),
+        reaching.join("eval-shards/r-1.json"),
+        table.clone(),
+    ] {
+        std::fs::remove_file(&stale).unwrap();
+    }
+    let again = submit();
+    assert_eq!(again["finished_rows"][0], "grasping", "{again}");
+    let eval_job = again["jobs"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|j| j[0].as_str().unwrap())
-        .collect();
-    assert_eq!(
-        names,
-        ["demo-reaching", "row-reaching", "report"],
-        "{first}"
-    );
-    assert!(
-        first["jobs"][0][1]
-            .as_str()
-            .is_some_and(|id| !id.is_empty())
-    );
-    wait_for_queue(cluster);
-    let row = out_dir.join("table1/reaching");
-    let log = |name: &str| std::fs::read_to_string(row.join(name)).unwrap_or_default();
-    let table = out_dir.join("table1.json");
-    assert!(
-        table.exists(),
-        "no table after the jobs; logs:\n{}\n{}\n{}\n{}",
-        log("slurm-demo-0.log"),
-        log("slurm-demo-1.log"),
-        log("slurm-row.log"),
-        std::fs::read_to_string(out_dir.join("slurm-report.log")).unwrap_or_default()
-    );
-    let t = common::read_json(&table);
-    assert_eq!(t["reaching"]["demos"], 2, "{t}");
-    assert_eq!(t["reaching"]["episodes"], 2, "{t}");
-    // The demonstrations came from the array's shards, merged.
-    for k in 0..2 {
+        .find(|j| j[0] == "eval-reaching")
+        .and_then(|j| j[1].as_str())
+        .unwrap()
+        .to_owned();
+    let mut waited = 0;
+    loop {
+        let out = Command::new("squeue")
+            .args(["--noheader", "--format=%j %T", "--name=vril-eval-reaching"])
+            .env("SLURM_CONF", &cluster.conf)
+            .output()
+            .unwrap();
+        if String::from_utf8_lossy(&out.stdout).contains("RUNNING") {
+            break;
+        }
         assert!(
-            row.join(format!("demo-shards/shard-{k}/shard.json"))
-                .exists()
+            waited < 1200,
+            "the evaluation array did not start in 10 minutes"
         );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        waited += 1;
     }
-    let demos = common::read_json(&row.join("demos/dataset.json"));
-    assert_eq!(demos["episodes"].as_array().unwrap().len(), 2, "{demos}");
-    // Submitted again, the finished row gets no job.
-    let again = submit();
-    assert_eq!(again["finished_rows"][0], "reaching", "{again}");
-    assert_eq!(again["jobs"].as_array().unwrap().len(), 1, "{again}");
+    let status = Command::new("scancel")
+        .arg(&eval_job)
+        .env("SLURM_CONF", &cluster.conf)
+        .status()
+        .unwrap();
+    assert!(status.success());
     wait_for_queue(cluster);
+    let shard_reports = (0..2)
+        .filter(|k| reaching.join(format!("eval-shards/r-{k}.json")).exists())
+        .count();
+    assert!(
+        shard_reports < 2,
+        "both shards finished before the cancel: nothing was cancelled"
+    );
+    assert!(
+        !reaching.join("row.json").exists(),
+        "the row ran after a cancelled shard"
+    );
+    assert!(
+        !table.exists(),
+        "the report job ran after a cancelled shard"
+    );
+    // Submitted again, it completes with the undisturbed run's report.
+    submit();
+    wait_for_queue(cluster);
+    let b = common::read_json(&table);
+    assert_eq!(row_result(&b["reaching"]), row_result(&a["reaching"]));
+    let ry = common::read_json(&reaching.join("report.json"));
+    let rx = common::read_json(&row_dir(&one, "reaching").join("report.json"));
+    assert_eq!(ry["results"], rx["results"]);
 }
 
 /// The files of a dataset directory (no subdirectories), by name.

@@ -100,6 +100,14 @@ pub struct ReproduceArgs {
     /// Elements of each row's demonstration job array (with --slurm).
     #[arg(long, default_value_t = 4, requires = "slurm")]
     pub demo_shards: u64,
+    /// Elements of each row's test-evaluation job array (with --slurm).
+    #[arg(long, default_value_t = 4, requires = "slurm")]
+    pub eval_shards: u64,
+    /// Run each row's stages up to the choice of its policy only (demonstrations,
+    /// training, the choice): what a --slurm row's training job runs before its test
+    /// evaluation runs as an array.
+    #[arg(long, conflicts_with = "slurm")]
+    pub until_choice: bool,
     /// Print the job scripts and how they would be submitted; write and submit nothing
     /// (with --slurm).
     #[arg(long, requires = "slurm")]
@@ -172,11 +180,13 @@ impl ReproduceCli {
                 recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
                 recipe.gripper_input = common.gripper_input;
                 if common.slurm {
-                    if !(1..=10_000).contains(&common.demo_shards) {
-                        anyhow::bail!(
-                            "--demo-shards must be between 1 and 10000, got {}",
-                            common.demo_shards
-                        );
+                    for (flag, n) in [
+                        ("--demo-shards", common.demo_shards),
+                        ("--eval-shards", common.eval_shards),
+                    ] {
+                        if !(1..=10_000).contains(&n) {
+                            anyhow::bail!("{flag} must be between 1 and 10000, got {n}");
+                        }
                     }
                     let cwd = std::env::current_dir().context("the current directory")?;
                     let out = cwd.join(&common.out);
@@ -188,6 +198,7 @@ impl ReproduceCli {
                     let opts = super::slurm::SlurmOptions {
                         partition: common.partition.clone(),
                         demo_shards: common.demo_shards,
+                        eval_shards: common.eval_shards,
                         vril: std::env::current_exe().context("the path of this vril binary")?,
                         chdir: cwd,
                     };
@@ -206,6 +217,17 @@ impl ReproduceCli {
                     tasks,
                     rows: common.rows.clone(),
                 };
+                if common.until_choice {
+                    super::choose_rows(
+                        table,
+                        &which,
+                        &common.out,
+                        &recipe,
+                        crate::cli::default_jobs(common.jobs)?,
+                        !common.json,
+                    )?;
+                    return Ok(());
+                }
                 let t = super::reproduce(
                     table,
                     &which,

@@ -315,6 +315,28 @@ pub fn commit() -> String {
     }
 }
 
+/// The quickstart's configuration that runs `plan`'s row with `recipe` under `out`.
+pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> QuickstartConfig {
+    let dir = row_dir(out, plan);
+    let mut config = QuickstartConfig::new(dir, jobs);
+    config.task = plan.task;
+    config.demos = row_demos(plan, recipe);
+    config.steps = recipe.steps;
+    config.select_every = recipe.select_every;
+    config.select_episodes = recipe.select_episodes;
+    config.eval_episodes = recipe.eval_episodes;
+    config.history_noise_m = recipe.history_noise_m;
+    config.history_noise_past_only = recipe.history_noise_past_only;
+    config.gripper_input = recipe.gripper_input;
+    config.schedule = recipe.schedule;
+    config.seed = recipe.train_seed;
+    config.network = recipe.network.clone();
+    config.device = recipe.device.clone();
+    config.test_first_seed = recipe.test_first_seed;
+    config.aux_losses = plan.aux_losses;
+    config
+}
+
 /// Runs one row (resuming its stages), or reads it back when it is finished.
 pub fn run_row(
     out: &Path,
@@ -340,22 +362,7 @@ pub fn run_row(
         }
         return Ok(row);
     }
-    let mut config = QuickstartConfig::new(dir.clone(), jobs);
-    config.task = plan.task;
-    config.demos = row_demos(plan, recipe);
-    config.steps = recipe.steps;
-    config.select_every = recipe.select_every;
-    config.select_episodes = recipe.select_episodes;
-    config.eval_episodes = recipe.eval_episodes;
-    config.history_noise_m = recipe.history_noise_m;
-    config.history_noise_past_only = recipe.history_noise_past_only;
-    config.gripper_input = recipe.gripper_input;
-    config.schedule = recipe.schedule;
-    config.seed = recipe.train_seed;
-    config.network = recipe.network.clone();
-    config.device = recipe.device.clone();
-    config.test_first_seed = recipe.test_first_seed;
-    config.aux_losses = plan.aux_losses;
+    let config = row_config(out, plan, recipe, jobs);
     if progress {
         eprintln!(
             "{} {}: {} demonstrations of {}, auxiliary losses {}",
@@ -441,6 +448,27 @@ pub fn chosen_plans(table: Table, which: &Selection) -> anyhow::Result<Vec<Plan>
         .into_iter()
         .filter(|p| rows.is_empty() || rows.contains(&p.key))
         .collect())
+}
+
+/// Runs each selected row's stages up to the choice of its policy (demonstrations,
+/// training, the choice among the snapshots; `--until-choice`): a Slurm row's training
+/// job, after which its test evaluation runs as an array of shards.
+pub fn choose_rows(
+    table: Table,
+    which: &Selection,
+    out: &Path,
+    recipe: &Recipe,
+    jobs: usize,
+    progress: bool,
+) -> anyhow::Result<()> {
+    for plan in chosen_plans(table, which)? {
+        if row_dir(out, &plan).join(ROW_FILE).exists() {
+            continue;
+        }
+        crate::quickstart::choose_policy(&row_config(out, &plan, recipe, jobs), progress)
+            .with_context(|| format!("{} {}", table.as_str(), plan.key))?;
+    }
+    Ok(())
 }
 
 /// Runs the rows of `table` under `out` one after the other, writing the table's files

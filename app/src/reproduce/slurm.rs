@@ -1,21 +1,30 @@
 //! `vril reproduce ... --slurm`: a whole reproduction as Slurm jobs, with the
-//! dependencies between its stages given to Slurm (`--dependency=afterok`). For every
-//! row not finished yet:
+//! dependencies between its stages given to Slurm (`--dependency=afterok`, and
+//! `--kill-on-invalid-dep=yes`: a job whose dependency failed or was cancelled is
+//! cancelled too). For every row not finished yet:
 //!
-//! 1. a demonstration job array (`vril demo --shard slurm`, one directory per shard under
-//!    the row's `demo-shards/`), unless the row's demonstrations are recorded already;
-//! 2. the row's job, after it: `vril dataset merge` of the shards into the row's
-//!    `demos/` (the dataset one machine records), then the row itself (`vril reproduce
-//!    TABLE --row KEY`: it records what the shards left untried, trains, chooses the
-//!    snapshot and evaluates on the test states, each stage resuming);
+//! 1. `demo-KEY`, a demonstration job array (`vril demo --shard slurm`, one directory per
+//!    shard under the row's `demo-shards/`), unless the row's demonstrations are
+//!    recorded already;
+//! 2. `choose-KEY`, after it: `vril dataset merge` of the shards into the row's `demos/`
+//!    (the dataset one machine records), then the row's stages up to the choice of its
+//!    policy (`vril reproduce TABLE --row KEY --until-choice`: what the shards left
+//!    untried is recorded, the network trained, the snapshot chosen into `model/`);
+//! 3. `eval-KEY`, an array after it: the test evaluation of `model/` in shards (`vril eval
+//!    --shard slurm`, reports under `eval-shards/`);
+//! 4. `row-KEY`, after the array: `vril eval merge` of the shards' reports into the
+//!    row's `report.json` (the report one machine's evaluation writes), then the row
+//!    itself (`vril reproduce TABLE --row KEY`), which finds every stage done and writes
+//!    `row.json`;
 //!
-//! and one report job after every row's (`vril reproduce report`) that writes the
+//! and one `report` job after every row's (`vril reproduce report`) that writes the
 //! tables. Every job's script is written under `OUT/slurm/` and its log beside its
-//! output (`ROW/slurm-demo-K.log`, `ROW/slurm-row.log`, `OUT/slurm-report.log`). A
-//! second submission after a failure resumes: finished rows get no job, a row whose
-//! demonstrations are recorded gets no demonstration array, and every job resumes its
-//! own stage. A job that fails or is cancelled leaves nothing a later stage reads as
-//! whole: episodes, snapshots and reports are written aside and renamed when finished.
+//! output (`ROW/slurm-demo-K.log`, `ROW/slurm-choose.log`, `ROW/slurm-eval-K.log`,
+//! `ROW/slurm-row.log`, `OUT/slurm-report.log`). A second submission after a failure
+//! resumes: finished rows get no job, a row whose demonstrations are recorded gets no
+//! demonstration array, and every job resumes its own stage. A job that fails or is
+//! cancelled leaves nothing a later stage reads as whole: episodes, snapshots and reports
+//! are written aside and renamed when finished.
 
 use std::path::{Path, PathBuf};
 
@@ -31,6 +40,8 @@ pub struct SlurmOptions {
     pub partition: Option<String>,
     /// Elements of each row's demonstration array.
     pub demo_shards: u64,
+    /// Elements of each row's test-evaluation array.
+    pub eval_shards: u64,
     /// The `vril` binary the jobs run (an absolute path every node can read).
     pub vril: PathBuf,
     /// The directory the jobs run in.
@@ -183,8 +194,9 @@ pub fn jobs(
             });
             after.push(list.len() - 1);
         }
-        let log = row.join("slurm-row.log");
-        let mut script = header(&format!("row-{}", plan.key), &log, None, opts);
+        // The training and the choice of the policy, after the demonstrations.
+        let log = row.join("slurm-choose.log");
+        let mut script = header(&format!("choose-{}", plan.key), &log, None, opts);
         if !after.is_empty() {
             let mut merge = vec![
                 vril.clone(),
@@ -196,24 +208,90 @@ pub fn jobs(
             merge.extend(shard_dirs);
             script += &format!("{}\n", line(&merge));
         }
+        let reproduce = |extra: &[&str]| {
+            let mut words = vec![
+                vril.clone(),
+                "reproduce".into(),
+                table.as_str().into(),
+                "--row".into(),
+                plan.key.clone(),
+                "--out".into(),
+                out.display().to_string(),
+            ];
+            words.extend(extra.iter().map(|w| (*w).to_owned()));
+            words.extend(recipe.cli_args());
+            if let Some(j) = jobs_per_row {
+                words.extend(["--jobs".to_owned(), j.to_string()]);
+            }
+            words
+        };
+        script += &format!("exec {}\n", line(&reproduce(&["--until-choice"])));
+        list.push(Job {
+            name: format!("choose-{}", plan.key),
+            script,
+            after,
+            path: scripts.join(format!("{}-choose.sh", plan.key)),
+            log,
+        });
+        let choose = list.len() - 1;
+        // The test evaluation of the chosen policy, as an array of shards.
+        let evals = opts.eval_shards.max(1);
+        let reports = row.join("eval-shards");
+        let model = row.join("model").display().to_string();
         let mut words = vec![
             vril.clone(),
-            "reproduce".into(),
-            table.as_str().into(),
-            "--row".into(),
-            plan.key.clone(),
-            "--out".into(),
-            out.display().to_string(),
+            "eval".into(),
+            "--model".into(),
+            model,
+            "--task".into(),
+            plan.task.as_str().into(),
+            "--split".into(),
+            "test".into(),
+            "--seed".into(),
+            recipe.test_first_seed.to_string(),
+            "--episodes".into(),
+            recipe.eval_episodes.to_string(),
+            "--device".into(),
+            recipe.device.clone(),
+            "--shard".into(),
+            "slurm".into(),
         ];
-        words.extend(recipe.cli_args());
         if let Some(j) = jobs_per_row {
             words.extend(["--jobs".to_owned(), j.to_string()]);
         }
-        script += &format!("exec {}\n", line(&words));
+        words.push("--report".into());
+        let log = row.join("slurm-eval-%a.log");
+        let script = header(&format!("eval-{}", plan.key), &log, Some(evals), opts)
+            + &format!(
+                "mkdir -p {dir}\nexec {} {dir}/r-\"$SLURM_ARRAY_TASK_ID\".json\n",
+                line(&words),
+                dir = sh(&reports.display().to_string())
+            );
+        list.push(Job {
+            name: format!("eval-{}", plan.key),
+            script,
+            after: vec![choose],
+            path: scripts.join(format!("{}-eval.sh", plan.key)),
+            log,
+        });
+        let eval = list.len() - 1;
+        // The row: the shards' reports merged into the quickstart's, then its row.json.
+        let log = row.join("slurm-row.log");
+        let mut script = header(&format!("row-{}", plan.key), &log, None, opts);
+        let mut merge = vec![
+            vril.clone(),
+            "eval".into(),
+            "merge".into(),
+            "--report".into(),
+        ];
+        merge.push(row.join("report.json").display().to_string());
+        merge.extend((0..evals).map(|k| reports.join(format!("r-{k}.json")).display().to_string()));
+        script += &format!("{}\n", line(&merge));
+        script += &format!("exec {}\n", line(&reproduce(&[])));
         list.push(Job {
             name: format!("row-{}", plan.key),
             script,
-            after,
+            after: vec![eval],
             path: scripts.join(format!("{}-row.sh", plan.key)),
             log,
         });
@@ -260,7 +338,9 @@ pub fn submit(
         vril_learn::policy::write_atomically(&job.path, job.script.as_bytes())
             .with_context(|| format!("writing {}", job.path.display()))?;
         let mut cmd = std::process::Command::new("sbatch");
-        cmd.arg("--parsable");
+        // A job whose dependency failed or was cancelled is cancelled too, not left
+        // pending for ever: the report job never runs on a part of the table.
+        cmd.args(["--parsable", "--kill-on-invalid-dep=yes"]);
         let deps: Vec<String> = job
             .after
             .iter()
@@ -308,7 +388,7 @@ pub fn dry_run_text(list: &[Job]) -> String {
         s += &format!("# {} ({})\n", job.name, job.path.display());
         s += &job.script;
         s += &format!(
-            "# submitted as: ID_OF_{}=$(sbatch --parsable{} {})\n\n",
+            "# submitted as: ID_OF_{}=$(sbatch --parsable --kill-on-invalid-dep=yes{} {})\n\n",
             job.name.replace('-', "_"),
             if deps.is_empty() {
                 String::new()
@@ -340,6 +420,7 @@ mod tests {
         let opts = SlurmOptions {
             partition: Some("debug".into()),
             demo_shards: 4,
+            eval_shards: 2,
             vril: "/opt/vril/bin/vril".into(),
             chdir: "/work/x y".into(),
         };
@@ -350,15 +431,21 @@ mod tests {
             names,
             [
                 "demo-reaching",
+                "choose-reaching",
+                "eval-reaching",
                 "row-reaching",
                 "demo-cloth",
+                "choose-cloth",
+                "eval-cloth",
                 "row-cloth",
                 "report"
             ]
         );
-        assert_eq!(list[1].after, [0]);
-        assert_eq!(list[3].after, [2]);
-        assert_eq!(list[4].after, [1, 3]);
+        let after: Vec<&[usize]> = list.iter().map(|j| j.after.as_slice()).collect();
+        assert_eq!(
+            after,
+            [&[][..], &[0], &[1], &[2], &[], &[4], &[5], &[6], &[3, 7]]
+        );
         let demo = &list[0].script;
         assert!(demo.contains("#SBATCH --array=0-3"), "{demo}");
         assert!(demo.contains("--episodes 200"), "{demo}");
@@ -366,11 +453,28 @@ mod tests {
         assert!(demo.contains("#SBATCH --partition=debug"), "{demo}");
         assert!(demo.contains("#SBATCH --chdir='/work/x y'"), "{demo}");
         assert!(demo.contains("slurm-demo-%a.log"), "{demo}");
-        let row = &list[1].script;
-        assert!(row.contains("dataset merge --out"), "{row}");
-        assert!(row.contains("shard-3"), "{row}");
-        assert!(row.contains("reproduce table1 --row reaching"), "{row}");
-        assert!(row.contains("--steps 2000") && row.contains("--lr-schedule constant"));
+        let choose = &list[1].script;
+        assert!(choose.contains("dataset merge --out"), "{choose}");
+        assert!(choose.contains("shard-3"), "{choose}");
+        assert!(
+            choose.contains("reproduce table1 --row reaching") && choose.contains("--until-choice"),
+            "{choose}"
+        );
+        assert!(choose.contains("--steps 2000") && choose.contains("--lr-schedule constant"));
+        let eval = &list[2].script;
+        assert!(eval.contains("#SBATCH --array=0-1"), "{eval}");
+        assert!(
+            eval.contains("eval --model")
+                && eval
+                    .contains("reaching/model --task reaching --split test --seed 0 --episodes 50"),
+            "{eval}"
+        );
+        let row = &list[3].script;
+        assert!(
+            row.contains("eval merge --report") && row.contains("r-1.json"),
+            "{row}"
+        );
+        assert!(!row.contains("--until-choice"), "{row}");
         let text = dry_run_text(&list);
         assert!(
             text.contains("--dependency=afterok:$ID_OF_row_reaching:$ID_OF_row_cloth"),
