@@ -15,6 +15,17 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// Runs `cmd` and returns its output, failing the test with its stderr if it failed.
+fn succeed(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().expect("running vril");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// The cluster this test started; stopped (by pid file) when dropped.
 struct Cluster {
     dir: PathBuf,
@@ -103,16 +114,11 @@ fn an_evaluation_array_merges_into_one_machines_report(cluster: &Cluster, dir: &
         "--episodes",
         "6",
     ];
-    let out = common::vril()
-        .args(eval)
-        .args(["--jobs", "1", "--report"])
-        .arg(&single)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeed(
+        common::vril()
+            .args(eval)
+            .args(["--jobs", "1", "--report"])
+            .arg(&single),
     );
     // One sbatch line: three array elements, each its own shard.
     let reports = dir.join("shards");
@@ -222,40 +228,30 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
     // One machine.
     let one = dir.join("one");
     let started = std::time::Instant::now();
-    let out = common::vril()
-        .args(SMALL_REPRODUCTION)
-        .arg("--out")
-        .arg(&one)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeed(
+        common::vril()
+            .args(SMALL_REPRODUCTION)
+            .arg("--out")
+            .arg(&one),
     );
     let one_machine_s = started.elapsed().as_secs_f64();
     // The cluster: one command submits it all.
     let on_slurm = dir.join("slurm");
     let submit = || {
-        let out = common::vril()
-            .args(SMALL_REPRODUCTION)
-            .args([
-                "--slurm",
-                "--demo-shards",
-                "2",
-                "--eval-shards",
-                "2",
-                "--json",
-                "--out",
-            ])
-            .arg(&on_slurm)
-            .env("SLURM_CONF", &cluster.conf)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let out = succeed(
+            common::vril()
+                .args(SMALL_REPRODUCTION)
+                .args([
+                    "--slurm",
+                    "--demo-shards",
+                    "2",
+                    "--eval-shards",
+                    "2",
+                    "--json",
+                    "--out",
+                ])
+                .arg(&on_slurm)
+                .env("SLURM_CONF", &cluster.conf),
         );
         serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
     };
@@ -444,17 +440,7 @@ fn a_demonstration_array_merges_into_one_machines_dataset(cluster: &Cluster, dir
         "1",
     ];
     let single = dir.join("single");
-    let out = common::vril()
-        .args(demo)
-        .arg("--out")
-        .arg(&single)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeed(common::vril().args(demo).arg("--out").arg(&single));
     let shards = dir.join("shards");
     let wrap = format!(
         "{vril} {} --shard slurm --out {}/shard-$SLURM_ARRAY_TASK_ID",
@@ -503,32 +489,17 @@ fn a_demonstration_array_merges_into_one_machines_dataset(cluster: &Cluster, dir
     );
     run_array(cluster, 2, "demo", &shards, &wrap);
     let merged = dir.join("merged");
-    let out = common::vril()
-        .args(["dataset", "merge", "--json", "--out"])
-        .arg(&merged)
-        .arg(shards.join("shard-0"))
-        .arg(shards.join("shard-1"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = succeed(
+        common::vril()
+            .args(["dataset", "merge", "--json", "--out"])
+            .arg(&merged)
+            .arg(shards.join("shard-0"))
+            .arg(shards.join("shard-1")),
     );
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     if !summary["complete_with"].is_null() {
         // The shards left the run's last seeds untried: one run records the rest.
-        let out = common::vril()
-            .args(demo)
-            .arg("--out")
-            .arg(&merged)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        succeed(common::vril().args(demo).arg("--out").arg(&merged));
     }
     let (one, many) = (files(&single), files(&merged));
     assert_eq!(
