@@ -150,6 +150,14 @@ pub fn jobs(
             finished.push(plan.key.clone());
             continue;
         }
+        // One stage's job: its name, script path and log follow the stage and the row.
+        let job = |stage: &str, log: PathBuf, array: Option<u64>, body: String, after| Job {
+            name: format!("{stage}-{}", plan.key),
+            script: header(&format!("{stage}-{}", plan.key), &log, array, opts) + &body,
+            after,
+            path: scripts.join(format!("{}-{stage}.sh", plan.key)),
+            log,
+        };
         let demos = row_demos(plan, recipe);
         let shards = opts.demo_shards.max(1);
         let shard_dirs: Vec<String> = (0..shards)
@@ -178,25 +186,22 @@ pub fn jobs(
             words.push(demos.to_string());
             words.extend(["--jobs", "1", "--shard", "slurm", "--out"].map(str::to_owned));
             let out_dir = row.join("demo-shards").display().to_string();
-            let log = row.join("slurm-demo-%a.log");
-            let script = header(&format!("demo-{}", plan.key), &log, Some(shards), opts)
-                + &format!(
-                    "exec {} {}/shard-\"$SLURM_ARRAY_TASK_ID\"\n",
-                    line(&words),
-                    sh(&out_dir)
-                );
-            list.push(Job {
-                name: format!("demo-{}", plan.key),
-                script,
-                after: vec![],
-                path: scripts.join(format!("{}-demo.sh", plan.key)),
-                log,
-            });
+            let body = format!(
+                "exec {} {}/shard-\"$SLURM_ARRAY_TASK_ID\"\n",
+                line(&words),
+                sh(&out_dir)
+            );
+            list.push(job(
+                "demo",
+                row.join("slurm-demo-%a.log"),
+                Some(shards),
+                body,
+                vec![],
+            ));
             after.push(list.len() - 1);
         }
         // The training and the choice of the policy, after the demonstrations.
-        let log = row.join("slurm-choose.log");
-        let mut script = header(&format!("choose-{}", plan.key), &log, None, opts);
+        let mut script = String::new();
         if !after.is_empty() {
             let mut merge = vec![
                 vril.clone(),
@@ -226,13 +231,13 @@ pub fn jobs(
             words
         };
         script += &format!("exec {}\n", line(&reproduce(&["--until-choice"])));
-        list.push(Job {
-            name: format!("choose-{}", plan.key),
+        list.push(job(
+            "choose",
+            row.join("slurm-choose.log"),
+            None,
             script,
             after,
-            path: scripts.join(format!("{}-choose.sh", plan.key)),
-            log,
-        });
+        ));
         let choose = list.len() - 1;
         // The test evaluation of the chosen policy, as an array of shards.
         let evals = opts.eval_shards.max(1);
@@ -260,24 +265,20 @@ pub fn jobs(
             words.extend(["--jobs".to_owned(), j.to_string()]);
         }
         words.push("--report".into());
-        let log = row.join("slurm-eval-%a.log");
-        let script = header(&format!("eval-{}", plan.key), &log, Some(evals), opts)
-            + &format!(
-                "mkdir -p {dir}\nexec {} {dir}/r-\"$SLURM_ARRAY_TASK_ID\".json\n",
-                line(&words),
-                dir = sh(&reports.display().to_string())
-            );
-        list.push(Job {
-            name: format!("eval-{}", plan.key),
-            script,
-            after: vec![choose],
-            path: scripts.join(format!("{}-eval.sh", plan.key)),
-            log,
-        });
+        let body = format!(
+            "mkdir -p {dir}\nexec {} {dir}/r-\"$SLURM_ARRAY_TASK_ID\".json\n",
+            line(&words),
+            dir = sh(&reports.display().to_string())
+        );
+        list.push(job(
+            "eval",
+            row.join("slurm-eval-%a.log"),
+            Some(evals),
+            body,
+            vec![choose],
+        ));
         let eval = list.len() - 1;
         // The row: the shards' reports merged into the quickstart's, then its row.json.
-        let log = row.join("slurm-row.log");
-        let mut script = header(&format!("row-{}", plan.key), &log, None, opts);
         let mut merge = vec![
             vril.clone(),
             "eval".into(),
@@ -286,15 +287,14 @@ pub fn jobs(
         ];
         merge.push(row.join("report.json").display().to_string());
         merge.extend((0..evals).map(|k| reports.join(format!("r-{k}.json")).display().to_string()));
-        script += &format!("{}\n", line(&merge));
-        script += &format!("exec {}\n", line(&reproduce(&[])));
-        list.push(Job {
-            name: format!("row-{}", plan.key),
+        let script = format!("{}\nexec {}\n", line(&merge), line(&reproduce(&[])));
+        list.push(job(
+            "row",
+            row.join("slurm-row.log"),
+            None,
             script,
-            after: vec![eval],
-            path: scripts.join(format!("{}-row.sh", plan.key)),
-            log,
-        });
+            vec![eval],
+        ));
         rows.push(list.len() - 1);
     }
     let log = out.join("slurm-report.log");
