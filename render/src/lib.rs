@@ -31,7 +31,7 @@ pub use head_camera::PolicyCamera;
 pub use noise::SensorNoise;
 pub use operator::{
     CloudStride, CloudStyle, Eye, Hud, MAX_STRIDE, OffscreenTarget, OperatorView, OverlayArrow,
-    OverlayPoint, Overlays, read_colour_texture,
+    OverlayPanel, OverlayPoint, Overlays, PanelId, read_colour_texture,
 };
 pub use projection::{Frustum, ViewCamera};
 pub use scene_pass::SceneRenderer;

@@ -27,6 +27,8 @@ use crate::{Gpu, RenderError, font};
 pub const CLOUD_WGSL: &str = include_str!("../../shaders/cloud.wgsl");
 /// WGSL of the HUD.
 pub const TEXT_WGSL: &str = include_str!("../../shaders/text.wgsl");
+/// WGSL of the world-space panels.
+pub const PANEL_WGSL: &str = include_str!("../../shaders/panel.wgsl");
 
 /// Most eyes one render call draws.
 pub const MAX_EYES: usize = 4;
@@ -103,6 +105,70 @@ pub struct Overlays {
     pub points: Vec<OverlayPoint>,
     /// Arrows: a policy's commanded velocity.
     pub arrows: Vec<OverlayArrow>,
+    /// Textured rectangles in the scene (a headset's UI panels), drawn last.
+    pub panels: Vec<OverlayPanel>,
+}
+
+/// A texture registered with [`OperatorView::add_panel`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct PanelId(usize);
+
+/// A texture on a flat rectangle in the scene: a UI panel a headset's operator sees
+/// and points at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlayPanel {
+    /// Which texture.
+    pub panel: PanelId,
+    /// The rectangle's centre and orientation: its face is the local x-y plane, x to
+    /// the texture's right, y to its top, +z out of the front face.
+    pub world_from_panel: Isometry3<f64>,
+    /// Width and height (m).
+    pub size_m: [f64; 2],
+}
+
+impl OverlayPanel {
+    /// The world point at texture coordinates `uv` (`[0, 0]` the top-left corner,
+    /// `[1, 1]` the bottom-right).
+    pub fn point(&self, uv: [f64; 2]) -> Vector3<f64> {
+        let local = Vector3::new(
+            (uv[0] - 0.5) * self.size_m[0],
+            (0.5 - uv[1]) * self.size_m[1],
+            0.0,
+        );
+        (self.world_from_panel * nalgebra::Point3::from(local)).coords
+    }
+
+    /// Where the ray from `origin` along `direction` (world) meets the front face: its
+    /// texture coordinates and the distance along the unit direction. `None` when it
+    /// misses the rectangle, points away from it or meets the back face.
+    pub fn hit(&self, origin: &Vector3<f64>, direction: &Vector3<f64>) -> Option<([f64; 2], f64)> {
+        let d = direction.try_normalize(1e-12)?;
+        let inverse = self.world_from_panel.inverse();
+        let o = inverse * nalgebra::Point3::from(*origin);
+        let d = inverse.rotation * d;
+        // From the front (z > 0), towards the face.
+        if o.z <= 0.0 || d.z >= -1e-9 {
+            return None;
+        }
+        let t = -o.z / d.z;
+        let at = o.coords + d * t;
+        let uv = [at.x / self.size_m[0] + 0.5, 0.5 - at.y / self.size_m[1]];
+        uv.iter()
+            .all(|c| (0.0..=1.0).contains(c))
+            .then_some((uv, t))
+    }
+
+    fn quad(&self) -> PanelQuad {
+        let corner = self.point([0.0, 0.0]);
+        let right = self.point([1.0, 0.0]) - corner;
+        let down = self.point([0.0, 1.0]) - corner;
+        let v = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32, 0.0];
+        PanelQuad {
+            corner: v(corner),
+            right: v(right),
+            down: v(down),
+        }
+    }
 }
 
 /// A point drawn over the cloud.
@@ -141,6 +207,7 @@ impl Overlays {
             hud,
             points: Vec::new(),
             arrows: Vec::new(),
+            panels: Vec::new(),
         }
     }
 }
@@ -234,6 +301,14 @@ struct CloudUniform {
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct PanelQuad {
+    corner: [f32; 4],
+    right: [f32; 4],
+    down: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
 struct TextQuad {
     rect: [f32; 4],
     colour: [f32; 4],
@@ -250,6 +325,7 @@ struct Pipelines {
     points: wgpu::RenderPipeline,
     overlay: wgpu::RenderPipeline,
     text: wgpu::RenderPipeline,
+    panel: wgpu::RenderPipeline,
 }
 
 struct CloudBinding {
@@ -270,12 +346,20 @@ pub struct OperatorView {
     cloud_shader: wgpu::ShaderModule,
     scene_shader: wgpu::ShaderModule,
     text_shader: wgpu::ShaderModule,
+    panel_shader: wgpu::ShaderModule,
     cloud_layout: wgpu::BindGroupLayout,
     indices_layout: wgpu::BindGroupLayout,
     classify: wgpu::ComputePipeline,
     cloud_pipeline_layout: wgpu::PipelineLayout,
     overlay_pipeline_layout: wgpu::PipelineLayout,
     text_pipeline_layout: wgpu::PipelineLayout,
+    panel_layout: wgpu::BindGroupLayout,
+    panel_pipeline_layout: wgpu::PipelineLayout,
+    panel_sampler: wgpu::Sampler,
+    /// Each registered panel texture's bind group, by [`PanelId`].
+    panel_groups: Vec<wgpu::BindGroup>,
+    panel_quads: Vec<PanelQuad>,
+    panel_buffer: GrowBuffer,
     pipelines: HashMap<wgpu::TextureFormat, Pipelines>,
     zbuffers: HashMap<(u32, u32), wgpu::TextureView>,
     view_buffer: wgpu::Buffer,
@@ -382,6 +466,7 @@ impl OperatorView {
         let cloud_shader = module("cloud.wgsl", CLOUD_WGSL);
         let scene_shader = module("scene.wgsl", SCENE_WGSL);
         let text_shader = module("text.wgsl", TEXT_WGSL);
+        let panel_shader = module("panel.wgsl", PANEL_WGSL);
         let view_layout = view_bind_group_layout(gpu);
         let tex_entry = |binding: u32, filterable: bool| wgpu::BindGroupLayoutEntry {
             binding,
@@ -450,6 +535,25 @@ impl OperatorView {
         });
         let overlay_pipeline_layout = pl("overlay", &[Some(&view_layout)]);
         let text_pipeline_layout = pl("text", &[Some(&view_layout), Some(&text_layout)]);
+        let panel_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("panel texture"),
+            entries: &[
+                tex_entry(0, true),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let panel_pipeline_layout = pl("panel", &[Some(&view_layout), Some(&panel_layout)]);
+        let panel_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("panel"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
         let (view_buffer, view_group) = view_uniforms(gpu, &view_layout, MAX_EYES as u64);
         let cloud_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("cloud uniform"),
@@ -490,12 +594,19 @@ impl OperatorView {
             cloud_shader,
             scene_shader,
             text_shader,
+            panel_shader,
             cloud_layout,
             indices_layout,
             classify,
             cloud_pipeline_layout,
             overlay_pipeline_layout,
             text_pipeline_layout,
+            panel_layout,
+            panel_pipeline_layout,
+            panel_sampler,
+            panel_groups: Vec::new(),
+            panel_quads: Vec::new(),
+            panel_buffer: GrowBuffer::new(gpu, "panel quads", wgpu::BufferUsages::VERTEX),
             pipelines: HashMap::new(),
             zbuffers: HashMap::new(),
             view_buffer,
@@ -527,6 +638,8 @@ impl OperatorView {
         let cloud_shader = &self.cloud_shader;
         let scene_shader = &self.scene_shader;
         let text_shader = &self.text_shader;
+        let panel_shader = &self.panel_shader;
+        let panel_layout = &self.panel_pipeline_layout;
         let cloud_layout = &self.cloud_pipeline_layout;
         let overlay_layout = &self.overlay_pipeline_layout;
         let text_layout = &self.text_pipeline_layout;
@@ -623,7 +736,40 @@ impl OperatorView {
                 multiview_mask: None,
                 cache: None,
             });
+            const PANEL: [wgpu::VertexAttribute; 3] =
+                wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x4, 2 => Float32x4];
+            let panel = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("panel"),
+                layout: Some(panel_layout),
+                vertex: wgpu::VertexState {
+                    module: panel_shader,
+                    entry_point: Some("vs_panel"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<PanelQuad>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &PANEL,
+                    })],
+                },
+                primitive: Default::default(),
+                // Hidden by what stands in front of it; written nowhere (drawn last).
+                depth_stencil: depth_state(false, wgpu::CompareFunction::GreaterEqual),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: panel_shader,
+                    entry_point: Some("fs_panel"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format,
+                        blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
             Pipelines {
+                panel,
                 mesh: cloud(
                     "cloud mesh",
                     "vs_mesh",
@@ -757,6 +903,11 @@ impl OperatorView {
         }
         self.batch
             .upload(&self.gpu, &mut self.overlay_instances, &[]);
+        self.panel_quads.clear();
+        self.panel_quads
+            .extend(overlays.panels.iter().map(OverlayPanel::quad));
+        self.panel_buffer
+            .write(&self.gpu, bytemuck::cast_slice(&self.panel_quads));
         self.quads.clear();
         if let Some(hud) = &overlays.hud {
             let cell_w = (font::GLYPH_W + 1) as f32 * HUD_FONT_PX;
@@ -800,6 +951,31 @@ impl OperatorView {
         }
         self.quad_buffer
             .write(&self.gpu, bytemuck::cast_slice(&self.quads));
+    }
+
+    /// Registers a texture (filterable, sampled in the fragment stage) that
+    /// [`Overlays::panels`] can show; it is drawn from whatever the texture holds at
+    /// each render.
+    pub fn add_panel(&mut self, texture: &wgpu::TextureView) -> PanelId {
+        let group = self
+            .gpu
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("panel texture"),
+                layout: &self.panel_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: wgpu::BindingResource::TextureView(texture),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::Sampler(&self.panel_sampler),
+                    },
+                ],
+            });
+        self.panel_groups.push(group);
+        PanelId(self.panel_groups.len() - 1)
     }
 
     /// Draws the cloud of `source` (its last rendered RGB-D frame, still on the GPU) and
@@ -872,6 +1048,17 @@ impl OperatorView {
         {
             return Err(RenderError::Invalid(format!(
                 "a {w}x{h} camera frame is outside what the cloud draws (at least 2x2)"
+            )));
+        }
+        if let Some(p) = overlays
+            .panels
+            .iter()
+            .find(|p| p.panel.0 >= self.panel_groups.len())
+        {
+            return Err(RenderError::Invalid(format!(
+                "panel {} was not added to this view ({} were)",
+                p.panel.0,
+                self.panel_groups.len()
             )));
         }
         self.bind_source(source);
@@ -956,6 +1143,14 @@ impl OperatorView {
                 pass.set_bind_group(1, &self.text_group, &[]);
                 pass.set_vertex_buffer(0, self.quad_buffer.buffer.slice(..));
                 pass.draw(0..6, 0..self.quads.len() as u32);
+            }
+            if !overlays.panels.is_empty() {
+                pass.set_pipeline(&p.panel);
+                pass.set_vertex_buffer(0, self.panel_buffer.buffer.slice(..));
+                for (k, panel) in overlays.panels.iter().enumerate() {
+                    pass.set_bind_group(1, &self.panel_groups[panel.panel.0], &[]);
+                    pass.draw(0..6, k as u32..k as u32 + 1);
+                }
             }
         }
         self.gpu.queue.submit([encoder.finish()]);
