@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
 
 /// The runtime's manifest, built when needed; `None` (the test skips, saying why) when
@@ -181,7 +182,8 @@ struct Remote {
 const REMOTE_DATA: usize = 376;
 const HEAD: usize = 8;
 const RIGHT: usize = HEAD + 128 + 120;
-/// Offsets in `r_remote_controller_data`.
+/// Offsets in `r_remote_controller_data` (`xrt_pose`: the quaternion x, y, z, w first).
+const POSE_ORIENTATION: usize = 0;
 const POSE_POSITION: usize = 16;
 const TRIGGER_VALUE: usize = 72;
 const ACTIVE: usize = 105;
@@ -214,6 +216,13 @@ impl Remote {
         self.data[at..at + 4].copy_from_slice(&v.to_le_bytes());
     }
 
+    /// Turns the right controller (it keeps the orientation in later sends).
+    fn aim(&mut self, q: &UnitQuaternion<f64>) {
+        for (k, v) in [q.i, q.j, q.k, q.w].into_iter().enumerate() {
+            self.set_f32(RIGHT + POSE_ORIENTATION + 4 * k, v as f32);
+        }
+    }
+
     fn right(&mut self, position: [f32; 3], trigger: f32, a: bool) {
         self.data[RIGHT + ACTIVE] = 1;
         for (k, v) in position.iter().enumerate() {
@@ -222,6 +231,17 @@ impl Remote {
         self.set_f32(RIGHT + TRIGGER_VALUE, trigger);
         self.data[RIGHT + A_CLICK] = u8::from(a);
         self.stream.write_all(&self.data).unwrap();
+    }
+}
+
+/// A child process killed when the test ends, failed or not (a failed wait must not
+/// leave a headset session running).
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
     }
 }
 
@@ -269,8 +289,18 @@ fn xyz(v: &Value) -> [f64; 3] {
     [0, 1, 2].map(|k| v[k].as_f64().unwrap())
 }
 
+/// `[x, y, z, qx, qy, qz, qw]` as a pose.
+fn pose(v: &Value) -> Isometry3<f64> {
+    let f = |k: usize| v[k].as_f64().unwrap();
+    Isometry3::from_parts(
+        Translation3::new(f(0), f(1), f(2)),
+        UnitQuaternion::from_quaternion(Quaternion::new(f(6), f(3), f(4), f(5))),
+    )
+}
+
 #[test]
-fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_episode() {
+fn a_controller_through_the_runtime_moves_the_gripper_closes_it_records_an_episode_and_clicks_the_panel()
+ {
     let Some(manifest) = runtime() else { return };
     let dir = common::temp_dir("xr", "input");
     let config = dir.join("config");
@@ -283,7 +313,7 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
     .unwrap();
     let status_file = dir.join("status.json");
     let data = dir.join("dataset");
-    let mut child = teleop(&manifest, &config, "100000")
+    let child = teleop(&manifest, &config, "100000")
         .env("P_OVERRIDE_ACTIVE_CONFIG", "remote")
         .arg("--out")
         .arg(&data)
@@ -293,12 +323,14 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let mut remote = Remote::connect(port, &mut child);
+    let mut child = Killed(child);
+    let child = &mut child.0;
+    let mut remote = Remote::connect(port, child);
     let start = [0.2f32, 1.2, -0.4];
     // The runtime reports the grip where the driver put it, and the hand engages there.
     let engaged = wait(
         &status_file,
-        &mut child,
+        child,
         "the grip at its first pose",
         || remote.right(start, 0.0, false),
         |s| {
@@ -317,7 +349,7 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
     let moved = [start[0] + 0.08, start[1] + 0.05, start[2]];
     let s = wait(
         &status_file,
-        &mut child,
+        child,
         "the gripper to follow the hand and close",
         || remote.right(moved, 1.0, false),
         |s| {
@@ -351,28 +383,114 @@ fn a_controller_through_the_runtime_moves_the_gripper_closes_it_and_records_an_e
     // is judged and kept where its verdict sends it.
     let _ = wait(
         &status_file,
-        &mut child,
+        child,
         "recording",
         || remote.right(moved, 0.0, true),
         |s| s["status"]["recording"] == true,
     );
     let _ = wait(
         &status_file,
-        &mut child,
+        child,
         "ticks recorded",
         || remote.right(moved, 0.0, false),
         |s| s["status"]["tick"].as_u64() >= Some(5) || s["status"]["last"].is_object(),
     );
     let done = wait(
         &status_file,
-        &mut child,
+        child,
         "the episode to be judged",
         || remote.right(moved, 0.0, true),
         |s| s["status"]["last"].is_object() && s["status"]["judging"] == false,
     );
-    remote.right(moved, 0.0, false);
+    // The panel: the ray from the grip, aimed at the record button, puts the pointer
+    // there; the trigger clicks it (recording starts) and leaves the gripper open.
+    let shown = wait(
+        &status_file,
+        child,
+        "the panel's record button",
+        || remote.right(moved, 0.0, false),
+        |s| s["panel"]["record_button"].is_array() && s["panel"]["room_from_panel"].is_array(),
+    );
+    // Aimed at the button as the panel last drew it (its layout follows the status, so
+    // the aim follows the latest drawing until the pointer is on the button's centre).
+    let hand = Point3::new(
+        f64::from(moved[0]),
+        f64::from(moved[1]),
+        f64::from(moved[2]),
+    );
+    let centre = |s: &Value| -> Option<[f64; 2]> {
+        let b = &s["panel"]["record_button"];
+        Some([
+            (b[0].as_f64()? + b[2].as_f64()?) / 2.0,
+            (b[1].as_f64()? + b[3].as_f64()?) / 2.0,
+        ])
+    };
+    let aim = |s: &Value| -> Option<UnitQuaternion<f64>> {
+        let p = &s["panel"];
+        let room_from_panel = pose(&p["room_from_panel"]);
+        let points = [0, 1].map(|k| p["size_points"][k].as_f64().unwrap());
+        let size = [0, 1].map(|k| p["size_m"][k].as_f64().unwrap());
+        let c = centre(s)?;
+        let local = Point3::new(
+            (c[0] / points[0] - 0.5) * size[0],
+            (0.5 - c[1] / points[1]) * size[1],
+            0.0,
+        );
+        let towards = (room_from_panel * local - hand).normalize();
+        UnitQuaternion::rotation_between(&-Vector3::z(), &towards)
+    };
+    assert!(
+        shown["panel"]["pointer"].is_null(),
+        "the ray starts off the panel"
+    );
+    let on = wait(
+        &status_file,
+        child,
+        "the pointer on the record button",
+        || {
+            if let Some(q) = status(&status_file).as_ref().and_then(aim) {
+                remote.aim(&q);
+            }
+            remote.right(moved, 0.0, false);
+        },
+        |s| {
+            let (Some(c), Some(x), Some(y)) = (
+                centre(s),
+                s["panel"]["pointer"][0].as_f64(),
+                s["panel"]["pointer"][1].as_f64(),
+            ) else {
+                return false;
+            };
+            (x - c[0]).abs() < 2.0 && (y - c[1]).abs() < 2.0
+        },
+    );
+    assert_eq!(on["status"]["recording"], false);
+    let _ = wait(
+        &status_file,
+        child,
+        "the trigger pulled on the panel",
+        || remote.right(moved, 1.0, false),
+        |s| s["trigger"].as_f64() == Some(1.0),
+    );
+    let clicked = wait(
+        &status_file,
+        child,
+        "the click to start recording",
+        || remote.right(moved, 0.0, false),
+        |s| s["panel"]["clicks"].as_u64() >= Some(1) && s["status"]["recording"] == true,
+    );
+    let gap = clicked["gripper_gap_m"].as_f64().unwrap();
+    assert!(
+        gap > 0.03,
+        "the trigger on the panel closed the gripper: gap {gap} m"
+    );
     child.kill().unwrap();
     let _ = child.wait();
+    assert_eq!(
+        clicked["validation_errors"], 0,
+        "validation errors while clicking: {}",
+        clicked["validation_messages"]
+    );
     assert_eq!(
         done["validation_errors"], 0,
         "validation errors while driving: {}",

@@ -105,7 +105,7 @@ pub struct Overlays {
     pub points: Vec<OverlayPoint>,
     /// Arrows: a policy's commanded velocity.
     pub arrows: Vec<OverlayArrow>,
-    /// Textured rectangles in the scene (a headset's UI panels), drawn last.
+    /// Textured rectangles in the scene (a headset's UI panels).
     pub panels: Vec<OverlayPanel>,
 }
 
@@ -752,8 +752,8 @@ impl OperatorView {
                     })],
                 },
                 primitive: Default::default(),
-                // Hidden by what stands in front of it; written nowhere (drawn last).
-                depth_stencil: depth_state(false, wgpu::CompareFunction::GreaterEqual),
+                // Hidden by what stands in front of it, and hides what is behind it.
+                depth_stencil: depth_state(true, wgpu::CompareFunction::GreaterEqual),
                 multisample: Default::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: panel_shader,
@@ -1135,6 +1135,16 @@ impl OperatorView {
                     pass.draw(0..w * h, 0..1);
                 }
             }
+            // The panels after the cloud (which hides them where it is nearer) and
+            // before the overlays (a pointer on a panel is drawn over it).
+            if !overlays.panels.is_empty() {
+                pass.set_pipeline(&p.panel);
+                pass.set_vertex_buffer(0, self.panel_buffer.buffer.slice(..));
+                for (k, panel) in overlays.panels.iter().enumerate() {
+                    pass.set_bind_group(1, &self.panel_groups[panel.panel.0], &[]);
+                    pass.draw(0..6, k as u32..k as u32 + 1);
+                }
+            }
             pass.set_pipeline(&p.overlay);
             self.batch
                 .draw(&mut pass, &self.meshes, &self.overlay_instances.buffer);
@@ -1143,14 +1153,6 @@ impl OperatorView {
                 pass.set_bind_group(1, &self.text_group, &[]);
                 pass.set_vertex_buffer(0, self.quad_buffer.buffer.slice(..));
                 pass.draw(0..6, 0..self.quads.len() as u32);
-            }
-            if !overlays.panels.is_empty() {
-                pass.set_pipeline(&p.panel);
-                pass.set_vertex_buffer(0, self.panel_buffer.buffer.slice(..));
-                for (k, panel) in overlays.panels.iter().enumerate() {
-                    pass.set_bind_group(1, &self.panel_groups[panel.panel.0], &[]);
-                    pass.draw(0..6, k as u32..k as u32 + 1);
-                }
             }
         }
         self.gpu.queue.submit([encoder.finish()]);

@@ -20,9 +20,8 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
 use super::input::{FreeCamera, HandTarget};
-use super::learner::{
-    BackgroundEvaluation, BackgroundTraining, EvaluationProgress, TrainingProgress,
-};
+use super::learner::BackgroundTraining;
+use super::panel::{Learner, LearnerView, PanelActions};
 use super::session::{Driver, HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
 use super::{FrameStats, TeleopReport};
 
@@ -195,19 +194,8 @@ struct Desktop {
     started: Instant,
     options: DesktopOptions,
     show_mind: bool,
-    /// The dataset episodes are recorded into (the learner trains on it).
-    dataset: Option<std::path::PathBuf>,
-    training: Option<BackgroundTraining>,
-    /// The last finished training run's curves (the panel keeps showing them).
-    last_training: Option<TrainingProgress>,
-    train_steps: u64,
-    learner_note: String,
-    /// The model the session replays (given, or trained in the panel).
-    model: Option<std::path::PathBuf>,
-    evaluation: Option<BackgroundEvaluation>,
-    eval_episodes: u64,
-    /// The last finished (or stopped) evaluation's table.
-    last_eval: Option<(crate::eval::EvalSummary, bool)>,
+    /// Training on the dataset episodes are recorded into, and evaluating the model.
+    learner: Learner,
     status_written: Option<Instant>,
     circle_centre: Option<(u64, Vector3<f64>)>,
 }
@@ -317,16 +305,13 @@ impl Desktop {
             last_event: None,
             started: Instant::now(),
             show_mind: true,
-            dataset,
-            training: None,
-            last_training: None,
-            train_steps: options.train_steps.unwrap_or(400),
-            learner_note: String::new(),
-            model: options.model.clone(),
-            evaluation: None,
-            eval_episodes: options.eval_episodes.unwrap_or(20),
+            learner: Learner::new(
+                dataset,
+                options.model.clone(),
+                options.train_steps.unwrap_or(400),
+                options.eval_episodes.unwrap_or(20),
+            ),
             options,
-            last_eval: None,
             status_written: None,
             circle_centre: None,
         })
@@ -394,32 +379,14 @@ impl Desktop {
         let status = self.status.clone();
         let task = self.task.clone();
         let hand_closed = self.hand.as_ref().is_some_and(|h| h.closed);
-        let learner = LearnerView {
-            dataset: self.dataset.is_some(),
-            progress: self.training.as_ref().map(BackgroundTraining::progress),
-            last_training: self.last_training.clone(),
-            steps: self.train_steps,
-            note: self.learner_note.clone(),
-            model: self.model.as_ref().map(|m| m.display().to_string()),
-            evaluation: self.evaluation.as_ref().map(BackgroundEvaluation::progress),
-            eval_episodes: self.eval_episodes,
-            last_eval: self.last_eval.clone(),
-        };
+        let learner = self.learner.view();
         let output = self.egui_ctx.run_ui(raw, |ui| {
             actions = draw_ui(ui, &task, &status, hand_closed, &learner);
         });
-        self.learn(&actions);
+        self.learner
+            .apply(&actions.panel, &self.session, &self.task);
         self.egui_state
             .handle_platform_output(&self.window, output.platform_output);
-        let mut textures = output.textures_delta;
-        for (id, deltas) in &textures.set {
-            for delta in deltas {
-                self.egui_renderer
-                    .update_texture(&self.gpu.device, &self.gpu.queue, *id, delta);
-            }
-        }
-        let freed: Vec<egui::TextureId> = textures.free.iter().copied().collect();
-        textures.clear();
         let quit = actions.quit;
         let view_px = (
             (actions.view_size.x * pixels_per_point).round().max(1.0) as u32,
@@ -484,52 +451,19 @@ impl Desktop {
             }],
         )?;
 
-        let screen = egui_wgpu::ScreenDescriptor {
-            size_in_pixels: [self.surface_config.width, self.surface_config.height],
+        super::panel::paint(
+            &mut self.egui_renderer,
+            &self.gpu,
+            &self.egui_ctx,
+            output.shapes,
+            &output.textures_delta,
             pixels_per_point,
-        };
-        let jobs = self.egui_ctx.tessellate(output.shapes, pixels_per_point);
-        let mut encoder =
-            self.gpu
-                .device
-                .create_command_encoder(&vril_render::wgpu::CommandEncoderDescriptor {
-                    label: Some("teleop window"),
-                });
-        let extra = self.egui_renderer.update_buffers(
-            &self.gpu.device,
-            &self.gpu.queue,
-            &mut encoder,
-            &jobs,
-            &screen,
+            [self.surface_config.width, self.surface_config.height],
+            &target_view,
+            None,
         );
-        {
-            let pass = encoder.begin_render_pass(&vril_render::wgpu::RenderPassDescriptor {
-                label: Some("egui"),
-                color_attachments: &[Some(vril_render::wgpu::RenderPassColorAttachment {
-                    view: &target_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: vril_render::wgpu::Operations {
-                        load: vril_render::wgpu::LoadOp::Load,
-                        store: vril_render::wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            let mut pass = pass.forget_lifetime();
-            self.egui_renderer.render(&mut pass, &jobs, &screen);
-        }
-        self.gpu
-            .queue
-            .submit(extra.into_iter().chain([encoder.finish()]));
         self.window.pre_present_notify();
         self.gpu.queue.present(frame);
-        for id in &freed {
-            self.egui_renderer.free_texture(id);
-        }
         if self.options.status_file.is_some()
             && self
                 .status_written
@@ -540,123 +474,28 @@ impl Desktop {
         }
         if let Some((at, data, model)) = &self.options.train_at_frame
             && self.stats.frames == *at
-            && self.training.is_none()
+            && self.learner.training.is_none()
         {
-            self.training = Some(BackgroundTraining::start(
+            self.learner.training = Some(BackgroundTraining::start(
                 data.clone(),
                 model.clone(),
                 1_000_000,
             )?);
         }
-        if let Some(t) = &self.training {
+        if let Some(t) = &self.learner.training {
             self.stats.training_steps = t.steps()[0];
         }
         let took = frame_start.elapsed();
         self.stats.record(
             took,
             self.status.real_time_factor,
-            self.training.as_ref().is_some_and(|t| !t.finished()),
+            self.learner.training_now(),
         );
         if let Some(s) = self.stride.as_mut() {
             self.view.stride = s.observe(took.as_secs_f64());
         }
         self.stats.stride = self.view.stride;
         Ok(!quit)
-    }
-
-    /// Starts, stops and finishes background training and evaluation as the panel asked.
-    fn learn(&mut self, a: &UiActions) {
-        self.evaluate(a);
-        self.train_steps = a.train_steps.unwrap_or(self.train_steps);
-        if a.train
-            && self
-                .training
-                .as_ref()
-                .is_none_or(BackgroundTraining::finished)
-            && let Some(data) = &self.dataset
-        {
-            // Beside the dataset: DATASET.model.
-            let model = data.with_extension("model");
-            match BackgroundTraining::start(data.clone(), model, self.train_steps) {
-                Ok(t) => {
-                    self.training = Some(t);
-                    self.learner_note = "training...".into();
-                }
-                Err(e) => self.learner_note = format!("training: {e:#}"),
-            }
-        }
-        if a.stop_training
-            && let Some(t) = &self.training
-        {
-            t.stop();
-        }
-        // The curves are copied only once the run has ended.
-        let done = self
-            .training
-            .as_ref()
-            .filter(|t| t.finished())
-            .and_then(|t| {
-                let p = t.progress();
-                p.finished.clone().map(|f| (f, t.model.clone(), p))
-            });
-        if let Some((result, model, progress)) = done {
-            self.training = None;
-            self.last_training = Some(progress);
-            self.learner_note = match result {
-                Ok(summary) => match super::policy_maker(&model) {
-                    Ok(maker) => {
-                        self.session.set_policy(maker);
-                        self.model = Some(model.clone());
-                        format!(
-                            "trained {} steps (validation loss {}): P replays it",
-                            summary.steps,
-                            summary
-                                .validation_loss
-                                .map_or("-".into(), |v| format!("{v:.3}"))
-                        )
-                    }
-                    Err(e) => format!("the model: {e:#}"),
-                },
-                Err(e) => format!("training failed: {e}"),
-            };
-        }
-    }
-
-    /// Starts, stops and finishes the evaluation of the replayed model on test states.
-    fn evaluate(&mut self, a: &UiActions) {
-        self.eval_episodes = a.eval_episodes.unwrap_or(self.eval_episodes);
-        if a.evaluate
-            && self.evaluation.is_none()
-            && let Some(model) = &self.model
-        {
-            let started = self
-                .task
-                .parse::<vril_sim::tasks::TaskName>()
-                .map_err(anyhow::Error::from)
-                .and_then(|task| {
-                    BackgroundEvaluation::start(model.clone(), task, self.eval_episodes)
-                });
-            match started {
-                Ok(e) => {
-                    self.evaluation = Some(e);
-                    self.last_eval = None;
-                }
-                Err(e) => self.learner_note = format!("evaluation: {e:#}"),
-            }
-        }
-        if a.stop_evaluation
-            && let Some(e) = &self.evaluation
-        {
-            e.stop();
-        }
-        let done = self.evaluation.as_ref().and_then(|e| e.progress().finished);
-        if let Some(result) = done {
-            self.evaluation = None;
-            match result {
-                Ok(report) => self.last_eval = Some((report.summary, report.complete)),
-                Err(e) => self.learner_note = format!("evaluation failed: {e}"),
-            }
-        }
     }
 
     /// The report so far.
@@ -668,16 +507,7 @@ impl Desktop {
             self.hand.as_ref().map(|h| h.world_from_target),
             self.scene.as_deref(),
         );
-        let training = self.training.as_ref().map(BackgroundTraining::steps);
-        let evaluating = self.evaluation.as_ref().map(BackgroundEvaluation::judged);
-        report.learner = Some(super::LearnerStatus {
-            training,
-            model: self.model.as_ref().map(|m| m.display().to_string()),
-            note: self.learner_note.clone(),
-            evaluating,
-            evaluation: self.last_eval.as_ref().map(|(s, _)| s.clone()),
-            evaluation_complete: self.last_eval.as_ref().is_some_and(|(_, c)| *c),
-        });
+        report.learner = Some(self.learner.status());
         report
     }
 
@@ -739,11 +569,11 @@ impl Desktop {
         let episode = self.status.episode;
         let hand_moves = a.drag != egui::Vec2::ZERO || a.depth != 0.0 || a.trigger;
         if self.status.driver.automatic() {
-            if hand_moves || a.take_over {
+            if hand_moves || a.panel.take_over {
                 // Any move of the hand takes over from the policy or the playback.
                 self.session.request(Request::TakeOver);
             }
-            for r in &a.requests {
+            for r in &a.panel.requests {
                 self.session.request(r.clone());
             }
             return;
@@ -771,7 +601,7 @@ impl Desktop {
                 }
             }
         }
-        for r in &a.requests {
+        for r in &a.panel.requests {
             self.session.request(r.clone());
         }
     }
@@ -809,104 +639,28 @@ struct UiActions {
     depth: f64,
     trigger: bool,
     clutch: bool,
-    take_over: bool,
     toggle_mind: bool,
-    train: bool,
-    stop_training: bool,
-    train_steps: Option<u64>,
-    evaluate: bool,
-    stop_evaluation: bool,
-    eval_episodes: Option<u64>,
-    requests: Vec<Request>,
+    /// The panel's buttons, and the keys that do what they do.
+    panel: PanelActions,
     quit: bool,
 }
 
+/// How the desktop's input works (the panel's last lines).
+const DESKTOP_CONTROLS: &[&str] = &[
+    "left drag: move the target (Ctrl: turn it)",
+    "wheel over the view: zoom (Shift: target depth)",
+    "right drag: orbit   middle drag: pan",
+    "W A S D Q E: fly   arrows: head",
+    "Space: trigger   C (hold): clutch",
+    "P: replay the policy   T or any drag: take over",
+    "L: train on the dataset / stop   V: evaluate / stop",
+    "M: the policy's mind on/off (feature points magenta, predicted",
+    "gripper orange / truth white, final violet, object yellow, velocity green)",
+    "Esc: quit",
+];
+
 /// Fly speed (m per frame a key is held).
 const FLY_STEP_M: f64 = 0.01;
-
-/// What the learner section shows.
-struct LearnerView {
-    dataset: bool,
-    progress: Option<TrainingProgress>,
-    last_training: Option<TrainingProgress>,
-    steps: u64,
-    note: String,
-    model: Option<String>,
-    evaluation: Option<EvaluationProgress>,
-    eval_episodes: u64,
-    last_eval: Option<(crate::eval::EvalSummary, bool)>,
-}
-
-/// The success table of an evaluation, as `vril eval` prints it (wrapped lines: the
-/// panel is narrow).
-fn eval_table(ui: &mut egui::Ui, s: &crate::eval::EvalSummary, planned: u64, complete: bool) {
-    ui.label(if complete {
-        format!("{} test episodes", s.episodes)
-    } else {
-        format!("{} of {planned} test episodes", s.episodes)
-    });
-    ui.strong(format!(
-        "success {}/{} = {:.1}%, 95% Wilson {:.1}-{:.1}%",
-        s.successes,
-        s.episodes,
-        100.0 * s.success_rate,
-        100.0 * s.wilson_95[0],
-        100.0 * s.wilson_95[1]
-    ));
-    ui.label(format!("mean length {:.1} ticks", s.mean_length_ticks));
-    for (mode, count) in &s.failure_modes {
-        ui.label(format!("failure: {mode}: {count}"));
-    }
-    if s.unexplained_failures > 0 {
-        ui.label(format!(
-            "failure without a named mode: {}",
-            s.unexplained_failures
-        ));
-    }
-}
-
-/// The loss curves of a training run (egui_plot, log scale): every term of Eq. 7 per
-/// step, and the validation loss.
-fn loss_plot(ui: &mut egui::Ui, p: &TrainingProgress, height: f32) {
-    use egui_plot::{Legend, Line, Plot, PlotPoints, Points};
-    let log = |curve: &[[f64; 2]]| -> Vec<[f64; 2]> {
-        curve
-            .iter()
-            .filter(|q| q[1] > 0.0 && q[1].is_finite())
-            .map(|q| [q[0], q[1].log10()])
-            .collect()
-    };
-    Plot::new("learner losses")
-        .height(height)
-        .legend(
-            Legend::default()
-                .text_style(egui::TextStyle::Small)
-                .background_alpha(0.5)
-                .follow_insertion_order(true),
-        )
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .y_axis_formatter(|mark, _| {
-            let v = 10f64.powf(mark.value);
-            if (0.01..100.0).contains(&v) {
-                format!("{v:.2}")
-            } else {
-                format!("{v:.0e}")
-            }
-        })
-        .show(ui, |plot| {
-            plot.line(Line::new("total", PlotPoints::from(log(&p.train))).width(2.0));
-            for (name, curve) in &p.terms {
-                plot.line(Line::new(name.clone(), PlotPoints::from(log(curve))).width(1.0));
-            }
-            plot.points(
-                Points::new("validation", PlotPoints::from(log(&p.validation)))
-                    .radius(3.0)
-                    .color(egui::Color32::WHITE),
-            );
-        });
-}
 
 fn draw_ui(
     ui: &mut egui::Ui,
@@ -920,189 +674,7 @@ fn draw_ui(
         .resizable(false)
         .exact_size(PANEL_WIDTH)
         .show(ui, |ui| {
-            ui.heading("vril teleop");
-            ui.label(format!("task: {task}"));
-            ui.label(format!("initial state: train seed {}", status.seed));
-            ui.label(format!(
-                "tick {} / {}",
-                status.tick, status.time_limit_ticks
-            ));
-            ui.label(if status.judging {
-                "judging...".to_owned()
-            } else if status.recording {
-                "RECORDING".to_owned()
-            } else {
-                "not recording".to_owned()
-            });
-            match status.success_now {
-                Some(true) => ui.colored_label(egui::Color32::GREEN, "success test passes"),
-                Some(false) => ui.label("success test: not yet"),
-                None => ui.label(" "),
-            };
-            ui.label(format!(
-                "gripper: {}",
-                if closed { "closed" } else { "open" }
-            ));
-            ui.label(format!("governor interventions: {}", status.interventions));
-            ui.label(format!(
-                "physics: {:.2}x real time",
-                status.real_time_factor
-            ));
-            ui.label(format!("episodes kept: {}", status.kept));
-            if let Some(last) = &status.last {
-                ui.label(format!(
-                    "last: {} ({} ticks): {}",
-                    if last.success { "success" } else { "failure" },
-                    last.ticks,
-                    last.detail
-                ));
-            }
-            if let Some(e) = &status.error {
-                ui.colored_label(egui::Color32::LIGHT_RED, e);
-            }
-            ui.separator();
-            ui.horizontal(|ui| {
-                if status.recording {
-                    if ui.button("Stop (Enter)").clicked() {
-                        a.requests.push(Request::StopRecording);
-                    }
-                } else if ui.button("Record (Enter)").clicked() {
-                    a.requests.push(Request::StartRecording);
-                }
-                if ui.button("Reset (R)").clicked() {
-                    a.requests.push(Request::Reset);
-                }
-            });
-            ui.horizontal(|ui| {
-                if status.driver.automatic() {
-                    if ui.button("Take over (T)").clicked() {
-                        a.take_over = true;
-                    }
-                } else if ui.button("Replay policy (P)").clicked() {
-                    a.requests.push(Request::Replay);
-                }
-            });
-            ui.label(match (status.driver, status.took_over_at) {
-                (Driver::Policy, _) => "the policy drives".to_owned(),
-                (Driver::Playback, _) => match &status.playing {
-                    Some(p) => format!("playing {} (tick {} / {})", p.file, p.tick, p.ticks),
-                    None => "playing back".to_owned(),
-                },
-                (Driver::Person, Some(t)) => format!("you took over at tick {t}"),
-                (Driver::Person, None) => "you drive".to_owned(),
-            });
-            ui.separator();
-            ui.strong("learner");
-            if learner.dataset {
-                let mut steps = learner.steps;
-                ui.horizontal(|ui| {
-                    ui.label("steps");
-                    ui.add(egui::DragValue::new(&mut steps).range(10..=100_000));
-                    match &learner.progress {
-                        Some(_) => {
-                            if ui.button("Stop training (L)").clicked() {
-                                a.stop_training = true;
-                            }
-                        }
-                        None => {
-                            if ui.button("Train (L)").clicked() {
-                                a.train = true;
-                            }
-                        }
-                    }
-                });
-                if steps != learner.steps {
-                    a.train_steps = Some(steps);
-                }
-                if let Some(p) = &learner.progress {
-                    ui.add(
-                        egui::ProgressBar::new(p.step as f32 / p.steps.max(1) as f32)
-                            .text(format!("step {} / {}", p.step, p.steps)),
-                    );
-                }
-                if let Some(p) = learner.progress.as_ref().or(learner.last_training.as_ref()) {
-                    loss_plot(ui, p, 170.0);
-                    if let Some(v) = p.validation.last() {
-                        ui.label(format!("validation loss {:.3}", v[1]));
-                    }
-                }
-                if !learner.note.is_empty() {
-                    ui.label(&learner.note);
-                }
-                if learner.model.is_some() {
-                    let mut episodes = learner.eval_episodes;
-                    ui.horizontal(|ui| {
-                        ui.label("test states");
-                        ui.add(egui::DragValue::new(&mut episodes).range(1..=1000));
-                        if learner.evaluation.is_some() {
-                            if ui.button("Stop (V)").clicked() {
-                                a.stop_evaluation = true;
-                            }
-                        } else if ui.button("Evaluate (V)").clicked() {
-                            a.evaluate = true;
-                        }
-                    });
-                    if episodes != learner.eval_episodes {
-                        a.eval_episodes = Some(episodes);
-                    }
-                    if let Some(p) = &learner.evaluation {
-                        ui.add(
-                            egui::ProgressBar::new(
-                                p.results.len() as f32 / p.episodes.max(1) as f32,
-                            )
-                            .text(format!(
-                                "episode {} / {}",
-                                p.results.len(),
-                                p.episodes
-                            )),
-                        );
-                        eval_table(ui, &p.summary(), p.episodes, false);
-                    } else if let Some((s, complete)) = &learner.last_eval {
-                        eval_table(ui, s, s.episodes, *complete);
-                    }
-                }
-                egui::CollapsingHeader::new(format!("dataset: {} episodes", status.episodes.len()))
-                    .show(ui, |ui| {
-                        egui::ScrollArea::vertical()
-                            .max_height(140.0)
-                            .show(ui, |ui| {
-                                for e in status.episodes.iter().rev() {
-                                    ui.horizontal(|ui| {
-                                        ui.label(format!(
-                                            "{} {} {} {} tk {}",
-                                            e.split,
-                                            e.seed,
-                                            e.operator,
-                                            e.length_ticks,
-                                            if e.success { "ok" } else { "failed" }
-                                        ));
-                                        if ui.small_button("open").clicked() {
-                                            a.requests.push(Request::Open(e.file.clone()));
-                                        }
-                                        if ui.small_button("exclude").clicked() {
-                                            a.requests.push(Request::Exclude(e.file.clone()));
-                                        }
-                                        if ui.small_button("delete").clicked() {
-                                            a.requests.push(Request::Delete(e.file.clone()));
-                                        }
-                                    });
-                                }
-                            });
-                    });
-            } else {
-                ui.label("start with --out DATASET to record and train");
-            }
-            ui.separator();
-            ui.label("left drag: move the target (Ctrl: turn it)");
-            ui.label("wheel over the view: zoom (Shift: target depth)");
-            ui.label("right drag: orbit   middle drag: pan");
-            ui.label("W A S D Q E: fly   arrows: head");
-            ui.label("Space: trigger   C (hold): clutch");
-            ui.label("P: replay the policy   T or any drag: take over");
-            ui.label("L: train on the dataset / stop   V: evaluate / stop");
-            ui.label("M: the policy's mind on/off (feature points magenta, predicted");
-            ui.label("gripper orange / truth white, final violet, object yellow, velocity green)");
-            ui.label("Esc: quit");
+            a.panel = super::panel::contents(ui, task, status, closed, learner, DESKTOP_CONTROLS);
         });
     egui::CentralPanel::no_frame().show(ui, |ui| {
         let size = ui.available_size();
@@ -1152,32 +724,32 @@ fn draw_ui(
         a.trigger = i.key_pressed(Key::Space);
         a.clutch = i.key_down(Key::C);
         if i.key_pressed(Key::Enter) {
-            a.requests.push(if status.recording {
+            a.panel.requests.push(if status.recording {
                 Request::StopRecording
             } else {
                 Request::StartRecording
             });
         }
         if i.key_pressed(Key::R) {
-            a.requests.push(Request::Reset);
+            a.panel.requests.push(Request::Reset);
         }
         if i.key_pressed(Key::P) {
-            a.requests.push(Request::Replay);
+            a.panel.requests.push(Request::Replay);
         }
-        a.take_over |= i.key_pressed(Key::T);
+        a.panel.take_over |= i.key_pressed(Key::T);
         a.toggle_mind = i.key_pressed(Key::M);
-        if i.key_pressed(Key::L) && learner.dataset {
-            if learner.progress.is_some() {
-                a.stop_training = true;
+        if i.key_pressed(Key::L) && learner.has_dataset() {
+            if learner.training() {
+                a.panel.stop_training = true;
             } else {
-                a.train = true;
+                a.panel.train = true;
             }
         }
-        if i.key_pressed(Key::V) && learner.model.is_some() {
-            if learner.evaluation.is_some() {
-                a.stop_evaluation = true;
+        if i.key_pressed(Key::V) && learner.has_model() {
+            if learner.evaluating() {
+                a.panel.stop_evaluation = true;
             } else {
-                a.evaluate = true;
+                a.panel.evaluate = true;
             }
         }
         let turn = |k: Key| if i.key_pressed(k) { HEAD_STEP_RAD } else { 0.0 };
@@ -1186,7 +758,7 @@ fn draw_ui(
             turn(Key::ArrowDown) - turn(Key::ArrowUp),
         );
         if pan != 0.0 || tilt != 0.0 {
-            a.requests.push(Request::TurnHead { pan, tilt });
+            a.panel.requests.push(Request::TurnHead { pan, tilt });
         }
         a.quit = i.key_pressed(Key::Escape);
     });

@@ -17,10 +17,15 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use vril_render::projection::openxr_from_optical;
-use vril_render::{CloudStyle, Eye, OperatorView, Overlays, RgbdTarget, SceneRenderer, ViewCamera};
+use vril_render::{
+    CloudStyle, Eye, OperatorView, OverlayArrow, OverlayPoint, Overlays, RgbdTarget, SceneRenderer,
+    ViewCamera,
+};
 use vril_sim::Arm;
 
+use super::headset_panel::{HEADSET_CONTROLS, HeadsetPanel};
 use super::input::HandTarget;
+use super::panel::{Learner, PanelActions};
 use super::session::{Request, Session, SessionConfig, Status};
 use crate::xr::session::world_from_openxr_axes;
 use crate::xr::{ControllerState, XrHeadset, XrOptions};
@@ -46,7 +51,16 @@ pub struct HeadsetOptions {
     /// Write the run's state here (atomically) five times a second, for programs that
     /// watch the session (tests wait on it instead of sleeping).
     pub status_file: Option<PathBuf>,
+    /// The model directory the session replays (`--policy`): the panel evaluates it.
+    pub model: Option<PathBuf>,
+    /// The learner's training steps to start with (the panel can change them).
+    pub train_steps: Option<u64>,
+    /// Test states the panel's evaluation runs, to start with.
+    pub eval_episodes: Option<u64>,
 }
+
+/// The colour of the controller's ray and its pointer on the panel (linear RGBA).
+const RAY_COLOUR: [f32; 4] = [0.95, 0.95, 1.0, 0.9];
 
 /// What a headset run did (`--json` prints it as one object).
 #[derive(Clone, Debug, serde::Serialize)]
@@ -95,6 +109,8 @@ pub struct XrReport {
     pub captured: Vec<PathBuf>,
     /// Episodes kept in the dataset.
     pub episodes_kept: u32,
+    /// Clicks on the panel (trigger presses released with the ray on it).
+    pub panel_clicks: u64,
     /// The session's final status.
     pub status: Status,
 }
@@ -228,6 +244,12 @@ fn drive(
 ) -> anyhow::Result<XrReport> {
     let gpu = headset.gpu().clone();
     let task = config.task.as_str().to_owned();
+    let mut learner = Learner::new(
+        config.out.clone(),
+        options.model.clone(),
+        options.train_steps.unwrap_or(400),
+        options.eval_episodes.unwrap_or(20),
+    );
     // The physics thread renders the recorded observations on a device of its own: the
     // runtime submits to the headset device's queue from this thread (acquire, release,
     // end frame), and a Vulkan queue may not be used by two threads at once (the
@@ -248,6 +270,8 @@ fn drive(
     // lower, as a seated person's over the table (a headset cannot be pitched for the
     // person, so the table must be below the eyes, not far below).
     let world_eye = head_camera.world_from_camera.translation.vector + WORLD_EYE_FROM_HEAD;
+    let mut panel = HeadsetPanel::new(&gpu, &mut view, super::headset_panel::placement(world_eye));
+    let mut record_button: Option<egui::Rect> = None;
     let mut placement: Option<Isometry3<f64>> = None;
     let mut mapping: Option<(u64, GripMapping)> = None;
     let mut scene_number = u64::MAX;
@@ -314,6 +338,35 @@ fn drive(
             let world_from_space =
                 *placement.get_or_insert_with(|| world_from_space(&mid, world_eye));
             last_controllers = controllers.clone();
+            let grip = controllers.grip.map(|p| world_from_space * p);
+            // The panel first: while the ray is on it, the trigger is its button.
+            let pointing = panel.pointing(grip.as_ref());
+            let closed = mapping.as_ref().is_some_and(|(_, m)| m.hand.closed);
+            let mut actions = PanelActions::default();
+            let view_of_learner = learner.view();
+            let panels_trigger = panel.frame(
+                gpu,
+                pointing.as_ref(),
+                controllers.trigger > TRIGGER_CLOSES_AT,
+                |ui| {
+                    actions = super::panel::contents(
+                        ui,
+                        &task,
+                        &status,
+                        closed,
+                        &view_of_learner,
+                        HEADSET_CONTROLS,
+                    );
+                },
+            )?;
+            record_button = actions.record_button.or(record_button);
+            learner.apply(&actions, &session, &task);
+            if actions.take_over && status.driver.automatic() {
+                session.request(Request::TakeOver);
+            }
+            for r in actions.requests {
+                session.request(r);
+            }
             if let Some(g) = &right {
                 // A new episode (reset) re-anchors the hand at the gripper.
                 if mapping.as_ref().is_none_or(|(e, _)| *e != status.episode) {
@@ -323,10 +376,15 @@ fn drive(
                     if status.driver.automatic() {
                         *m = GripMapping::at(g.world_from_target, g.closed);
                     } else {
-                        let grip = controllers.grip.map(|p| world_from_space * p);
+                        // The gripper keeps its state while the trigger is the panel's.
+                        let trigger = if panels_trigger {
+                            if m.hand.closed { 1.0 } else { 0.0 }
+                        } else {
+                            controllers.trigger
+                        };
                         m.update(
                             grip.as_ref(),
-                            controllers.trigger,
+                            trigger,
                             controllers.clutch,
                             &g.world_from_tool,
                         );
@@ -357,6 +415,19 @@ fn drive(
                     g.world_from_target = m.hand.world_from_target;
                     g.closed = m.hand.closed;
                 }
+            }
+            overlays.panels.push(panel.quad);
+            if let Some(p) = &pointing {
+                overlays.arrows.push(OverlayArrow {
+                    from: p.from,
+                    to: p.world,
+                    colour: RAY_COLOUR,
+                });
+                overlays.points.push(OverlayPoint {
+                    world: p.world,
+                    radius_m: 0.004,
+                    colour: RAY_COLOUR,
+                });
             }
             let targets: Vec<Eye<'_>> = eyes
                 .iter()
@@ -405,6 +476,17 @@ fn drive(
                 "tool": right.map(|g| pose7(&g.world_from_tool)),
                 "gripper_gap_m": right.map(|g| g.gap_m),
                 "status": session.status(),
+                "panel": {
+                    "room_from_panel": placement.map(|w| pose7(&(w.inverse() * panel.quad.world_from_panel))),
+                    "world_from_panel": pose7(&panel.quad.world_from_panel),
+                    "size_m": panel.quad.size_m,
+                    "size_points": super::headset_panel::PANEL_POINTS,
+                    "pointer": panel.pointer().map(|p| [p.x, p.y]),
+                    "record_button": record_button.map(|r| [r.min.x, r.min.y, r.max.x, r.max.y]),
+                    "clicks": panel.clicks,
+                    "draws": panel.draws,
+                },
+                "learner": learner.status(),
                 "validation_errors": XrHeadset::validation_errors().0,
                 "validation_messages": XrHeadset::validation_errors().1,
             });
@@ -466,6 +548,7 @@ fn drive(
         validation_messages: Vec::new(),
         captured,
         episodes_kept: final_status.kept,
+        panel_clicks: panel.clicks,
         status: final_status,
     })
 }

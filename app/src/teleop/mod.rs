@@ -5,9 +5,11 @@
 
 pub mod desktop;
 pub mod headset;
+pub mod headset_panel;
 pub mod input;
 pub mod learner;
 pub mod mind;
+pub mod panel;
 pub mod session;
 
 use std::time::Duration;
@@ -289,6 +291,8 @@ pub struct TeleopCli {
     /// menu (Touch and Index: A) records and stops, the left menu (Index: B) resets.
     /// On a simple controller (select and menu only): right select closes the
     /// gripper, left select is the clutch, right menu records, left menu resets.
+    /// The panel (status, record, replay, the learner, the dataset) stands to the
+    /// left of the table: point the right controller at it and the trigger clicks.
     #[arg(long)]
     pub xr: bool,
     /// With --xr: write both eyes' last images as xr-left.png and xr-right.png here.
@@ -388,6 +392,9 @@ impl TeleopCli {
                 capture,
                 validation,
                 status_file,
+                model: policy.clone(),
+                train_steps: Some(train_steps),
+                eval_episodes: Some(eval_episodes),
             },
         };
         let ran = run(options)?;
