@@ -88,6 +88,19 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
     assert!(err.contains("done before"), "{err}");
     assert!(!err.contains("choosing"), "{err}");
     assert_eq!(read_json(&a.join("table1.json")), first);
+    // With another recipe the finished row is not passed off as its result: refused,
+    // naming the row's file and both recipes.
+    let err = failure(
+        vril()
+            .args(["reproduce", "table1", "--task", "grasping", "--out"])
+            .arg(&a)
+            .args(SMALL.map(|a| if a == "2" { "4" } else { a })),
+    );
+    assert!(
+        err.contains("row.json") && err.contains("--steps 2 ") && err.contains("--steps 4 "),
+        "{err}"
+    );
+    assert_eq!(read_json(&a.join("table1.json")), first);
 
     let second = table1(&b, "reaching");
     let joined = common::temp_dir("reproduce", "joined");

@@ -59,10 +59,10 @@ pub struct ReproduceArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Training steps (the recipe's; change it for every row or for none).
-    #[arg(long, default_value_t = crate::quickstart::DEFAULT_STEPS)]
+    #[arg(long, default_value_t = super::TABLE_STEPS)]
     pub steps: u64,
     /// A snapshot every this many steps is a candidate (those from half the steps on).
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = super::TABLE_SELECT_EVERY)]
     pub select_every: u64,
     /// Closed-loop episodes per candidate, on train-split states no demonstration used.
     #[arg(long, default_value_t = 20)]

@@ -110,6 +110,15 @@ impl Table {
     }
 }
 
+/// The tables' optimiser steps: three times the quickstart's 2000, for every row. At
+/// 2000 the longer tasks stopped short of what their data could teach (measured with
+/// the same demonstrations, 2000 against 6000 steps: grasping 30/50 against 39/50,
+/// pushing 31 against 35, nail 9 against 26; `results/experiments/steps-6000/`).
+pub const TABLE_STEPS: u64 = 6000;
+/// The tables' snapshot spacing: the candidates are the snapshots from half the steps on,
+/// seven of them at [`TABLE_STEPS`].
+pub const TABLE_SELECT_EVERY: u64 = 500;
+
 /// The one recipe: everything about learning that is the same for every row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Recipe {
@@ -350,6 +359,16 @@ pub fn run_row(
     let saved = dir.join(ROW_FILE);
     if saved.exists() {
         let row = report::read_row(&saved)?;
+        if row.recipe.learning() != recipe.learning() {
+            anyhow::bail!(
+                "{} was measured with another recipe ({}) than the one asked ({}): give \
+                 another --out, or remove {} to measure it again",
+                saved.display(),
+                row.recipe.cli_args().join(" "),
+                recipe.cli_args().join(" "),
+                dir.display()
+            );
+        }
         if progress {
             eprintln!(
                 "{} {}: done before ({}/{}), {}",
