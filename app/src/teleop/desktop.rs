@@ -646,18 +646,21 @@ struct UiActions {
 }
 
 /// How the desktop's input works (the panel's last lines).
-const DESKTOP_CONTROLS: &[&str] = &[
-    "left drag: move the target (Ctrl: turn it)",
-    "wheel over the view: zoom (Shift: target depth)",
-    "right drag: orbit   middle drag: pan",
-    "W A S D Q E: fly   arrows: head",
-    "Space: trigger   C (hold): clutch",
-    "P: replay the policy   T or any drag: take over",
-    "L: train on the dataset / stop   V: evaluate / stop",
-    "M: the policy's mind on/off (feature points magenta, predicted",
-    "gripper orange / truth white, final violet, object yellow, velocity green)",
-    "Esc: quit",
-];
+const DESKTOP_CONTROLS: super::panel::Controls = super::panel::Controls {
+    keys: true,
+    lines: &[
+        "left drag: move the target (Ctrl: turn it)",
+        "wheel over the view: zoom (Shift: target depth)",
+        "right drag: orbit   middle drag: pan",
+        "W A S D Q E: fly   arrows: head",
+        "Space: trigger   C (hold): clutch",
+        "P: replay the policy   T or any drag: take over",
+        "L: train on the dataset / stop   V: evaluate / stop",
+        "M: the policy's mind on/off (feature points magenta, predicted",
+        "gripper orange / truth white, final violet, object yellow, velocity green)",
+        "Esc: quit",
+    ],
+};
 
 /// Fly speed (m per frame a key is held).
 const FLY_STEP_M: f64 = 0.01;
@@ -674,7 +677,7 @@ fn draw_ui(
         .resizable(false)
         .exact_size(PANEL_WIDTH)
         .show(ui, |ui| {
-            a.panel = super::panel::contents(ui, task, status, closed, learner, DESKTOP_CONTROLS);
+            a.panel = super::panel::contents(ui, task, status, closed, learner, &DESKTOP_CONTROLS);
         });
     egui::CentralPanel::no_frame().show(ui, |ui| {
         let size = ui.available_size();

@@ -355,7 +355,7 @@ fn drive(
                         &status,
                         closed,
                         &view_of_learner,
-                        HEADSET_CONTROLS,
+                        &HEADSET_CONTROLS,
                     );
                 },
             )?;

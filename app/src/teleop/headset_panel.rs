@@ -35,13 +35,16 @@ const BACKGROUND: wgpu::Color = wgpu::Color {
     a: 1.0,
 };
 
-/// How the headset's input works (the panel's last lines).
-pub const HEADSET_CONTROLS: &[&str] = &[
-    "right grip: moves the target   trigger: gripper",
-    "squeeze (hold): clutch",
-    "A / menu: record, stop   B / left menu: reset",
-    "point at this panel: the trigger clicks",
-];
+/// How the headset's input works (the panel's last lines; no keys).
+pub const HEADSET_CONTROLS: super::panel::Controls = super::panel::Controls {
+    keys: false,
+    lines: &[
+        "right grip: moves the target   trigger: gripper",
+        "squeeze (hold): clutch",
+        "A / menu: record, stop   B / left menu: reset",
+        "point at this panel: the trigger clicks",
+    ],
+};
 
 /// Where the controller's ray meets the panel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -336,7 +339,7 @@ mod tests {
                     &status,
                     false,
                     &learner,
-                    HEADSET_CONTROLS,
+                    &HEADSET_CONTROLS,
                 );
             };
             let _ = layout(&ctx, events, time, 4096, &mut contents);

@@ -193,7 +193,7 @@ impl Learner {
                         session.set_policy(maker);
                         self.model = Some(model.clone());
                         format!(
-                            "trained {} steps (validation loss {}): P replays it",
+                            "trained {} steps (validation loss {}): Replay policy replays it",
                             summary.steps,
                             summary
                                 .validation_loss
@@ -315,17 +315,33 @@ fn loss_plot(ui: &mut egui::Ui, p: &TrainingProgress, height: f32) {
         });
 }
 
-/// The panel's contents: status, buttons, learner, dataset, then `controls` (how this
-/// front end's input works), one line each.
+/// How a front end's input works: the panel's last lines, and whether its buttons name
+/// the keys that do the same (a desktop's do; a headset has no keyboard).
+pub struct Controls {
+    /// One line each.
+    pub lines: &'static [&'static str],
+    /// The buttons' labels name their keys.
+    pub keys: bool,
+}
+
+/// The panel's contents: status, buttons, learner, dataset, then the front end's
+/// control lines.
 pub fn contents(
     ui: &mut egui::Ui,
     task: &str,
     status: &Status,
     closed: bool,
     learner: &LearnerView,
-    controls: &[&str],
+    controls: &Controls,
 ) -> PanelActions {
     let mut a = PanelActions::default();
+    let label = |text: &str, key: &str| {
+        if controls.keys {
+            format!("{text} ({key})")
+        } else {
+            text.to_owned()
+        }
+    };
     ui.heading("vril teleop");
     ui.label(format!("task: {task}"));
     ui.label(format!("initial state: train seed {}", status.seed));
@@ -368,26 +384,26 @@ pub fn contents(
     }
     ui.separator();
     ui.horizontal(|ui| {
-        let (label, request) = if status.recording {
-            ("Stop (Enter)", Request::StopRecording)
+        let (text, request) = if status.recording {
+            (label("Stop", "Enter"), Request::StopRecording)
         } else {
-            ("Record (Enter)", Request::StartRecording)
+            (label("Record", "Enter"), Request::StartRecording)
         };
-        let record = ui.button(label);
+        let record = ui.button(text);
         a.record_button = Some(record.rect);
         if record.clicked() {
             a.requests.push(request);
         }
-        if ui.button("Reset (R)").clicked() {
+        if ui.button(label("Reset", "R")).clicked() {
             a.requests.push(Request::Reset);
         }
     });
     ui.horizontal(|ui| {
         if status.driver.automatic() {
-            if ui.button("Take over (T)").clicked() {
+            if ui.button(label("Take over", "T")).clicked() {
                 a.take_over = true;
             }
-        } else if ui.button("Replay policy (P)").clicked() {
+        } else if ui.button(label("Replay policy", "P")).clicked() {
             a.requests.push(Request::Replay);
         }
     });
@@ -409,12 +425,12 @@ pub fn contents(
             ui.add(egui::DragValue::new(&mut steps).range(10..=100_000));
             match &learner.progress {
                 Some(_) => {
-                    if ui.button("Stop training (L)").clicked() {
+                    if ui.button(label("Stop training", "L")).clicked() {
                         a.stop_training = true;
                     }
                 }
                 None => {
-                    if ui.button("Train (L)").clicked() {
+                    if ui.button(label("Train", "L")).clicked() {
                         a.train = true;
                     }
                 }
@@ -444,10 +460,10 @@ pub fn contents(
                 ui.label("test states");
                 ui.add(egui::DragValue::new(&mut episodes).range(1..=1000));
                 if learner.evaluation.is_some() {
-                    if ui.button("Stop (V)").clicked() {
+                    if ui.button(label("Stop", "V")).clicked() {
                         a.stop_evaluation = true;
                     }
-                } else if ui.button("Evaluate (V)").clicked() {
+                } else if ui.button(label("Evaluate", "V")).clicked() {
                     a.evaluate = true;
                 }
             });
@@ -498,7 +514,7 @@ pub fn contents(
         ui.label("start with --out DATASET to record and train");
     }
     ui.separator();
-    for line in controls {
+    for line in controls.lines {
         ui.label(*line);
     }
     a
