@@ -343,18 +343,19 @@ fn drive(
             let pointing = panel.pointing(grip.as_ref());
             let closed = mapping.as_ref().is_some_and(|(_, m)| m.hand.closed);
             let mut actions = PanelActions::default();
-            let view_of_learner = learner.view();
             let panels_trigger = panel.frame(
                 gpu,
                 pointing.as_ref(),
                 controllers.trigger > TRIGGER_CLOSES_AT,
+                // Runs only when the panel is drawn (the learner's curves are copied
+                // for the drawing, not every frame).
                 |ui| {
                     actions = super::panel::contents(
                         ui,
                         &task,
                         &status,
                         closed,
-                        &view_of_learner,
+                        &learner.view(),
                         &HEADSET_CONTROLS,
                     );
                 },

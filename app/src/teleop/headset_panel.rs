@@ -355,24 +355,17 @@ mod tests {
         let at = before.center();
         let moved = frame(vec![egui::Event::PointerMoved(at)], 0.5);
         assert_eq!(moved, before, "the button moved when the pointer came");
-        let button = |pressed| egui::Event::PointerButton {
-            pos: at,
+        let button = |pos, pressed| egui::Event::PointerButton {
+            pos,
             button: egui::PointerButton::Primary,
             pressed,
             modifiers: egui::Modifiers::default(),
         };
         // A slow pull: held for 1.5 s, released a few points from where it began.
-        frame(vec![button(true)], 0.6);
+        frame(vec![button(at, true)], 0.6);
+        let drifted = at + egui::vec2(4.0, 3.0);
         frame(
-            vec![
-                egui::Event::PointerMoved(at + egui::vec2(4.0, 3.0)),
-                egui::Event::PointerButton {
-                    pos: at + egui::vec2(4.0, 3.0),
-                    button: egui::PointerButton::Primary,
-                    pressed: false,
-                    modifiers: egui::Modifiers::default(),
-                },
-            ],
+            vec![egui::Event::PointerMoved(drifted), button(drifted, false)],
             2.1,
         );
         assert!(
