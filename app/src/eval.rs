@@ -74,6 +74,10 @@ pub struct EvalConfig {
     pub jobs: usize,
 }
 
+fn noise_on() -> bool {
+    true
+}
+
 /// A report: what was evaluated and every verdict.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
@@ -89,6 +93,10 @@ pub struct EvalReport {
     pub planned_episodes: u64,
     /// The shards this report holds (one, or all merged).
     pub shards: Vec<Shard>,
+    /// The structured-light depth noise model was on (reports written before this
+    /// field existed were all made with it on).
+    #[serde(default = "noise_on")]
+    pub noise: bool,
     /// Every episode, by seed.
     pub results: Vec<EpisodeResult>,
     /// The table row.
@@ -197,6 +205,40 @@ fn run_one(
     }
 }
 
+/// What a report keeps of the trained model it judged: the task, network, steps and
+/// validation loss, which tell one training's policy from another's.
+fn model_info(meta: &vril_learn::policy::PolicyMeta) -> serde_json::Value {
+    serde_json::json!({
+        "task": meta.task,
+        "network": meta.network,
+        "steps": meta.steps,
+        "validation_loss": meta.validation_loss,
+    })
+}
+
+/// The report at `path` when it already holds every verdict `config` asks for: the same
+/// model (for a trained one, the policy now in its directory: its task, network, steps
+/// and validation loss), task, split, seeds, noise and shard. A whole evaluation is an
+/// unsharded run's report or the merge of every shard's; a shard's is that shard's.
+/// `None` when the file is missing, unreadable or of another evaluation: then it is run.
+pub fn finished(path: &std::path::Path, config: &EvalConfig) -> Option<EvalReport> {
+    let report: EvalReport = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    let info = match &config.model {
+        EvalModel::Scripted => serde_json::Value::Null,
+        EvalModel::Trained(m) => model_info(&vril_learn::policy::PolicyMeta::read(m).ok()?),
+    };
+    let seeds: Vec<u64> = report.results.iter().map(|r| r.seed).collect();
+    let same = report.model == config.model.name()
+        && report.task == config.task.as_str()
+        && report.split == config.split.as_str()
+        && report.first_seed == config.first_seed
+        && report.planned_episodes == config.episodes
+        && report.noise == config.noise
+        && report.model_info == info
+        && seeds == config.shard.seeds(config.first_seed, config.episodes);
+    same.then_some(report)
+}
+
 /// Runs `vril eval`.
 pub fn eval(config: &EvalConfig, progress: bool) -> anyhow::Result<EvalReport> {
     eval_with(config, progress, &mut |_| {}, &|| false)
@@ -228,12 +270,7 @@ pub fn eval_with(
                     config.task.as_str()
                 );
             }
-            serde_json::json!({
-                "task": p.meta.task,
-                "network": p.meta.network,
-                "steps": p.meta.steps,
-                "validation_loss": p.meta.validation_loss,
-            })
+            model_info(&p.meta)
         }
         _ => serde_json::Value::Null,
     };
@@ -318,6 +355,7 @@ pub fn eval_with(
         first_seed: config.first_seed,
         planned_episodes: config.episodes,
         shards: vec![config.shard],
+        noise: config.noise,
         complete: results.len() as u64 == config.episodes,
         results,
         summary,
@@ -337,6 +375,7 @@ pub fn merge(reports: &[EvalReport]) -> anyhow::Result<EvalReport> {
             && r.split == first.split
             && r.first_seed == first.first_seed
             && r.planned_episodes == first.planned_episodes
+            && r.noise == first.noise
             && r.model_info == first.model_info;
         if !same {
             anyhow::bail!(
@@ -373,6 +412,7 @@ pub fn merge(reports: &[EvalReport]) -> anyhow::Result<EvalReport> {
         first_seed: first.first_seed,
         planned_episodes: first.planned_episodes,
         shards,
+        noise: first.noise,
         complete: results.len() as u64 == first.planned_episodes,
         results,
         summary,
@@ -430,6 +470,11 @@ pub struct EvalCli {
     /// Write the JSON report here.
     #[arg(long)]
     pub report: Option<std::path::PathBuf>,
+    /// When the --report file already holds this evaluation's verdicts (the same model
+    /// and policy, task, split, seeds, noise and shard), print it instead of running the
+    /// episodes again: a resubmitted batch job does only what is unfinished.
+    #[arg(long, requires = "report")]
+    pub resume: bool,
     /// Record each rollout as an episode (operator kind `policy`) into this dataset.
     #[arg(long)]
     pub record: Option<std::path::PathBuf>,
@@ -487,6 +532,7 @@ impl EvalCli {
                 seed,
                 shard,
                 report,
+                resume,
                 record,
                 rerun,
                 no_noise,
@@ -519,6 +565,20 @@ impl EvalCli {
                     device,
                     jobs: crate::cli::default_jobs(jobs)?,
                 };
+                let done = match (&report, resume) {
+                    (Some(path), true) => finished(path, &config),
+                    _ => None,
+                };
+                if let (Some(result), Some(path)) = (&done, &report) {
+                    if !json {
+                        eprintln!(
+                            "vril eval: {} already holds these verdicts; not run again",
+                            path.display()
+                        );
+                    }
+                    crate::cli::print_result(json, &result.report(), &result.summary)?;
+                    return Ok(());
+                }
                 let result = eval(&config, !json)?;
                 if let Some(rec) = &config.rerun {
                     rec.flush_blocking()?;

@@ -42,7 +42,7 @@ use vril_sim::tasks::{Split, TaskName};
 
 use crate::demo::DemoConfig;
 use crate::episodes::Shard;
-use crate::eval::{EvalConfig, EvalModel, EvalReport};
+use crate::eval::{EvalConfig, EvalModel};
 use crate::rerun_sink::RerunTarget;
 use crate::train_cli::{Snapshots, TrainArgs, network_config};
 
@@ -365,30 +365,6 @@ pub fn test_evaluation(config: &QuickstartConfig, model: PathBuf) -> EvalConfig 
     }
 }
 
-/// The report at `path`, when it is a whole test evaluation of the policy now in
-/// `model` as `eval` plans it (the same model, task, split, seeds and episodes; the
-/// model's steps, network and validation loss as the policy's): the merge of a Slurm
-/// row's evaluation shards, or an earlier run's.
-fn finished_evaluation(
-    path: &std::path::Path,
-    eval: &EvalConfig,
-    model: &std::path::Path,
-) -> Option<EvalReport> {
-    let report: EvalReport = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
-    let meta = vril_learn::policy::PolicyMeta::read(model).ok()?;
-    let same = report.complete
-        && report.model == model.display().to_string()
-        && report.task == eval.task.as_str()
-        && report.split == eval.split.as_str()
-        && report.first_seed == eval.first_seed
-        && report.planned_episodes == eval.episodes
-        && report.model_info["task"] == meta.task.as_str()
-        && report.model_info["steps"] == meta.steps
-        && report.model_info["validation_loss"] == serde_json::json!(meta.validation_loss)
-        && report.model_info["network"] == serde_json::to_value(&meta.network).ok()?;
-    same.then_some(report)
-}
-
 fn stages(
     config: &QuickstartConfig,
     progress: bool,
@@ -517,7 +493,7 @@ fn stages(
         rerun: Some(rec.clone()),
         ..test_evaluation(config, model.clone())
     };
-    let report = match finished_evaluation(&report_path, &eval, &model) {
+    let report = match crate::eval::finished(&report_path, &eval) {
         Some(report) => {
             if progress {
                 eprintln!("evaluation: done before ({})", report_path.display());

@@ -240,6 +240,30 @@ fn shard_reports_merge_into_the_single_runs_table() {
     let (slurm, second) = (common::read_json(&slurm), common::read_json(&reports[1]));
     assert_eq!(slurm["results"], second["results"]);
     assert_eq!(slurm["shards"], second["shards"]);
+    // Resubmitted with --resume, a shard whose report is written is not run again (the
+    // file is the same one); a report of another shard at that path is run and replaced.
+    let resume = |shard: &str, report: &Path| {
+        let out = vril()
+            .args(["eval", "--model", "scripted", "--task", "reaching"])
+            .args(["--episodes", "5", "--shard", shard, "--resume", "--report"])
+            .arg(report)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stderr).contains("not run again")
+    };
+    let inode = |p: &Path| std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(p).unwrap());
+    let before = inode(&reports[1]);
+    assert!(resume("1/2", &reports[1]), "a finished shard ran again");
+    assert_eq!(inode(&reports[1]), before, "a finished shard's report was rewritten");
+    let stale = dir.join("stale.json");
+    std::fs::copy(&reports[0], &stale).unwrap();
+    assert!(!resume("1/2", &stale), "another shard's report was taken for this one's");
+    assert_eq!(common::read_json(&stale)["results"], second["results"]);
     // The scripted ceiling on reaching: every test state.
     assert_eq!(whole["successes"].as_u64(), Some(5), "{whole}");
     let w = whole["wilson_95"].as_array().unwrap();

@@ -401,9 +401,25 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
         !table.exists(),
         "the report job ran after a cancelled shard"
     );
-    // Submitted again, it completes with the undisturbed run's report.
+    // Submitted again, it completes with the undisturbed run's report; a shard that
+    // finished before the cancel is not run again (its report stays the same file).
+    let inode = |p: &Path| -> Option<u64> {
+        Some(std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(p).ok()?))
+    };
+    let survivors: Vec<(PathBuf, Option<u64>)> = (0..2)
+        .map(|k| reaching.join(format!("eval-shards/r-{k}.json")))
+        .map(|p| {
+            let i = inode(&p);
+            (p, i)
+        })
+        .collect();
     submit();
     wait_for_queue(cluster);
+    for (p, before) in &survivors {
+        if before.is_some() {
+            assert_eq!(&inode(p), before, "{} was evaluated again", p.display());
+        }
+    }
     let b = common::read_json(&table);
     assert_eq!(row_result(&b["reaching"]), row_result(&a["reaching"]));
     let ry = common::read_json(&reaching.join("report.json"));

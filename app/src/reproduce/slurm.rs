@@ -264,7 +264,7 @@ pub fn jobs(
         if let Some(j) = jobs_per_row {
             words.extend(["--jobs".to_owned(), j.to_string()]);
         }
-        words.push("--report".into());
+        words.extend(["--resume".to_owned(), "--report".to_owned()]);
         let body = format!(
             "mkdir -p {dir}\nexec {} {dir}/r-\"$SLURM_ARRAY_TASK_ID\".json\n",
             line(&words),
