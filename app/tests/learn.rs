@@ -259,10 +259,17 @@ fn shard_reports_merge_into_the_single_runs_table() {
     let inode = |p: &Path| std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(p).unwrap());
     let before = inode(&reports[1]);
     assert!(resume("1/2", &reports[1]), "a finished shard ran again");
-    assert_eq!(inode(&reports[1]), before, "a finished shard's report was rewritten");
+    assert_eq!(
+        inode(&reports[1]),
+        before,
+        "a finished shard's report was rewritten"
+    );
     let stale = dir.join("stale.json");
     std::fs::copy(&reports[0], &stale).unwrap();
-    assert!(!resume("1/2", &stale), "another shard's report was taken for this one's");
+    assert!(
+        !resume("1/2", &stale),
+        "another shard's report was taken for this one's"
+    );
     assert_eq!(common::read_json(&stale)["results"], second["results"]);
     // The scripted ceiling on reaching: every test state.
     assert_eq!(whole["successes"].as_u64(), Some(5), "{whole}");

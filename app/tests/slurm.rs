@@ -5,7 +5,8 @@
 //! array's directories the dataset one machine records, byte for byte; and `vril
 //! reproduce --slurm` submits a small reproduction whose table, datasets, models and
 //! verdicts are one machine's, and which, with an evaluation shard cancelled mid-run,
-//! writes no report until it is submitted again. One test starts one cluster (two at
+//! writes no report until it is submitted again, when only the unfinished shard runs.
+//! The jobs that run the network ask for the node's one (book-kept) GPU. One test starts one cluster (two at
 //! once would share Slurm's ports).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // a test fails loudly
@@ -247,6 +248,8 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
                     "2",
                     "--eval-shards",
                     "2",
+                    "--gres",
+                    "gpu:1",
                     "--json",
                     "--out",
                 ])
@@ -341,13 +344,17 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
         assert_eq!(ry["results"], rx["results"], "{task}: the verdicts differ");
         assert!(y.join("demo-shards/shard-1/shard.json").exists());
     }
-    // A fault: the reaching row evaluated again, one evaluation shard cancelled mid-run.
+    // A fault: the reaching row evaluated again, its second evaluation shard cancelled
+    // mid-run. The shards ask for the node's one GPU (`--gres gpu:1`), so they run one
+    // after the other: once the first shard's report is written and the second runs,
+    // the array is cancelled.
     let reaching = row_dir(&on_slurm, "reaching");
+    let shard_report = |k: u32| reaching.join(format!("eval-shards/r-{k}.json"));
     for stale in [
         reaching.join("row.json"),
         reaching.join("report.json"),
-        reaching.join("eval-shards/r-0.json"),
-        reaching.join("eval-shards/r-1.json"),
+        shard_report(0),
+        shard_report(1),
         table.clone(),
     ] {
         std::fs::remove_file(&stale).unwrap();
@@ -365,16 +372,21 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
     let mut waited = 0;
     loop {
         let out = Command::new("squeue")
-            .args(["--noheader", "--format=%j %T", "--name=vril-eval-reaching"])
+            .args(["--noheader", "--format=%K %T", "--name=vril-eval-reaching"])
             .env("SLURM_CONF", &cluster.conf)
             .output()
             .unwrap();
-        if String::from_utf8_lossy(&out.stdout).contains("RUNNING") {
+        let queue = String::from_utf8_lossy(&out.stdout).into_owned();
+        if queue.lines().any(|l| l.trim() == "1 RUNNING") {
+            assert!(
+                shard_report(0).exists(),
+                "the second shard ran beside the first, not after it: {queue}"
+            );
             break;
         }
         assert!(
             waited < 1200,
-            "the evaluation array did not start in 10 minutes"
+            "the second evaluation shard did not start in 10 minutes: {queue}"
         );
         std::thread::sleep(std::time::Duration::from_millis(100));
         waited += 1;
@@ -386,12 +398,9 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
         .unwrap();
     assert!(status.success());
     wait_for_queue(cluster);
-    let shard_reports = (0..2)
-        .filter(|k| reaching.join(format!("eval-shards/r-{k}.json")).exists())
-        .count();
     assert!(
-        shard_reports < 2,
-        "both shards finished before the cancel: nothing was cancelled"
+        !shard_report(1).exists(),
+        "the second shard finished before the cancel: nothing was cancelled"
     );
     assert!(
         !reaching.join("row.json").exists(),
@@ -401,25 +410,17 @@ fn a_reproduction_submitted_to_slurm_equals_one_machines_and_survives_a_cancelle
         !table.exists(),
         "the report job ran after a cancelled shard"
     );
-    // Submitted again, it completes with the undisturbed run's report; a shard that
+    // Submitted again, it completes with the undisturbed run's report, and the shard that
     // finished before the cancel is not run again (its report stays the same file).
-    let inode = |p: &Path| -> Option<u64> {
-        Some(std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(p).ok()?))
-    };
-    let survivors: Vec<(PathBuf, Option<u64>)> = (0..2)
-        .map(|k| reaching.join(format!("eval-shards/r-{k}.json")))
-        .map(|p| {
-            let i = inode(&p);
-            (p, i)
-        })
-        .collect();
+    let inode = |p: &Path| std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(p).unwrap());
+    let first_shard = inode(&shard_report(0));
     submit();
     wait_for_queue(cluster);
-    for (p, before) in &survivors {
-        if before.is_some() {
-            assert_eq!(&inode(p), before, "{} was evaluated again", p.display());
-        }
-    }
+    assert_eq!(
+        inode(&shard_report(0)),
+        first_shard,
+        "the finished shard was evaluated again"
+    );
     let b = common::read_json(&table);
     assert_eq!(row_result(&b["reaching"]), row_result(&a["reaching"]));
     let ry = common::read_json(&reaching.join("report.json"));

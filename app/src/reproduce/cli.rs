@@ -97,6 +97,11 @@ pub struct ReproduceArgs {
     /// The partition of every job (with --slurm; default: the cluster's).
     #[arg(long, requires = "slurm")]
     pub partition: Option<String>,
+    /// Generic resources for the jobs that run the network, each row's training and
+    /// its evaluation shards (with --slurm): e.g. `gpu:1`, with `--device wgpu`. The
+    /// demonstration, row and report jobs ask for none.
+    #[arg(long, requires = "slurm")]
+    pub gres: Option<String>,
     /// Elements of each row's demonstration job array (with --slurm).
     #[arg(long, default_value_t = 4, requires = "slurm")]
     pub demo_shards: u64,
@@ -197,6 +202,7 @@ impl ReproduceCli {
                     let plans = super::chosen_plans(table, &which)?;
                     let opts = super::slurm::SlurmOptions {
                         partition: common.partition.clone(),
+                        gres: common.gres.clone(),
                         demo_shards: common.demo_shards,
                         eval_shards: common.eval_shards,
                         vril: std::env::current_exe().context("the path of this vril binary")?,

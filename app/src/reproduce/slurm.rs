@@ -38,6 +38,9 @@ use super::{Plan, ROW_FILE, Recipe, Table, row_demos, row_dir};
 pub struct SlurmOptions {
     /// `--partition`, when given.
     pub partition: Option<String>,
+    /// `--gres` of the jobs that run the network (each row's training and choice, and
+    /// its evaluation shards), when given: `gpu:1` with `--device wgpu`.
+    pub gres: Option<String>,
     /// Elements of each row's demonstration array.
     pub demo_shards: u64,
     /// Elements of each row's test-evaluation array.
@@ -106,7 +109,15 @@ fn line(words: &[String]) -> String {
     words.iter().map(|w| sh(w)).collect::<Vec<_>>().join(" ")
 }
 
-fn header(name: &str, log: &Path, array: Option<u64>, opts: &SlurmOptions) -> String {
+/// A job script's first lines. `network`: the job runs the network, so it asks for
+/// `opts.gres`.
+fn header(
+    name: &str,
+    log: &Path,
+    array: Option<u64>,
+    network: bool,
+    opts: &SlurmOptions,
+) -> String {
     let mut s = format!(
         "#!/bin/bash\n#SBATCH --job-name=vril-{name}\n#SBATCH --chdir={}\n#SBATCH --output={}\n",
         sh(&opts.chdir.display().to_string()),
@@ -117,6 +128,9 @@ fn header(name: &str, log: &Path, array: Option<u64>, opts: &SlurmOptions) -> St
     }
     if let Some(p) = &opts.partition {
         s += &format!("#SBATCH --partition={}\n", sh(p));
+    }
+    if let (true, Some(g)) = (network, &opts.gres) {
+        s += &format!("#SBATCH --gres={}\n", sh(g));
     }
     s + "set -euo pipefail\n"
 }
@@ -153,7 +167,13 @@ pub fn jobs(
         // One stage's job: its name, script path and log follow the stage and the row.
         let job = |stage: &str, log: PathBuf, array: Option<u64>, body: String, after| Job {
             name: format!("{stage}-{}", plan.key),
-            script: header(&format!("{stage}-{}", plan.key), &log, array, opts) + &body,
+            script: header(
+                &format!("{stage}-{}", plan.key),
+                &log,
+                array,
+                matches!(stage, "choose" | "eval"),
+                opts,
+            ) + &body,
             after,
             path: scripts.join(format!("{}-{stage}.sh", plan.key)),
             log,
@@ -298,7 +318,7 @@ pub fn jobs(
         rows.push(list.len() - 1);
     }
     let log = out.join("slurm-report.log");
-    let script = header("report", &log, None, opts)
+    let script = header("report", &log, None, false, opts)
         + &format!(
             "exec {}\n",
             line(&[
@@ -419,6 +439,7 @@ mod tests {
         let recipe = Recipe::new("small", "flex");
         let opts = SlurmOptions {
             partition: Some("debug".into()),
+            gres: Some("gpu:1".into()),
             demo_shards: 4,
             eval_shards: 2,
             vril: "/opt/vril/bin/vril".into(),
@@ -453,6 +474,15 @@ mod tests {
         assert!(demo.contains("#SBATCH --partition=debug"), "{demo}");
         assert!(demo.contains("#SBATCH --chdir='/work/x y'"), "{demo}");
         assert!(demo.contains("slurm-demo-%a.log"), "{demo}");
+        assert!(!demo.contains("--gres"), "{demo}");
+        assert!(list[1].script.contains("#SBATCH --gres=gpu:1"));
+        assert!(list[2].script.contains("#SBATCH --gres=gpu:1"));
+        assert!(!list[3].script.contains("--gres") && !list[8].script.contains("--gres"));
+        assert!(
+            list[2].script.contains("--resume --report"),
+            "{}",
+            list[2].script
+        );
         let choose = &list[1].script;
         assert!(choose.contains("dataset merge --out"), "{choose}");
         assert!(choose.contains("shard-3"), "{choose}");
