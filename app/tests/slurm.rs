@@ -6,8 +6,8 @@
 //! reproduce --slurm` submits a small reproduction whose table, datasets, models and
 //! verdicts are one machine's, and which, with an evaluation shard cancelled mid-run,
 //! writes no report until it is submitted again, when only the unfinished shard runs.
-//! The jobs that run the network ask for the node's one (book-kept) GPU. One test starts one cluster (two at
-//! once would share Slurm's ports).
+//! The jobs that run the network ask for the node's one (book-kept) GPU. One test
+//! starts one cluster (two at once would share Slurm's ports).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // a test fails loudly
 
