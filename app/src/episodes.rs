@@ -1,4 +1,6 @@
-//! Running episodes, whoever drives them: one seeded episode rendered through the head
+//! Running episodes, whoever drives them: one control tick with any driver's command
+//! ([`advance`]: the governor, the physics, the recorded tick), which the teleoperation
+//! session's real-time tick runs too; one seeded episode rendered through the head
 //! camera, driven by the scripted operator or a policy, judged, and recorded into an
 //! episode file or not ([`run_episode`]); several seeds at once on named threads
 //! ([`in_parallel`]); one shard of a run's seeds ([`Shard`]), for batch schedulers.
@@ -12,7 +14,7 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use vril_learn::episode::EpisodeOutcome;
 use vril_render::{Gpu, PolicyCamera, SensorNoise};
-use vril_sim::observation::Camera as _;
+use vril_sim::observation::{Camera as _, Observation};
 use vril_sim::operator::{Command, PrivilegedOperator, ScriptedOperator};
 use vril_sim::policy::Policy;
 use vril_sim::tasks::{Episode, Split, TaskName};
@@ -211,28 +213,27 @@ pub fn run_episode(
                 Command { target, closed }
             }
         };
-        let tick = ep.ticks;
-        let mut hd_frames = Vec::new();
-        match hd_camera.as_mut() {
-            Some(cam) => {
-                ep.command_observing(&command.target, command.closed, &HD_STEPS, &mut |world| {
-                    hd_frames.push(cam.capture(&world.scene())?);
-                    Ok(())
-                })?
-            }
-            None => ep.command(&command.target, command.closed)?,
-        }
-        let hd_k = ep
-            .world
-            .head_camera()
-            .intrinsics
-            .scaled(HD_WIDTH, HD_HEIGHT);
-        for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
-            let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
-            recording.write_hd_frame(ns, frame, [hd_k.fx, hd_k.fy, hd_k.cx, hd_k.cy])?;
-        }
-        let control = recording.tick(&ep, &observation, &before, command.closed, operator)?;
-        let moved = vril_sim::verdicts::is_active(&control, was_closed, command.closed);
+        let input = TickInput {
+            command,
+            observation: Some(&observation),
+            operator,
+        };
+        let record = TickRecording {
+            recording: &mut recording,
+            hd_camera: hd_camera.as_mut(),
+        };
+        let done = advance(
+            &mut ep,
+            &input,
+            Some(record),
+            &[],
+            &mut |_| Ok(()),
+            OnRefused::Fail,
+        )?;
+        let control = done
+            .control
+            .context("a recorded tick gives the recorded control")?;
+        let moved = vril_sim::verdicts::is_active(&control, was_closed, input.command.closed);
         if moved {
             active_ticks = recording.ticks();
         }
@@ -243,6 +244,120 @@ pub fn run_episode(
         outcome,
         active_ticks,
     })
+}
+
+/// A driver's command for one tick and what is recorded with it.
+pub struct TickInput<'a> {
+    /// The gripper's target and state, before the governor.
+    pub command: Command,
+    /// What the head camera saw at the tick's start: recorded with the command (needed
+    /// when the tick is recorded).
+    pub observation: Option<&'a Observation>,
+    /// Who gave the command, for the recording.
+    pub operator: Operator,
+}
+
+/// Where a recorded tick goes: the episode's recording and, when the full-resolution
+/// stream is on, its camera (frames at 30 Hz within the tick).
+pub struct TickRecording<'a> {
+    /// The episode's recording.
+    pub recording: &'a mut Recording,
+    /// The 640x480 camera of `/camera_hd/...`.
+    pub hd_camera: Option<&'a mut PolicyCamera>,
+}
+
+/// What a tick does with a target the governor refuses (not finite, an arm parked).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnRefused {
+    /// The tick fails: a policy or a script that gives such a target is broken.
+    Fail,
+    /// The tick runs with the last accepted target, and the refusal is returned: a
+    /// device's bad sample (a NaN pose from a tracker) must not end a person's session.
+    HoldLast,
+}
+
+/// What a tick did.
+pub struct TickDone {
+    /// The control recorded (when the tick was recorded): `u_t` from the target before
+    /// the tick to the governed one.
+    pub control: Option<vril_sim::Control>,
+    /// Why the driver's target was refused, when it was and the tick held the last one.
+    pub refused: Option<String>,
+}
+
+/// One 100 ms control tick of an episode, whoever drives it: the command through the
+/// governor, the physics stepped (`on_step` called before each step in `at`, the HD
+/// camera's frames taken at theirs) and, when `record` is given, the tick written with
+/// its observation, HD frames first. Every episode runs its ticks here: `run_episode`'s
+/// scripted and policy drivers, and the teleoperation session's person, policy and
+/// playback.
+pub fn advance(
+    ep: &mut Episode,
+    input: &TickInput<'_>,
+    mut record: Option<TickRecording<'_>>,
+    at: &[u32],
+    on_step: &mut dyn FnMut(&vril_sim::World) -> Result<(), vril_sim::SimError>,
+    on_refused: OnRefused,
+) -> anyhow::Result<TickDone> {
+    let before = ep.world.robot().target(Arm::Right);
+    let tick = ep.ticks;
+    let observation = match (&record, input.observation) {
+        (Some(_), None) => anyhow::bail!("a recorded tick needs the head camera's observation"),
+        (_, o) => o,
+    };
+    let mut hd_camera = record.as_mut().and_then(|r| r.hd_camera.as_deref_mut());
+    let mut steps: Vec<u32> = at.to_vec();
+    if hd_camera.is_some() {
+        steps.extend(HD_STEPS);
+    }
+    steps.sort_unstable();
+    steps.dedup();
+    let mut hd_frames = Vec::new();
+    let mut run = |ep: &mut Episode, target: &nalgebra::Isometry3<f64>| {
+        hd_frames.clear();
+        let mut next = steps.iter();
+        ep.command_observing(target, input.command.closed, &steps, &mut |world| {
+            let step = next.next().copied().unwrap_or_default();
+            if let Some(cam) = hd_camera.as_mut()
+                && HD_STEPS.contains(&step)
+            {
+                hd_frames.push(cam.capture(&world.scene())?);
+            }
+            if at.contains(&step) {
+                on_step(world)?;
+            }
+            Ok(())
+        })
+    };
+    let refused = match run(ep, &input.command.target) {
+        Ok(()) => None,
+        Err(e @ vril_sim::SimError::InvalidTarget { .. }) if on_refused == OnRefused::HoldLast => {
+            // Refused before any physics step: the tick runs with the last target.
+            run(ep, &before)?;
+            Some(e.to_string())
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let control = match (record, observation) {
+        (Some(r), Some(o)) => {
+            let k = ep
+                .world
+                .head_camera()
+                .intrinsics
+                .scaled(HD_WIDTH, HD_HEIGHT);
+            for (frame, step) in hd_frames.iter().zip(HD_STEPS) {
+                let ns = vril_learn::episode::tick_time_ns(tick) + u64::from(step) * 1_000_000;
+                r.recording
+                    .write_hd_frame(ns, frame, [k.fx, k.fy, k.cx, k.cy])?;
+            }
+            Some(
+                r.recording
+                    .tick(ep, o, &before, input.command.closed, input.operator)?,
+            )
+        }
+        _ => None,
+    };
+    Ok(TickDone { control, refused })
 }
 
 /// Runs `f` on every seed at once, one named thread each; the results in seed order.
@@ -276,7 +391,48 @@ pub fn in_parallel<R: Send>(
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
-    use super::Shard;
+    use super::{OnRefused, Shard, TickInput, advance};
+    use crate::recorder::Operator;
+    use vril_sim::Arm;
+    use vril_sim::operator::Command;
+    use vril_sim::tasks::{Episode, Split, TaskName};
+
+    #[test]
+    fn a_refused_target_holds_the_last_one_for_a_person_and_fails_a_policy() {
+        let mut ep = Episode::new(TaskName::Reaching, Split::Train, 3).unwrap();
+        let before = ep.world.robot().target(Arm::Right);
+        let mut bad = before;
+        bad.translation.vector.x = f64::NAN;
+        let input = TickInput {
+            command: Command {
+                target: bad,
+                closed: false,
+            },
+            observation: None,
+            operator: Operator::Person,
+        };
+        let mut steps = 0;
+        let done = advance(
+            &mut ep,
+            &input,
+            None,
+            &[0, 50],
+            &mut |_| {
+                steps += 1;
+                Ok(())
+            },
+            OnRefused::HoldLast,
+        )
+        .unwrap();
+        let why = done.refused.unwrap();
+        assert!(why.contains("finite") || why.contains("NaN"), "{why}");
+        assert_eq!(ep.ticks, 1, "the tick ran");
+        assert_eq!(steps, 2, "the tick's observers were called");
+        assert_eq!(ep.world.robot().target(Arm::Right), before);
+        let err = advance(&mut ep, &input, None, &[], &mut |_| Ok(()), OnRefused::Fail);
+        assert!(err.is_err(), "a policy's refused target ends its episode");
+        assert_eq!(ep.ticks, 1, "nothing stepped");
+    }
 
     fn slurm(vars: &[(&str, &str)]) -> Result<Shard, String> {
         Shard::from_slurm(|name| {

@@ -17,10 +17,11 @@ use anyhow::Context;
 use nalgebra::Isometry3;
 use vril_learn::dataset::Dataset;
 use vril_render::{Gpu, PolicyCamera};
+use vril_sim::operator::Command;
 use vril_sim::tasks::{Episode, Split, TaskName};
 use vril_sim::{Arm, Scene, integrate_control};
 
-use crate::episodes::episode_name;
+use crate::episodes::{OnRefused, TickInput, TickRecording, advance, episode_name};
 use crate::recorder::{self, Operator, Recording};
 
 use super::mind::{self, MindView, ReplayPolicy};
@@ -759,13 +760,24 @@ impl Physics {
                 }
             }
         }
-        let at = PUBLISH_AT_STEPS;
         let shared = Arc::clone(&self.shared);
         let clock = &mut self.clock;
         let realtime = self.config.realtime;
-        let command = self
-            .episode
-            .command_observing(&target, closed, &at, &mut |world| {
+        let input = TickInput {
+            command: Command { target, closed },
+            observation: observation.as_ref(),
+            operator: source,
+        };
+        let record = self.recording.as_mut().map(|(rec, _)| TickRecording {
+            recording: rec,
+            hd_camera: None,
+        });
+        let done = advance(
+            &mut self.episode,
+            &input,
+            record,
+            &PUBLISH_AT_STEPS,
+            &mut |world| {
                 if realtime {
                     clock.pace(u64::from(PUBLISH_EVERY_STEPS));
                 }
@@ -775,22 +787,19 @@ impl Physics {
                     .steps
                     .fetch_add(u64::from(PUBLISH_EVERY_STEPS), Ordering::AcqRel);
                 Ok(())
-            });
-        if let Err(e) = command {
-            // A rejected target (NaN from a device) is named and skipped, never fatal.
-            lock(&self.shared.status).error = Some(format!("target refused: {e}"));
-            // Nothing stepped: run the tick with the last accepted target.
-            self.episode.command(&before, closed)?;
-            self.shared
-                .steps
-                .fetch_add(STEPS_PER_TICK, Ordering::AcqRel);
+            },
+            // A rejected target (NaN from a device) is named and held, never fatal.
+            OnRefused::HoldLast,
+        )?;
+        if let Some(why) = done.refused {
+            lock(&self.shared.status).error = Some(format!("target refused: {why}"));
         }
-        if let (Some((rec, _)), Some(o)) = (self.recording.as_mut(), observation.as_ref()) {
-            rec.tick(&self.episode, o, &before, closed, source)?;
-            if self.judge.idle() && self.clock.since_judged() > Duration::from_secs(1) {
-                self.judge.submit(self.episode.snapshot()?);
-                self.clock.judged();
-            }
+        if self.recording.is_some()
+            && self.judge.idle()
+            && self.clock.since_judged() > Duration::from_secs(1)
+        {
+            self.judge.submit(self.episode.snapshot()?);
+            self.clock.judged();
         }
         if self.recording.is_some() && self.episode.timed_out() {
             self.stop_recording()?;
