@@ -10,7 +10,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{failure, verified_rrd_contents, vril};
+use common::{failure, succeed, verified_rrd_contents, vril};
 
 fn temp_dir(name: &str) -> PathBuf {
     common::temp_dir("learn", name)
@@ -216,26 +216,13 @@ fn shard_reports_merge_into_the_single_runs_table() {
     assert_eq!(merged, whole, "merged shards differ from one run");
     // `--shard slurm` in a job array's second element is shard 1/2.
     let slurm = dir.join("slurm.json");
-    let out = vril()
-        .args([
-            "eval",
-            "--model",
-            "scripted",
-            "--task",
-            "reaching",
-            "--episodes",
-            "5",
-        ])
-        .args(["--shard", "slurm", "--report"])
-        .arg(&slurm)
-        .env("SLURM_ARRAY_TASK_ID", "1")
-        .env("SLURM_ARRAY_TASK_COUNT", "2")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeed(
+        vril()
+            .args(["eval", "--model", "scripted", "--task", "reaching"])
+            .args(["--episodes", "5", "--shard", "slurm", "--report"])
+            .arg(&slurm)
+            .env("SLURM_ARRAY_TASK_ID", "1")
+            .env("SLURM_ARRAY_TASK_COUNT", "2"),
     );
     let (slurm, second) = (common::read_json(&slurm), common::read_json(&reports[1]));
     assert_eq!(slurm["results"], second["results"]);
@@ -243,16 +230,11 @@ fn shard_reports_merge_into_the_single_runs_table() {
     // Resubmitted with --resume, a shard whose report is written is not run again (the
     // file is the same one); a report of another shard at that path is run and replaced.
     let resume = |shard: &str, report: &Path| {
-        let out = vril()
-            .args(["eval", "--model", "scripted", "--task", "reaching"])
-            .args(["--episodes", "5", "--shard", shard, "--resume", "--report"])
-            .arg(report)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let out = succeed(
+            vril()
+                .args(["eval", "--model", "scripted", "--task", "reaching"])
+                .args(["--episodes", "5", "--shard", shard, "--resume", "--report"])
+                .arg(report),
         );
         String::from_utf8_lossy(&out.stderr).contains("not run again")
     };

@@ -16,16 +16,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// Runs `cmd` and returns its output, failing the test with its stderr if it failed.
-fn succeed(cmd: &mut Command) -> std::process::Output {
-    let out = cmd.output().expect("running vril");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use common::succeed;
 
 /// The cluster this test started; stopped (by pid file) when dropped.
 struct Cluster {

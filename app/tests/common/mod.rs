@@ -66,6 +66,17 @@ pub fn verified_rrd_contents(rrd: &Path) -> String {
     String::from_utf8_lossy(&p.stdout).into_owned()
 }
 
+/// Runs `cmd`, which must succeed (the test fails with its standard error); its output.
+pub fn succeed(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().expect("running vril");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// Runs `cmd`, which must fail; its standard error.
 pub fn failure(cmd: &mut Command) -> String {
     let o = cmd.output().expect("running vril");
