@@ -9,14 +9,6 @@
 // point cloud, for comparison. Pixel (i, j) has its
 // centre at (i + 0.5, j + 0.5); camera frame optical (x right, y down, z forward).
 
-struct View {
-    clip_from_world: mat4x4<f32>,
-    view_from_world: mat4x4<f32>,
-    light_dir_world: vec4<f32>,
-    params: vec4<f32>,
-    screen: vec4<f32>,
-};
-
 struct Cloud {
     world_from_camera: mat4x4<f32>,
     // fx, fy, cx, cy in pixels.
@@ -26,7 +18,6 @@ struct Cloud {
     size: vec4<f32>,
 };
 
-@group(0) @binding(0) var<uniform> view: View;
 @group(1) @binding(0) var<uniform> cloud: Cloud;
 @group(1) @binding(1) var colour_tex: texture_2d<f32>;
 @group(1) @binding(2) var depth_tex: texture_2d<f32>;

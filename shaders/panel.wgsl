@@ -1,15 +1,6 @@
 // World-space panels: a texture (a UI panel drawn by egui) on a rectangle in the
 // scene, depth-tested against the cloud so what stands in front of it hides it.
 
-struct View {
-    clip_from_world: mat4x4<f32>,
-    view_from_world: mat4x4<f32>,
-    light_dir_world: vec4<f32>,
-    params: vec4<f32>,
-    screen: vec4<f32>,
-};
-
-@group(0) @binding(0) var<uniform> view: View;
 @group(1) @binding(0) var panel: texture_2d<f32>;
 @group(1) @binding(1) var panel_sampler: sampler;
 

@@ -3,19 +3,6 @@
 // depth; `fs_overlay` draws translucent overlays (markers, intent arrow, ghost gripper)
 // into an operator view. Frames: view space is optical (x right, y down, z forward).
 
-struct View {
-    clip_from_world: mat4x4<f32>,
-    view_from_world: mat4x4<f32>,
-    // xyz: unit direction towards the light, world frame.
-    light_dir_world: vec4<f32>,
-    // x: nearest depth returned (m), y: farthest (m), z: HUD scale, w: unused.
-    params: vec4<f32>,
-    // x, y: target size in pixels.
-    screen: vec4<f32>,
-};
-
-@group(0) @binding(0) var<uniform> view: View;
-
 struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,

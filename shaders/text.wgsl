@@ -1,15 +1,6 @@
 // Screen-space HUD: translucent panels and 5x7 bitmap glyphs from a one-row atlas,
 // placed in a 1280x720 reference layout scaled by the view's HUD scale.
 
-struct View {
-    clip_from_world: mat4x4<f32>,
-    view_from_world: mat4x4<f32>,
-    light_dir_world: vec4<f32>,
-    params: vec4<f32>,
-    screen: vec4<f32>,
-};
-
-@group(0) @binding(0) var<uniform> view: View;
 @group(1) @binding(0) var atlas: texture_2d<f32>;
 
 struct QuadIn {

@@ -35,7 +35,7 @@ pub use operator::{
 };
 pub use projection::{Frustum, ViewCamera};
 pub use scene_pass::SceneRenderer;
-pub use target::{RgbdFrame, RgbdTarget};
+pub use target::{RgbdFrame, RgbdTarget, texture};
 /// The wgpu this crate uses (callers hand it textures and formats).
 pub use wgpu;
 

@@ -24,11 +24,20 @@ use crate::target::{
 use crate::{Gpu, RenderError, font};
 
 /// WGSL of the cloud.
-pub const CLOUD_WGSL: &str = include_str!("../../shaders/cloud.wgsl");
+pub const CLOUD_WGSL: &str = concat!(
+    include_str!("../../shaders/view.wgsl"),
+    include_str!("../../shaders/cloud.wgsl")
+);
 /// WGSL of the HUD.
-pub const TEXT_WGSL: &str = include_str!("../../shaders/text.wgsl");
+pub const TEXT_WGSL: &str = concat!(
+    include_str!("../../shaders/view.wgsl"),
+    include_str!("../../shaders/text.wgsl")
+);
 /// WGSL of the world-space panels.
-pub const PANEL_WGSL: &str = include_str!("../../shaders/panel.wgsl");
+pub const PANEL_WGSL: &str = concat!(
+    include_str!("../../shaders/view.wgsl"),
+    include_str!("../../shaders/panel.wgsl")
+);
 
 /// Most eyes one render call draws.
 pub const MAX_EYES: usize = 4;

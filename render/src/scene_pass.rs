@@ -13,7 +13,10 @@ use crate::projection::ViewCamera;
 use crate::target::{COLOUR_FORMAT, DEPTH_FORMAT, METRIC_DEPTH_FORMAT, RgbdTarget};
 
 /// WGSL of the scene pass.
-pub const SCENE_WGSL: &str = include_str!("../../shaders/scene.wgsl");
+pub const SCENE_WGSL: &str = concat!(
+    include_str!("../../shaders/view.wgsl"),
+    include_str!("../../shaders/scene.wgsl")
+);
 
 /// Colour where the camera sees nothing (linear RGB).
 pub const BACKGROUND: wgpu::Color = wgpu::Color {

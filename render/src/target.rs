@@ -40,7 +40,8 @@ pub(crate) fn padded_row_bytes(width: u32, bytes_per_pixel: u32) -> u32 {
     unpadded.div_ceil(align) * align
 }
 
-pub(crate) fn texture(
+/// A 2D texture of one mip level and one sample: a render target, a panel's picture.
+pub fn texture(
     gpu: &Gpu,
     label: &str,
     width: u32,

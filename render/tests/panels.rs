@@ -15,20 +15,14 @@ const H: u32 = 360;
 /// A 64x32 texture: its left half red, its right half blue.
 fn red_blue(gpu: &Gpu) -> wgpu::TextureView {
     let (w, h) = (64u32, 32u32);
-    let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("red and blue"),
-        size: wgpu::Extent3d {
-            width: w,
-            height: h,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba8UnormSrgb,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
+    let texture = vril_render::texture(
+        gpu,
+        "red and blue",
+        w,
+        h,
+        wgpu::TextureFormat::Rgba8UnormSrgb,
+        wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+    );
     let texels: Vec<u8> = (0..w * h)
         .flat_map(|i| {
             if i % w < w / 2 {

@@ -99,20 +99,14 @@ impl HeadsetPanel {
     pub fn new(gpu: &Gpu, view: &mut OperatorView, world_from_panel: Isometry3<f64>) -> Self {
         let (w, h) = Self::size_px();
         let format = wgpu::TextureFormat::Rgba8UnormSrgb;
-        let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("headset panel"),
-            size: wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
+        let texture = vril_render::texture(
+            gpu,
+            "headset panel",
+            w,
+            h,
             format,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        });
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
         let texture_view = texture.create_view(&Default::default());
         let quad = OverlayPanel {
             panel: view.add_panel(&texture_view),
