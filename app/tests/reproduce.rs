@@ -133,7 +133,38 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
         err.contains("grasping") && err.contains("remove one"),
         "{err}"
     );
-    for d in [a, b, joined] {
+    // A written table joins like a run directory: the rows of a run whose directory is
+    // gone (another machine's, a lost disk's) still count, and still only once.
+    let only_a = common::temp_dir("reproduce", "only-a");
+    let o = vril()
+        .args(["reproduce", "report", "--out"])
+        .arg(&only_a)
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rejoined = common::temp_dir("reproduce", "rejoined");
+    let o = vril()
+        .args(["reproduce", "report", "--out"])
+        .arg(&rejoined)
+        .arg(only_a.join("table1.json"))
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read_json(&rejoined.join("table1.json")), all);
+    let err = failure(
+        vril()
+            .args(["reproduce", "report", "--out"])
+            .arg(&rejoined)
+            .arg(only_a.join("table1.json"))
+            .arg(&a),
+    );
+    assert!(
+        err.contains("grasping") && err.contains("remove one"),
+        "{err}"
+    );
+    for d in [a, b, joined, only_a, rejoined] {
         std::fs::remove_dir_all(d).unwrap();
     }
 }

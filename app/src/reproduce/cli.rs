@@ -26,9 +26,10 @@ pub enum ReproduceCommand {
         #[command(flatten)]
         common: ReproduceArgs,
     },
-    /// Join the rows under one or more `--out` directories into the tables' files.
+    /// Join the rows under one or more `--out` directories (or tables this command
+    /// wrote) into the tables' files.
     Report {
-        /// `vril reproduce --out` directories.
+        /// `vril reproduce --out` directories, or `tableN.json` files this command wrote.
         #[arg(required = true)]
         dirs: Vec<std::path::PathBuf>,
         /// Write table1/2/3 .json, .md and .png here (default: the first directory).

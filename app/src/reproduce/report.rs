@@ -124,12 +124,53 @@ pub struct TableReport {
     pub missing: Vec<String>,
 }
 
-/// The rows of `table` found under `dirs` (each a `vril reproduce --out` directory, or
-/// a table's directory in it). A key found twice is an error: which one to keep is a
-/// person's choice.
+/// The rows of a written table (`tableN.json`, as [`TableReport::write`] writes it):
+/// a report joins reports, so rows whose run directory is gone still count.
+fn read_table(path: &Path) -> anyhow::Result<Vec<Row>> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let rows: BTreeMap<String, Row> = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not a table of vril reproduce", path.display()))?;
+    for (key, row) in &rows {
+        anyhow::ensure!(
+            *key == row.key,
+            "{} holds row {} under the key {key}",
+            path.display(),
+            row.key
+        );
+    }
+    Ok(rows.into_values().collect())
+}
+
+/// The rows of `table` found under `dirs`: each a `vril reproduce --out` directory, a
+/// table's directory in it, or a table written by `vril reproduce report`
+/// (`tableN.json`, read for table N only). A key found twice is an error: which one to
+/// keep is a person's choice.
 pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
     let mut found: BTreeMap<String, (PathBuf, Row)> = BTreeMap::new();
+    let mut add = |path: PathBuf, row: Row| -> anyhow::Result<()> {
+        if let Some((other, _)) = found.get(&row.key) {
+            anyhow::bail!(
+                "{} is in {} and in {}: remove one",
+                row.key,
+                other.display(),
+                path.display()
+            );
+        }
+        found.insert(row.key.clone(), (path, row));
+        Ok(())
+    };
     for dir in dirs {
+        if dir.is_file() {
+            if dir
+                .file_name()
+                .is_some_and(|n| *n == *format!("{}.json", table.as_str()))
+            {
+                for row in read_table(dir)? {
+                    add(dir.clone(), row)?;
+                }
+            }
+            continue;
+        }
         let table_dir = if dir.file_name().is_some_and(|n| n == table.as_str()) {
             dir.clone()
         } else {
@@ -147,15 +188,7 @@ pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
                 continue;
             }
             let row = read_row(&path)?;
-            if let Some((other, _)) = found.get(&row.key) {
-                anyhow::bail!(
-                    "{} is in {} and in {}: remove one",
-                    row.key,
-                    other.display(),
-                    path.display()
-                );
-            }
-            found.insert(row.key.clone(), (path, row));
+            add(path, row)?;
         }
     }
     // One recipe: a table does not mix rows learnt another way.
@@ -327,6 +360,15 @@ impl TableReport {
 /// Joins the rows of every table found under `dirs` and writes each table that has a
 /// row into `out`.
 pub fn join(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
+    for file in dirs.iter().filter(|d| d.is_file()) {
+        anyhow::ensure!(
+            [Table::One, Table::Two, Table::Three].iter().any(|t| file
+                .file_name()
+                .is_some_and(|n| *n == *format!("{}.json", t.as_str()))),
+            "{} is neither a vril reproduce --out directory nor a table1/2/3.json it wrote",
+            file.display()
+        );
+    }
     let mut tables = Vec::new();
     for table in [Table::One, Table::Two, Table::Three] {
         let t = collect(table, dirs)?;
