@@ -5,6 +5,7 @@
 //! after a crash and it completes the dataset. `jobs` runs episodes in parallel and
 //! gives the files `jobs = 1` gives, byte for byte.
 
+use crate::rerun;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;

@@ -8,6 +8,7 @@
 //! learner panel) run their episodes here, so sharding a stage is this module and the
 //! stage's own few lines.
 
+use crate::rerun;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;

@@ -5,6 +5,7 @@
 //! carry every episode's verdict, so shards run anywhere merge into the table one run
 //! gives.
 
+use crate::rerun;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

@@ -14,6 +14,7 @@ pub mod machine;
 pub mod quickstart;
 pub mod recorder;
 pub mod reproduce;
+pub mod rerun;
 pub mod rerun_sink;
 pub mod tasks_cli;
 pub mod teleop;

@@ -4,6 +4,7 @@
 //! inferred object positions. `vril demo`, `vril eval` and `vril teleop` all record
 //! through it, so their files are the same format by construction.
 
+use crate::rerun;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Vector3};

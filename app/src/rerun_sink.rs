@@ -4,6 +4,7 @@
 //! the intent arrow, controls and labels as time series, one timeline per episode, and
 //! a blueprint that lays them out.
 
+use crate::rerun;
 use std::path::PathBuf;
 
 use anyhow::Context;

@@ -2,6 +2,7 @@
 //! with a progress bar (loss, ETA), every loss term streamed to Rerun when asked, and
 //! resumption from the last checkpoint when the same command runs again.
 
+use crate::rerun;
 use std::path::PathBuf;
 use std::time::Instant;
 

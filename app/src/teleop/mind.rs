@@ -5,6 +5,7 @@
 //! outputs and its observation go in; the true gripper points come from the observation's
 //! `p_t`, which the policy sees too.
 
+use crate::rerun;
 use nalgebra::{Isometry3, Point3, Vector3};
 use vril_learn::policy::{AuxHead, TrainedPolicy};
 use vril_render::projection::unproject;

@@ -6,6 +6,7 @@
 //! and the physics never waits for the window: they meet only in [`Shared`], whose locks
 //! are held for a copy.
 
+use crate::rerun;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
