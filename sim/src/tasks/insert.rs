@@ -801,22 +801,16 @@ fn plan_plane(
     match stage {
         0 => {
             let w = ep.pose_of("wheels")?;
-            // Pads on the base's long sides: the closing axis is the base's y.
+            // Pads on the base's long sides: the closing axis is the base's y. The
+            // approach flows into the descent (policies trained on a halt above the
+            // part closed there, in the air: grasp-and-place's recorded rollouts).
             let at = down(
                 w.translation.x,
                 w.translation.y,
                 w.translation.z + HUB_GRASP,
                 x_yaw(&w),
             );
-            Some(halting_above(grasp_segments(
-                style,
-                from,
-                &at,
-                top + 0.22,
-                3,
-                0.6,
-                false,
-            )))
+            Some(grasp_segments(style, from, &at, top + 0.22, 3, 0.6, false))
         }
         1..=4 => {
             // Align the base with the socket (rotation mod 180 degrees, measured grasp
