@@ -164,7 +164,38 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
         err.contains("grasping") && err.contains("remove one"),
         "{err}"
     );
-    for d in [a, b, joined, only_a, rejoined] {
+    // A row measured again replaces its key's row with --replace (and only then).
+    let again = common::temp_dir("reproduce", "again");
+    std::fs::create_dir_all(&again).unwrap();
+    let mut remeasured = all["grasping"].clone();
+    remeasured["successes"] = serde_json::json!(0);
+    remeasured["success_rate"] = serde_json::json!(0.0);
+    std::fs::write(
+        again.join("table1.json"),
+        serde_json::to_vec(&serde_json::json!({ "grasping": remeasured })).unwrap(),
+    )
+    .unwrap();
+    let err = failure(
+        vril()
+            .args(["reproduce", "report", "--out"])
+            .arg(&rejoined)
+            .arg(joined.join("table1.json"))
+            .arg(again.join("table1.json")),
+    );
+    assert!(err.contains("--replace"), "{err}");
+    let o = vril()
+        .args(["reproduce", "report", "--out"])
+        .arg(&rejoined)
+        .arg(joined.join("table1.json"))
+        .arg("--replace")
+        .arg(again.join("table1.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let replaced = read_json(&rejoined.join("table1.json"));
+    assert_eq!(replaced["grasping"], remeasured);
+    assert_eq!(replaced["reaching"], all["reaching"]);
+    for d in [a, b, joined, only_a, rejoined, again] {
         std::fs::remove_dir_all(d).unwrap();
     }
 }

@@ -32,6 +32,10 @@ pub enum ReproduceCommand {
         /// `vril reproduce --out` directories, or `tableN.json` files this command wrote.
         #[arg(required = true)]
         dirs: Vec<std::path::PathBuf>,
+        /// Rows measured again (a directory or a tableN.json, repeatable): each replaces
+        /// the row of the same key found in the inputs above.
+        #[arg(long = "replace")]
+        replace: Vec<std::path::PathBuf>,
         /// Write table1/2/3 .json, .md and .png here (default: the first directory).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
@@ -149,9 +153,14 @@ impl ReproduceCli {
                     }
                     ReproduceCommand::Table2 { common } => (super::Table::Two, vec![], common),
                     ReproduceCommand::Table3 { common } => (super::Table::Three, vec![], common),
-                    ReproduceCommand::Report { dirs, out, json } => {
+                    ReproduceCommand::Report {
+                        dirs,
+                        replace,
+                        out,
+                        json,
+                    } => {
                         let out = out.unwrap_or_else(|| dirs[0].clone());
-                        let tables = super::report::join(&dirs, &out)?;
+                        let tables = super::report::join_replacing(&dirs, &replace, &out)?;
                         let text: String = tables.iter().map(|t| t.text() + "\n").collect();
                         let value: serde_json::Map<String, serde_json::Value> = tables
                             .iter()

@@ -141,16 +141,14 @@ fn read_table(path: &Path) -> anyhow::Result<Vec<Row>> {
     Ok(rows.into_values().collect())
 }
 
-/// The rows of `table` found under `dirs`: each a `vril reproduce --out` directory, a
-/// table's directory in it, or a table written by `vril reproduce report`
-/// (`tableN.json`, read for table N only). A key found twice is an error: which one to
-/// keep is a person's choice.
-pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
+/// Every row of `table` found under `dirs`, by key, with where each was found. A key
+/// found twice is an error: which one to keep is a person's choice.
+fn gather(table: Table, dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<String, (PathBuf, Row)>> {
     let mut found: BTreeMap<String, (PathBuf, Row)> = BTreeMap::new();
     let mut add = |path: PathBuf, row: Row| -> anyhow::Result<()> {
         if let Some((other, _)) = found.get(&row.key) {
             anyhow::bail!(
-                "{} is in {} and in {}: remove one",
+                "{} is in {} and in {}: remove one, or give the newer with --replace",
                 row.key,
                 other.display(),
                 path.display()
@@ -191,6 +189,26 @@ pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
             add(path, row)?;
         }
     }
+    Ok(found)
+}
+
+/// The rows of `table` found under `dirs`: each a `vril reproduce --out` directory, a
+/// table's directory in it, or a table written by `vril reproduce report`
+/// (`tableN.json`, read for table N only). A key found twice is an error: which one to
+/// keep is a person's choice.
+pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
+    collect_replacing(table, dirs, &[])
+}
+
+/// [`collect`], with the rows found under `newer` (rows measured again) in place of the
+/// rows of the same key under `dirs`.
+pub fn collect_replacing(
+    table: Table,
+    dirs: &[PathBuf],
+    newer: &[PathBuf],
+) -> anyhow::Result<TableReport> {
+    let mut found = gather(table, dirs)?;
+    found.extend(gather(table, newer)?);
     // One recipe: a table does not mix rows learnt another way.
     let mut recipes = found.values().map(|(p, r)| (p, r.recipe.learning()));
     if let Some((first_path, first)) = recipes.next()
@@ -360,7 +378,17 @@ impl TableReport {
 /// Joins the rows of every table found under `dirs` and writes each table that has a
 /// row into `out`.
 pub fn join(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
-    for file in dirs.iter().filter(|d| d.is_file()) {
+    join_replacing(dirs, &[], out)
+}
+
+/// [`join`], with the rows under `newer` in place of the rows of the same key under
+/// `dirs` (a row measured again, say with a changed demonstrator).
+pub fn join_replacing(
+    dirs: &[PathBuf],
+    newer: &[PathBuf],
+    out: &Path,
+) -> anyhow::Result<Vec<TableReport>> {
+    for file in dirs.iter().chain(newer).filter(|d| d.is_file()) {
         anyhow::ensure!(
             [Table::One, Table::Two, Table::Three].iter().any(|t| file
                 .file_name()
@@ -371,7 +399,7 @@ pub fn join(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
     }
     let mut tables = Vec::new();
     for table in [Table::One, Table::Two, Table::Three] {
-        let t = collect(table, dirs)?;
+        let t = collect_replacing(table, dirs, newer)?;
         if !t.rows.is_empty() {
             t.write(out)?;
             tables.push(t);
@@ -381,6 +409,7 @@ pub fn join(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
         !tables.is_empty(),
         "no row of vril reproduce under {}",
         dirs.iter()
+            .chain(newer)
             .map(|d| d.display().to_string())
             .collect::<Vec<_>>()
             .join(", ")
