@@ -160,7 +160,7 @@ impl ReproduceCli {
                         json,
                     } => {
                         let out = out.unwrap_or_else(|| dirs[0].clone());
-                        let tables = super::report::join_replacing(&dirs, &replace, &out)?;
+                        let tables = super::report::join(&dirs, &replace, &out)?;
                         let text: String = tables.iter().map(|t| t.text() + "\n").collect();
                         let value: serde_json::Map<String, serde_json::Value> = tables
                             .iter()

@@ -141,6 +141,12 @@ fn read_table(path: &Path) -> anyhow::Result<Vec<Row>> {
     Ok(rows.into_values().collect())
 }
 
+/// Whether `path` is named as `table`'s written file (`tableN.json`).
+fn is_table_file(path: &Path, table: Table) -> bool {
+    path.file_name()
+        .is_some_and(|n| *n == *format!("{}.json", table.as_str()))
+}
+
 /// Every row of `table` found under `dirs`, by key, with where each was found. A key
 /// found twice is an error: which one to keep is a person's choice.
 fn gather(table: Table, dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<String, (PathBuf, Row)>> {
@@ -159,10 +165,7 @@ fn gather(table: Table, dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<String, (Pa
     };
     for dir in dirs {
         if dir.is_file() {
-            if dir
-                .file_name()
-                .is_some_and(|n| *n == *format!("{}.json", table.as_str()))
-            {
+            if is_table_file(dir, table) {
                 for row in read_table(dir)? {
                     add(dir.clone(), row)?;
                 }
@@ -375,24 +378,15 @@ impl TableReport {
     }
 }
 
-/// Joins the rows of every table found under `dirs` and writes each table that has a
-/// row into `out`.
-pub fn join(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
-    join_replacing(dirs, &[], out)
-}
-
-/// [`join`], with the rows under `newer` in place of the rows of the same key under
-/// `dirs` (a row measured again, say with a changed demonstrator).
-pub fn join_replacing(
-    dirs: &[PathBuf],
-    newer: &[PathBuf],
-    out: &Path,
-) -> anyhow::Result<Vec<TableReport>> {
+/// Joins the rows of every table found under `dirs`, with the rows under `newer` in
+/// place of the rows of the same key (a row measured again, say with a changed
+/// demonstrator), and writes each table that has a row into `out`.
+pub fn join(dirs: &[PathBuf], newer: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TableReport>> {
     for file in dirs.iter().chain(newer).filter(|d| d.is_file()) {
         anyhow::ensure!(
-            [Table::One, Table::Two, Table::Three].iter().any(|t| file
-                .file_name()
-                .is_some_and(|n| *n == *format!("{}.json", t.as_str()))),
+            [Table::One, Table::Two, Table::Three]
+                .into_iter()
+                .any(|t| is_table_file(file, t)),
             "{} is neither a vril reproduce --out directory nor a table1/2/3.json it wrote",
             file.display()
         );
