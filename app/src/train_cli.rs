@@ -328,7 +328,7 @@ pub struct TrainCli {
     /// The model directory written.
     #[arg(long)]
     pub out: std::path::PathBuf,
-    /// The network: paper or small.
+    /// The network: paper, small, or small-full (small on the full 160x120 frame).
     #[arg(long, default_value = "small")]
     pub config: String,
     /// Optimiser steps in all.

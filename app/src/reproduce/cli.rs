@@ -51,7 +51,7 @@ pub struct ReproduceArgs {
     /// Every row's work and the tables' files go under this directory.
     #[arg(long, default_value = "vril-reproduce")]
     pub out: std::path::PathBuf,
-    /// The network configuration: small or paper.
+    /// The network configuration: small, small-full (small on the full 160x120 frame) or paper.
     #[arg(long, default_value = "small")]
     pub config: String,
     /// Compute device: flex (CPU), or wgpu in a build with `--features wgpu`.

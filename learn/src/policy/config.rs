@@ -135,13 +135,25 @@ impl NetworkConfig {
         }
     }
 
+    /// `small` on the paper's full 160x120 frame instead of the 2x2-averaged 80x60 one,
+    /// everything else the same: for parts a few pixels across (plane's wheels are about
+    /// 3x8 pixels of the full frame), at about four times `small`'s convolution cost.
+    pub fn small_full() -> Self {
+        Self {
+            name: "small-full".into(),
+            downsample: 1,
+            ..Self::small()
+        }
+    }
+
     /// A configuration by name.
     pub fn named(name: &str) -> Result<Self, LearnError> {
         match name {
             "paper" => Ok(Self::paper()),
             "small" => Ok(Self::small()),
+            "small-full" => Ok(Self::small_full()),
             other => Err(LearnError::Config(format!(
-                "unknown network config {other:?} (choose paper or small)"
+                "unknown network config {other:?} (choose paper, small or small-full)"
             ))),
         }
     }
