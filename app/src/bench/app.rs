@@ -2,8 +2,12 @@
 //! running and a hand moving on its own (a 5 cm circle, one turn in 4 s): frame time,
 //! the physics' real-time factor meanwhile, and how long an input waits for the
 //! controller; the same with the learner training in the background
-//! (`frame_ms_training`); and a policy's headless replay speed (`replay_rtf`). Needs a
-//! display (Xvfb does).
+//! (`frame_ms_training`); and a policy's headless replay speed (`replay_rtf`). Where a
+//! frame's time goes comes twice: each part's CPU time in the loop as it runs
+//! (`frame_parts_ms`), and each part's time with the GPU drained after it, so that the
+//! GPU work it submitted is counted in it (`frame_parts_drained_ms`, from
+//! [`DRAINED_FRAMES`] frames drawn between the two timed phases). Needs a display (Xvfb
+//! does).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -13,9 +17,13 @@ use vril_render::{Gpu, GpuConfig};
 use vril_sim::tasks::{Split, TaskName};
 
 use crate::machine::Machine;
+use crate::teleop::FramePartMs;
 use crate::teleop::desktop::{self, DesktopOptions};
 use crate::teleop::mind::{Opaque, ReplayPolicy};
 use crate::teleop::session::{Driver, PolicyMaker, Request, Session, SessionConfig, Status};
+
+/// Frames drawn with the GPU drained after each part, for the breakdown.
+pub const DRAINED_FRAMES: u64 = 30;
 
 /// Result of `vril bench app`.
 #[derive(Clone, Debug, Serialize)]
@@ -34,6 +42,13 @@ pub struct AppBench {
     pub fps: f64,
     /// The cloud's sample stride the loop settled at.
     pub cloud_stride: u32,
+    /// Each part's mean CPU milliseconds a frame in the loop as it runs (the first 10
+    /// frames left out); they add up to the mean frame time.
+    pub frame_parts_ms: Vec<FramePartMs>,
+    /// Each part's mean milliseconds a frame with the GPU drained after it.
+    pub frame_parts_drained_ms: Vec<FramePartMs>,
+    /// Frames drawn drained.
+    pub drained_frames: u64,
     /// Median physics real-time factor while the window ran.
     pub physics_rtf: f64,
     /// Median time from the hand's update to the controller taking it (ms).
@@ -95,8 +110,8 @@ pub fn replay_rtf(gpu: &Gpu, task: TaskName, maker: PolicyMaker) -> anyhow::Resu
     Ok(rtf)
 }
 
-/// Runs the desktop loop for `frames` frames on `task`, then `frames` more with the
-/// learner training in the background on 10 scripted demonstrations, then replays
+/// Runs the desktop loop for `frames` frames on `task`, then [`DRAINED_FRAMES`] with
+/// the GPU drained after each part of a frame, then `frames` more with the learner training in the background on 10 scripted demonstrations, then replays
 /// `policy` headless (a model directory; none: a policy that stands still, so the
 /// figure is the loop's own cost).
 pub fn app(
@@ -140,9 +155,10 @@ pub fn app(
         &gpu,
         config,
         DesktopOptions {
-            frames: Some(2 * frames),
+            frames: Some(2 * frames + DRAINED_FRAMES),
             circle_input: true,
-            train_at_frame: Some((frames, data, scratch.join("model"))),
+            drain_frames: Some(frames..frames + DRAINED_FRAMES),
+            train_at_frame: Some((frames + DRAINED_FRAMES, data, scratch.join("model"))),
             ..DesktopOptions::default()
         },
     )?;
@@ -172,6 +188,9 @@ pub fn app(
             0.0
         },
         cloud_stride: report.cloud_stride,
+        frame_parts_ms: report.frame_parts_ms,
+        frame_parts_drained_ms: report.frame_parts_drained_ms,
+        drained_frames: report.drained_frames,
         physics_rtf: report.physics_rtf,
         input_to_target_ms: report.session_to_target_ms,
         worst_input_to_target_steps: report.worst_input_to_target_steps,
@@ -195,6 +214,20 @@ impl AppBench {
         s += &format!(
             "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud stride {}), {} frames\n",
             self.window[0], self.window[1], self.frame_ms, self.fps, self.cloud_stride, self.frames
+        );
+        let line = |parts: &[FramePartMs]| {
+            let total: f64 = parts.iter().map(|p| p.ms).sum();
+            let each: Vec<String> = parts
+                .iter()
+                .map(|p| format!("{} {:.1}", p.part, p.ms))
+                .collect();
+            format!("{} (sum {total:.1} ms, means)", each.join(", "))
+        };
+        s += &format!("  where it goes (CPU): {}\n", line(&self.frame_parts_ms));
+        s += &format!(
+            "  with the GPU drained after each part ({} frames): {}\n",
+            self.drained_frames,
+            line(&self.frame_parts_drained_ms)
         );
         s += &format!("physics during it: {:.2}x real time\n", self.physics_rtf);
         s += &format!(

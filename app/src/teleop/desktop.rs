@@ -23,7 +23,7 @@ use super::input::{FreeCamera, HandTarget};
 use super::learner::BackgroundTraining;
 use super::panel::{Learner, LearnerView, PanelActions};
 use super::session::{Driver, HEAD_STEP_RAD, Request, Session, SessionConfig, Status};
-use super::{FrameStats, TeleopReport};
+use super::{FRAME_PARTS, FrameKind, FrameStats, TeleopReport};
 
 /// The window's size at start (logical pixels).
 pub const WINDOW_SIZE: (u32, u32) = (1280, 720);
@@ -88,6 +88,39 @@ pub struct DesktopOptions {
     pub train_steps: Option<u64>,
     /// Test states the panel's evaluation runs, to start with.
     pub eval_episodes: Option<u64>,
+    /// Frames (by number, from 0) drawn with the GPU drained after each part of the
+    /// frame, for the benchmark's breakdown of where a frame's time goes; they are left
+    /// out of the frame time and of the cloud stride's choice.
+    pub drain_frames: Option<std::ops::Range<u64>>,
+}
+
+/// Times the parts of one frame ([`FRAME_PARTS`]), draining the GPU at the end of each
+/// when asked.
+struct PartClock {
+    last: Instant,
+    drain: bool,
+    s: [f64; FRAME_PARTS.len()],
+}
+
+impl PartClock {
+    fn new(drain: bool) -> Self {
+        Self {
+            last: Instant::now(),
+            drain,
+            s: [0.0; FRAME_PARTS.len()],
+        }
+    }
+
+    /// Ends part `i` (an index into [`FRAME_PARTS`]) now.
+    fn end(&mut self, gpu: &Gpu, i: usize) -> anyhow::Result<()> {
+        if self.drain {
+            gpu.wait()?;
+        }
+        let now = Instant::now();
+        self.s[i] += (now - self.last).as_secs_f64();
+        self.last = now;
+        Ok(())
+    }
 }
 
 struct App {
@@ -329,6 +362,12 @@ impl Desktop {
     /// Draws one frame. `Ok(false)`: the person asked to quit.
     fn frame(&mut self) -> anyhow::Result<bool> {
         let frame_start = Instant::now();
+        let drained = self
+            .options
+            .drain_frames
+            .as_ref()
+            .is_some_and(|r| r.contains(&self.stats.frames));
+        let mut clock = PartClock::new(drained);
         self.status = self.session.status();
         if let Some(e) = &self.status.error
             && !self.session.running()
@@ -357,6 +396,7 @@ impl Desktop {
         {
             *h = HandTarget::at(g.world_from_target, g.closed);
         }
+        clock.end(&self.gpu, 0)?;
         // The head camera at the Carmine's rate, from the newest scene.
         let camera_due = self
             .camera_rendered
@@ -368,6 +408,7 @@ impl Desktop {
             self.scene_number = number;
             self.camera_rendered = Some(Instant::now());
         }
+        clock.end(&self.gpu, 1)?;
 
         let raw = self.egui_state.take_egui_input(&self.window);
         let pixels_per_point = raw
@@ -420,6 +461,7 @@ impl Desktop {
                 g.closed = h.closed;
             }
         }
+        clock.end(&self.gpu, 2)?;
         let frame = match self.surface.get_current_texture() {
             vril_render::wgpu::CurrentSurfaceTexture::Success(f)
             | vril_render::wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
@@ -429,6 +471,7 @@ impl Desktop {
                 return Ok(!quit);
             }
         };
+        clock.end(&self.gpu, 3)?;
         let target_view = frame.texture.create_view(&Default::default());
         // The 3-D view fills the window; the panel covers its right part, and the
         // frustum is widened under the panel so the visible part is the free camera's.
@@ -450,6 +493,7 @@ impl Desktop {
                 scissor: Some([0, 0, view_px.0.min(width), height]),
             }],
         )?;
+        clock.end(&self.gpu, 4)?;
 
         super::panel::paint(
             &mut self.egui_renderer,
@@ -462,8 +506,10 @@ impl Desktop {
             &target_view,
             None,
         );
+        clock.end(&self.gpu, 5)?;
         self.window.pre_present_notify();
         self.gpu.queue.present(frame);
+        clock.end(&self.gpu, 6)?;
         if self.options.status_file.is_some()
             && self
                 .status_written
@@ -485,13 +531,20 @@ impl Desktop {
         if let Some(t) = &self.learner.training {
             self.stats.training_steps = t.steps()[0];
         }
+        clock.end(&self.gpu, 7)?;
         let took = frame_start.elapsed();
-        self.stats.record(
-            took,
-            self.status.real_time_factor,
-            self.learner.training_now(),
-        );
-        if let Some(s) = self.stride.as_mut() {
+        let kind = if drained {
+            FrameKind::Drained
+        } else if self.learner.training_now() {
+            FrameKind::Training
+        } else {
+            FrameKind::Pipelined
+        };
+        self.stats
+            .record(kind, took, &clock.s, self.status.real_time_factor);
+        if let Some(s) = self.stride.as_mut()
+            && !drained
+        {
             self.view.stride = s.observe(took.as_secs_f64());
         }
         self.stats.stride = self.view.stride;

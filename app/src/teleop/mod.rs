@@ -19,6 +19,71 @@ use vril_sim::{Arm, Scene};
 
 use session::Status;
 
+/// The parts of one desktop frame, in the order they run.
+pub const FRAME_PARTS: [&str; 8] = [
+    "session",
+    "head camera",
+    "panel ui",
+    "acquire",
+    "operator view",
+    "panel paint",
+    "present",
+    "other",
+];
+
+/// What a frame's time is counted as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameKind {
+    /// The loop as it runs: the CPU and the GPU overlap.
+    Pipelined,
+    /// The loop with the GPU drained after each part ([`FRAME_PARTS`]), so each part's
+    /// time includes the GPU work it submitted: the breakdown, not the frame rate.
+    Drained,
+    /// The loop with the learner training in the background.
+    Training,
+}
+
+/// Seconds spent in each of [`FRAME_PARTS`] over the frames counted.
+#[derive(Clone, Debug, Default)]
+pub struct FrameParts {
+    frames: u64,
+    total_s: [f64; FRAME_PARTS.len()],
+}
+
+impl FrameParts {
+    fn add(&mut self, parts: &[f64; FRAME_PARTS.len()]) {
+        self.frames += 1;
+        for (t, p) in self.total_s.iter_mut().zip(parts) {
+            *t += p;
+        }
+    }
+
+    /// Each part's mean milliseconds a frame, in the order of [`FRAME_PARTS`] (empty
+    /// when no frame was counted).
+    pub fn mean_ms(&self) -> Vec<FramePartMs> {
+        if self.frames == 0 {
+            return Vec::new();
+        }
+        FRAME_PARTS
+            .iter()
+            .zip(self.total_s)
+            .map(|(part, t)| FramePartMs {
+                part: (*part).to_owned(),
+                ms: t / self.frames as f64 * 1e3,
+            })
+            .collect()
+    }
+}
+
+/// One part's mean time a frame.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct FramePartMs {
+    /// Its name (one of [`FRAME_PARTS`]).
+    pub part: String,
+    /// Mean milliseconds a frame.
+    pub ms: f64,
+}
+
 /// Frame timing of a window or headset loop.
 #[derive(Clone, Debug, Default)]
 pub struct FrameStats {
@@ -33,17 +98,37 @@ pub struct FrameStats {
     rtf_training: Vec<f64>,
     /// Training steps the learner did while the window ran.
     pub training_steps: u64,
+    /// The pipelined frames' parts, after the first 10 of them.
+    parts: FrameParts,
+    /// The drained frames' parts.
+    parts_drained: FrameParts,
+    drained_frames: u64,
 }
 
 impl FrameStats {
-    /// Counts a frame that took `took`, with the physics at `rtf` real time and the
-    /// learner `training` in the background or not.
-    pub fn record(&mut self, took: Duration, rtf: f64, training: bool) {
+    /// Counts a frame of `kind` that took `took`, `parts` of it in each of
+    /// [`FRAME_PARTS`], with the physics at `rtf` real time.
+    pub fn record(
+        &mut self,
+        kind: FrameKind,
+        took: Duration,
+        parts: &[f64; FRAME_PARTS.len()],
+        rtf: f64,
+    ) {
         self.frames += 1;
-        let (frames, rtfs) = if training {
-            (&mut self.frame_s_training, &mut self.rtf_training)
-        } else {
-            (&mut self.frame_s, &mut self.rtf)
+        let (frames, rtfs) = match kind {
+            FrameKind::Pipelined => {
+                if self.frame_s.len() >= 10 {
+                    self.parts.add(parts);
+                }
+                (&mut self.frame_s, &mut self.rtf)
+            }
+            FrameKind::Drained => {
+                self.drained_frames += 1;
+                self.parts_drained.add(parts);
+                return;
+            }
+            FrameKind::Training => (&mut self.frame_s_training, &mut self.rtf_training),
         };
         frames.push(took.as_secs_f64());
         if rtf > 0.0 {
@@ -87,6 +172,14 @@ pub struct TeleopReport {
     pub physics_rtf_training: Option<f64>,
     /// Training steps done while the window ran.
     pub training_steps: u64,
+    /// Where a frame's time goes: each part's mean milliseconds over the pipelined
+    /// frames (the CPU's time in it; GPU work it submits may finish in a later part).
+    pub frame_parts_ms: Vec<FramePartMs>,
+    /// The same over the frames drawn with the GPU drained after each part, so a part's
+    /// time includes the GPU work it submitted (empty when none was drawn so).
+    pub frame_parts_drained_ms: Vec<FramePartMs>,
+    /// Frames drawn drained (not in `frame_ms`).
+    pub drained_frames: u64,
     /// Median time from an input event's arrival to the session receiving the hand (ms).
     pub event_to_session_ms: f64,
     /// Median time from the session receiving the hand to the controller taking it as
@@ -160,6 +253,9 @@ impl TeleopReport {
             physics_rtf_training: (!stats.rtf_training.is_empty())
                 .then(|| median(&stats.rtf_training)),
             training_steps: stats.training_steps,
+            frame_parts_ms: stats.parts.mean_ms(),
+            frame_parts_drained_ms: stats.parts_drained.mean_ms(),
+            drained_frames: stats.drained_frames,
             event_to_session_ms: median(&stats.input_s) * 1e3,
             session_to_target_ms: status.median_latency_ms,
             worst_input_to_target_steps: status.worst_latency_steps,
@@ -386,6 +482,7 @@ impl TeleopCli {
                 model: policy.clone(),
                 train_steps: Some(train_steps),
                 eval_episodes: Some(eval_episodes),
+                drain_frames: None,
             },
             headset: headset::HeadsetOptions {
                 frames,
