@@ -726,9 +726,15 @@ fn draw_ui(
     learner: &LearnerView,
 ) -> UiActions {
     let mut a = UiActions::default();
+    // The panel has no fill of its own: the operator view's clear colour is under it.
+    // egui's fragment shader on a software rasteriser costs about 150 ns a pixel, so the
+    // fill of a 260 x 720 panel was most of the panel's 35 ms a frame on lavapipe
+    // (`vril bench app`'s drained breakdown); the clear is all but free.
+    let frame = egui::Frame::side_top_panel(ui.style()).fill(egui::Color32::TRANSPARENT);
     egui::Panel::right("teleop panel")
         .resizable(false)
         .exact_size(PANEL_WIDTH)
+        .frame(frame)
         .show(ui, |ui| {
             a.panel = super::panel::contents(ui, task, status, closed, learner, &DESKTOP_CONTROLS);
         });
