@@ -174,6 +174,57 @@ fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_h
     }
 }
 
+/// What the desktop draws at stride `s`: the head camera rendered at 1/s of its
+/// resolution each way, drawn whole (the same grid of samples as the full frame at
+/// stride s, for a fraction of the camera's render).
+#[test]
+fn the_head_camera_at_the_desktops_coarser_resolutions_keeps_holes_under_one_percent() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let mut view = OperatorView::new(&gpu);
+    let full = scene.head_camera.intrinsics;
+    for stride in 2..=vril_render::MAX_STRIDE {
+        let k = full.scaled(full.width / stride, full.height / stride);
+        let mut renderer = SceneRenderer::new(&gpu);
+        let mut source = RgbdTarget::new(&gpu, k).unwrap();
+        renderer.render_scene(&scene, &mut source);
+        let head = source.read().unwrap();
+        let mut probe = HoleProbe::new(&gpu, 640, 480, &Frustum::from_intrinsics(&full)).unwrap();
+        let mut worst = 0.0f64;
+        for (t, yaw, pitch) in &near_offsets() {
+            let pose = offset_view(&scene.head_camera.world_from_camera, *t, *yaw, *pitch);
+            let s = probe
+                .measure(
+                    &mut renderer,
+                    &mut view,
+                    &source,
+                    &head,
+                    &pose,
+                    CloudStyle::Surface,
+                )
+                .unwrap();
+            assert!(
+                s.psnr_db > 20.0,
+                "1/{stride} resolution: colour follows the truth: {s:?}"
+            );
+            worst = worst.max(s.hole_fraction);
+        }
+        println!(
+            "head camera {}x{}: worst hole fraction {:.3} %",
+            k.width,
+            k.height,
+            worst * 100.0
+        );
+        assert!(
+            worst <= 0.01,
+            "head camera {}x{}: {:.3} % holes near the head",
+            k.width,
+            k.height,
+            worst * 100.0
+        );
+    }
+}
+
 #[test]
 fn the_stride_coarsens_over_budget_and_refines_once_the_finer_one_is_forgotten() {
     use vril_render::CloudStride;

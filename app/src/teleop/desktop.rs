@@ -13,6 +13,7 @@ use nalgebra::Vector3;
 use vril_render::{
     CloudStride, CloudStyle, Eye, Gpu, Hud, OperatorView, Overlays, RgbdTarget, SceneRenderer,
 };
+use vril_sim::camera::CameraIntrinsics;
 use vril_sim::{Arm, Scene};
 use winit::application::ApplicationHandler;
 use winit::event::WindowEvent;
@@ -92,6 +93,18 @@ pub struct DesktopOptions {
     /// frame, for the benchmark's breakdown of where a frame's time goes; they are left
     /// out of the frame time and of the cloud stride's choice.
     pub drain_frames: Option<std::ops::Range<u64>>,
+}
+
+/// The head camera's target at its full resolution divided by `stride`.
+fn head_target(
+    gpu: &Gpu,
+    full: &CameraIntrinsics,
+    stride: u32,
+) -> anyhow::Result<RgbdTarget> {
+    let k = full.scaled(full.width / stride, full.height / stride);
+    RgbdTarget::new(gpu, k).with_context(|| {
+        format!("the head camera target at {}x{}", k.width, k.height)
+    })
 }
 
 /// Times the parts of one frame ([`FRAME_PARTS`]), draining the GPU at the end of each
@@ -209,7 +222,16 @@ struct Desktop {
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
     scene_renderer: SceneRenderer,
+    /// The head camera's operator frames, rendered at its full resolution divided by
+    /// the cloud's stride and drawn at stride 1: the same grid of samples as drawing
+    /// the full frame at that stride, for a quarter of the camera's render at 2.
     head: RgbdTarget,
+    /// The head camera at its full resolution.
+    head_intrinsics: CameraIntrinsics,
+    /// The cloud's stride now: what the head camera's resolution is divided by.
+    cloud_stride: u32,
+    /// The head camera must be rendered again (its resolution changed).
+    head_stale: bool,
     view: OperatorView,
     /// Chooses the cloud's stride from frame times (none: fixed by the caller).
     stride: Option<CloudStride>,
@@ -301,8 +323,8 @@ impl Desktop {
         let (scene, scene_number) = session.scene();
         let scene = scene.context("the session published no scene")?;
         let head_camera = scene.head_camera;
-        let head =
-            RgbdTarget::new(gpu, head_camera.intrinsics).context("the head camera target")?;
+        let cloud_stride = options.stride.unwrap_or(1);
+        let head = head_target(gpu, &head_camera.intrinsics, cloud_stride)?;
         // Start behind and above the head, looking at the table in front of the robot.
         let eye = head_camera.world_from_camera.translation.vector + Vector3::new(-0.25, 0.0, 0.15);
         let camera = FreeCamera::looking(eye, Vector3::new(0.62, -0.05, 0.7));
@@ -316,11 +338,10 @@ impl Desktop {
             egui_renderer,
             scene_renderer: SceneRenderer::new(gpu),
             head,
-            view: {
-                let mut v = OperatorView::new(gpu);
-                v.stride = stride.unwrap_or(1);
-                v
-            },
+            head_intrinsics: head_camera.intrinsics,
+            cloud_stride,
+            head_stale: false,
+            view: OperatorView::new(gpu),
             stride: match stride {
                 Some(_) => None,
                 None => Some(CloudStride::new(FRAME_BUDGET_S)),
@@ -401,11 +422,12 @@ impl Desktop {
         let camera_due = self
             .camera_rendered
             .is_none_or(|t| t.elapsed() >= CAMERA_PERIOD);
-        if number != self.scene_number && camera_due {
+        if (number != self.scene_number || self.head_stale) && camera_due {
             self.scene_renderer.upload(&scene);
             self.scene_renderer
                 .render(&mut self.head, &scene.head_camera.world_from_camera);
             self.scene_number = number;
+            self.head_stale = false;
             self.camera_rendered = Some(Instant::now());
         }
         clock.end(&self.gpu, 1)?;
@@ -545,9 +567,14 @@ impl Desktop {
         if let Some(s) = self.stride.as_mut()
             && !drained
         {
-            self.view.stride = s.observe(took.as_secs_f64());
+            let stride = s.observe(took.as_secs_f64());
+            if stride != self.cloud_stride {
+                self.head = head_target(&self.gpu, &self.head_intrinsics, stride)?;
+                self.cloud_stride = stride;
+                self.head_stale = true;
+            }
         }
-        self.stats.stride = self.view.stride;
+        self.stats.stride = self.cloud_stride;
         Ok(!quit)
     }
 

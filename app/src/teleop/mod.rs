@@ -161,7 +161,8 @@ pub struct TeleopReport {
     pub frames: u64,
     /// Median frame time (ms), the first 10 frames left out (start-up).
     pub frame_ms: f64,
-    /// The cloud's sample stride at the end (1: every camera pixel).
+    /// The cloud's sample stride at the end (1: every camera pixel; N: the head camera
+    /// rendered at 1/N of its resolution each way).
     pub cloud_stride: u32,
     /// Median physics real-time factor while the window ran.
     pub physics_rtf: f64,
@@ -400,8 +401,9 @@ pub struct TeleopCli {
     /// Draw this many frames, then stop (a recording in progress is kept).
     #[arg(long)]
     pub frames: Option<u64>,
-    /// Draw the cloud from every N-th camera pixel (1 to 4; default: chosen from
-    /// the frame rate, 1 on a GPU).
+    /// Draw the cloud from every N-th camera pixel (1 or 2; default: chosen from the
+    /// frame rate, 1 on a GPU): the window's head camera is rendered at 1/N of its
+    /// resolution each way and drawn whole.
     #[arg(long)]
     pub stride: Option<u32>,
     /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
