@@ -96,15 +96,10 @@ pub struct DesktopOptions {
 }
 
 /// The head camera's target at its full resolution divided by `stride`.
-fn head_target(
-    gpu: &Gpu,
-    full: &CameraIntrinsics,
-    stride: u32,
-) -> anyhow::Result<RgbdTarget> {
+fn head_target(gpu: &Gpu, full: &CameraIntrinsics, stride: u32) -> anyhow::Result<RgbdTarget> {
     let k = full.scaled(full.width / stride, full.height / stride);
-    RgbdTarget::new(gpu, k).with_context(|| {
-        format!("the head camera target at {}x{}", k.width, k.height)
-    })
+    RgbdTarget::new(gpu, k)
+        .with_context(|| format!("the head camera target at {}x{}", k.width, k.height))
 }
 
 /// Times the parts of one frame ([`FRAME_PARTS`]), draining the GPU at the end of each
