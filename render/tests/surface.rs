@@ -175,8 +175,8 @@ fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_h
 }
 
 /// What the desktop draws at stride `s`: the head camera rendered at 1/s of its
-/// resolution each way, drawn whole (the same grid of samples as the full frame at
-/// stride s, for a fraction of the camera's render).
+/// resolution each way, drawn whole (a grid of samples of the same spacing as the full
+/// frame at stride s, for a fraction of the camera's render).
 #[test]
 fn the_head_camera_at_the_desktops_coarser_resolutions_keeps_holes_under_one_percent() {
     let gpu = common::gpu();

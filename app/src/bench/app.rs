@@ -3,7 +3,7 @@
 //! the physics' real-time factor meanwhile, and how long an input waits for the
 //! controller; the same with the learner training in the background
 //! (`frame_ms_training`); and a policy's headless replay speed (`replay_rtf`). Where a
-//! frame's time goes comes twice: each part's CPU time in the loop as it runs
+//! frame's time goes comes twice: each part's wall time in the loop as it runs
 //! (`frame_parts_ms`), and each part's time with the GPU drained after it, so that the
 //! GPU work it submitted is counted in it (`frame_parts_drained_ms`, from
 //! [`DRAINED_FRAMES`] frames drawn between the two timed phases). Needs a display (Xvfb
@@ -42,8 +42,9 @@ pub struct AppBench {
     pub fps: f64,
     /// The cloud's sample stride the loop settled at.
     pub cloud_stride: u32,
-    /// Each part's mean CPU milliseconds a frame in the loop as it runs (the first 10
-    /// frames left out); they add up to the mean frame time.
+    /// Each part's mean wall milliseconds a frame in the loop as it runs (the first 10
+    /// frames left out; a part that waits for the GPU counts the wait); they add up to
+    /// the mean frame time (`frame_ms` is the median).
     pub frame_parts_ms: Vec<FramePartMs>,
     /// Each part's mean milliseconds a frame with the GPU drained after it.
     pub frame_parts_drained_ms: Vec<FramePartMs>,
@@ -223,7 +224,10 @@ impl AppBench {
                 .collect();
             format!("{} (sum {total:.1} ms, means)", each.join(", "))
         };
-        s += &format!("  where it goes (CPU): {}\n", line(&self.frame_parts_ms));
+        s += &format!(
+            "  where it goes, as it runs: {}\n",
+            line(&self.frame_parts_ms)
+        );
         s += &format!(
             "  with the GPU drained after each part ({} frames): {}\n",
             self.drained_frames,

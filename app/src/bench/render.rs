@@ -32,8 +32,9 @@ pub struct RenderBench {
     pub camera_640_ms: f64,
     /// Operator view 1280x720 from the 640x480 cloud, with overlays and HUD.
     pub operator_720p_ms: f64,
-    /// The same view with the cloud drawn from every second sample (stride 2, what the
-    /// desktop loop drops to on a software rasteriser).
+    /// The same view with the cloud drawn from every second sample (stride 2: the grid
+    /// the desktop loop drops to on a software rasteriser, where it renders the head
+    /// camera at 320x240 and draws all of it).
     pub operator_720p_stride2_ms: f64,
     /// Both eyes at 1080x1200, one submission.
     pub stereo_ms: f64,

@@ -218,7 +218,7 @@ struct Desktop {
     egui_renderer: egui_wgpu::Renderer,
     scene_renderer: SceneRenderer,
     /// The head camera's operator frames, rendered at its full resolution divided by
-    /// the cloud's stride and drawn at stride 1: the same grid of samples as drawing
+    /// the cloud's stride and drawn at stride 1: a grid of samples of the same spacing as drawing
     /// the full frame at that stride, for a quarter of the camera's render at 2.
     head: RgbdTarget,
     /// The head camera at its full resolution.
@@ -336,7 +336,13 @@ impl Desktop {
             head_intrinsics: head_camera.intrinsics,
             cloud_stride,
             head_stale: false,
-            view: OperatorView::new(gpu),
+            view: {
+                // Opaque: the panel has no fill, so this colour is under it too, and a
+                // compositor must not see through it.
+                let mut v = OperatorView::new(gpu);
+                v.background.a = 1.0;
+                v
+            },
             stride: match stride {
                 Some(_) => None,
                 None => Some(CloudStride::new(FRAME_BUDGET_S)),
@@ -417,7 +423,8 @@ impl Desktop {
         let camera_due = self
             .camera_rendered
             .is_none_or(|t| t.elapsed() >= CAMERA_PERIOD);
-        if (number != self.scene_number || self.head_stale) && camera_due {
+        // A new target (the stride changed) is rendered at once: it holds no frame yet.
+        if self.head_stale || (number != self.scene_number && camera_due) {
             self.scene_renderer.upload(&scene);
             self.scene_renderer
                 .render(&mut self.head, &scene.head_camera.world_from_camera);
@@ -750,8 +757,9 @@ fn draw_ui(
     let mut a = UiActions::default();
     // The panel has no fill of its own: the operator view's clear colour is under it.
     // egui's fragment shader on a software rasteriser costs about 150 ns a pixel, so the
-    // fill of a 260 x 720 panel was most of the panel's 35 ms a frame on lavapipe
-    // (`vril bench app`'s drained breakdown); the clear is all but free.
+    // fill of a 260 x 720 panel was most of the panel's time on lavapipe (`vril bench
+    // app`'s drained breakdown: 37 ms a frame with the fill, 15 without, on a shared
+    // machine); the clear is all but free.
     let frame = egui::Frame::side_top_panel(ui.style()).fill(egui::Color32::TRANSPARENT);
     egui::Panel::right("teleop panel")
         .resizable(false)

@@ -174,7 +174,8 @@ pub struct TeleopReport {
     /// Training steps done while the window ran.
     pub training_steps: u64,
     /// Where a frame's time goes: each part's mean milliseconds over the pipelined
-    /// frames (the CPU's time in it; GPU work it submits may finish in a later part).
+    /// frames (wall time in it, waits for the GPU included; GPU work it submits may
+    /// finish in a later part).
     pub frame_parts_ms: Vec<FramePartMs>,
     /// The same over the frames drawn with the GPU drained after each part, so a part's
     /// time includes the GPU work it submitted (empty when none was drawn so).
