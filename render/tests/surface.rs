@@ -131,6 +131,30 @@ fn surface_drawn_from_the_head_camera_gives_back_the_camera_image() {
     assert!(r.psnr_db > 35.0, "{r:?}");
 }
 
+/// The worst hole fraction of `source` drawn by `view` from the near viewpoints, each
+/// also asserted to follow the truth's colour (`what` names the case in failures).
+fn worst_near_holes(
+    scene: &Scene,
+    renderer: &mut SceneRenderer,
+    view: &mut OperatorView,
+    source: &RgbdTarget,
+    head: &RgbdFrame,
+    probe: &mut HoleProbe,
+    what: &str,
+) -> f64 {
+    let mut worst = 0.0f64;
+    for (t, yaw, pitch) in &near_offsets() {
+        let pose = offset_view(&scene.head_camera.world_from_camera, *t, *yaw, *pitch);
+        let s = probe
+            .measure(renderer, view, source, head, &pose, CloudStyle::Surface)
+            .unwrap();
+        assert!(s.psnr_db > 20.0, "{what}: colour follows the truth: {s:?}");
+        worst = worst.max(s.hole_fraction);
+    }
+    println!("{what}: worst hole fraction {:.3} %", worst * 100.0);
+    worst
+}
+
 #[test]
 fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_head() {
     let Probing {
@@ -143,32 +167,19 @@ fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_h
     } = probing();
     for stride in 2..=vril_render::MAX_STRIDE {
         view.stride = stride;
-        let mut worst = 0.0f64;
-        for (t, yaw, pitch) in &near_offsets() {
-            let pose = offset_view(&scene.head_camera.world_from_camera, *t, *yaw, *pitch);
-            let s = probe
-                .measure(
-                    &mut renderer,
-                    &mut view,
-                    &source,
-                    &head,
-                    &pose,
-                    CloudStyle::Surface,
-                )
-                .unwrap();
-            assert!(
-                s.psnr_db > 20.0,
-                "stride {stride}: colour follows the truth: {s:?}"
-            );
-            worst = worst.max(s.hole_fraction);
-        }
-        println!(
-            "stride {stride}: worst hole fraction {:.3} %",
-            worst * 100.0
+        let what = format!("stride {stride}");
+        let worst = worst_near_holes(
+            &scene,
+            &mut renderer,
+            &mut view,
+            &source,
+            &head,
+            &mut probe,
+            &what,
         );
         assert!(
             worst <= 0.01,
-            "stride {stride}: {:.3} % holes near the head",
+            "{what}: {:.3} % holes near the head",
             worst * 100.0
         );
     }
@@ -190,36 +201,19 @@ fn the_head_camera_at_the_desktops_coarser_resolutions_keeps_holes_under_one_per
         renderer.render_scene(&scene, &mut source);
         let head = source.read().unwrap();
         let mut probe = HoleProbe::new(&gpu, 640, 480, &Frustum::from_intrinsics(&full)).unwrap();
-        let mut worst = 0.0f64;
-        for (t, yaw, pitch) in &near_offsets() {
-            let pose = offset_view(&scene.head_camera.world_from_camera, *t, *yaw, *pitch);
-            let s = probe
-                .measure(
-                    &mut renderer,
-                    &mut view,
-                    &source,
-                    &head,
-                    &pose,
-                    CloudStyle::Surface,
-                )
-                .unwrap();
-            assert!(
-                s.psnr_db > 20.0,
-                "1/{stride} resolution: colour follows the truth: {s:?}"
-            );
-            worst = worst.max(s.hole_fraction);
-        }
-        println!(
-            "head camera {}x{}: worst hole fraction {:.3} %",
-            k.width,
-            k.height,
-            worst * 100.0
+        let what = format!("head camera {}x{}", k.width, k.height);
+        let worst = worst_near_holes(
+            &scene,
+            &mut renderer,
+            &mut view,
+            &source,
+            &head,
+            &mut probe,
+            &what,
         );
         assert!(
             worst <= 0.01,
-            "head camera {}x{}: {:.3} % holes near the head",
-            k.width,
-            k.height,
+            "{what}: {:.3} % holes near the head",
             worst * 100.0
         );
     }
