@@ -218,8 +218,8 @@ struct Desktop {
     egui_renderer: egui_wgpu::Renderer,
     scene_renderer: SceneRenderer,
     /// The head camera's operator frames, rendered at its full resolution divided by
-    /// the cloud's stride and drawn at stride 1: a grid of samples of the same spacing as drawing
-    /// the full frame at that stride, for a quarter of the camera's render at 2.
+    /// the cloud's stride and drawn at stride 1: a grid of samples of the same spacing
+    /// as drawing the full frame at that stride, for a quarter of the render at 2.
     head: RgbdTarget,
     /// The head camera at its full resolution.
     head_intrinsics: CameraIntrinsics,
