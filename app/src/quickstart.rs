@@ -100,6 +100,9 @@ pub struct QuickstartConfig {
     /// The control head reads whether the gripper is closed (see
     /// `NetworkConfig::gripper_input`).
     pub gripper_input: bool,
+    /// The soft-argmax's temperature is learned (see
+    /// `NetworkConfig::learned_temperature`).
+    pub learned_temperature: bool,
 }
 
 /// The quickstart's noise on the gripper-point history (see
@@ -141,6 +144,7 @@ impl QuickstartConfig {
             test_first_seed: 0,
             aux_losses: true,
             gripper_input: false,
+            learned_temperature: false,
         }
     }
 }
@@ -419,6 +423,7 @@ fn stages(
         network.conv_init = start;
     }
     network.gripper_input = config.gripper_input;
+    network.learned_temperature = config.learned_temperature;
     let mut train = vril_learn::train::TrainConfig::new(network);
     train.steps = config.steps;
     train.seed = config.seed;

@@ -367,6 +367,10 @@ pub struct TrainCli {
     /// Gabor filters at norm 0.1). Default: the config's (small: he, paper: uniform).
     #[arg(long)]
     pub conv_init: Option<String>,
+    /// The spatial soft-argmax's temperature is learned (Levine et al. 2016), starting
+    /// at the fixed softmax's.
+    #[arg(long)]
+    pub learned_temperature: bool,
     /// Validate and checkpoint every this many steps.
     #[arg(long, default_value_t = 250)]
     pub every: u64,
@@ -399,6 +403,7 @@ impl TrainCli {
             lr_schedule,
             first_layer,
             conv_init,
+            learned_temperature,
             every,
             device,
             rerun,
@@ -422,6 +427,7 @@ impl TrainCli {
             first_layer.as_deref(),
             conv_init.as_deref(),
         )?);
+        train_config.network.learned_temperature = learned_temperature;
         train_config.steps = steps;
         train_config.batch = batch;
         train_config.weight_decay = weight_decay;

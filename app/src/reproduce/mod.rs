@@ -142,6 +142,9 @@ pub struct Recipe {
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
+    /// The soft-argmax's temperature is learned.
+    #[serde(default)]
+    pub learned_temperature: bool,
     /// How the learning rate changes over a run.
     #[serde(default)]
     pub schedule: vril_learn::train::Schedule,
@@ -169,6 +172,7 @@ impl Recipe {
             history_noise_m: q.history_noise_m,
             history_noise_past_only: q.history_noise_past_only,
             gripper_input: q.gripper_input,
+            learned_temperature: q.learned_temperature,
             schedule: q.schedule,
             train_seed: q.seed,
             test_first_seed: 0,
@@ -203,6 +207,9 @@ impl Recipe {
         }
         if self.gripper_input {
             a.push("--gripper-input".to_owned());
+        }
+        if self.learned_temperature {
+            a.push("--learned-temperature".to_owned());
         }
         a
     }
@@ -337,6 +344,7 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.history_noise_m = recipe.history_noise_m;
     config.history_noise_past_only = recipe.history_noise_past_only;
     config.gripper_input = recipe.gripper_input;
+    config.learned_temperature = recipe.learned_temperature;
     config.schedule = recipe.schedule;
     config.seed = recipe.train_seed;
     config.network = recipe.network.clone();

@@ -80,6 +80,14 @@ pub struct NetworkConfig {
     /// configurations without it read as they did).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub gripper_input: bool,
+    /// The spatial soft-argmax has a learned temperature, as in Levine et al. 2016
+    /// ([20], which section IV's network follows): its softmax reads the last feature
+    /// map times `exp(gamma)`, one learned `gamma` for every channel, starting at 0 (the
+    /// fixed softmax's). A sharper softmax lets a feature point follow a part a few pixels
+    /// across instead of the map's mean. Absent in models saved before it: off; written
+    /// only when on.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub learned_temperature: bool,
 }
 
 impl NetworkConfig {
@@ -98,6 +106,7 @@ impl NetworkConfig {
             first_layer: FirstLayerInit::Gabor,
             conv_init: ConvInit::Uniform,
             gripper_input: false,
+            learned_temperature: false,
         }
     }
 
@@ -132,6 +141,7 @@ impl NetworkConfig {
             first_layer: FirstLayerInit::Gabor,
             conv_init: ConvInit::He,
             gripper_input: false,
+            learned_temperature: false,
         }
     }
 

@@ -178,6 +178,16 @@ pub struct Outputs {
 /// under a softmax over its pixels. `[n, c, h, w]` to `[n, 2c]`: all x then all y, each in
 /// [-1, 1] from the first pixel's centre to the last's.
 pub fn spatial_soft_argmax(x: Tensor<4>) -> Tensor<2> {
+    spatial_soft_argmax_sharpened(x, None)
+}
+
+/// [`spatial_soft_argmax`] of `x * exp(log_gain)` (`log_gain` `[1]`, the learned inverse
+/// temperature's log), or of `x` itself without one.
+pub fn spatial_soft_argmax_sharpened(x: Tensor<4>, log_gain: Option<Tensor<1>>) -> Tensor<2> {
+    let x = match log_gain {
+        Some(g) => x * g.exp().reshape([1, 1, 1, 1]),
+        None => x,
+    };
     let [n, c, h, w] = x.dims();
     let device = x.device();
     let p = softmax(x.reshape([n, c, h * w]), 2).reshape([n, c, h, w]);
@@ -275,6 +285,9 @@ pub struct Network {
     conv3: Conv,
     aux: Vec<Mlp>,
     control: Mlp,
+    /// `[1]`: the log of the soft-argmax's learned inverse temperature
+    /// ([`NetworkConfig::learned_temperature`]).
+    temperature: Option<Param<Tensor<1>>>,
     #[module(skip)]
     feed_aux: bool,
 }
@@ -317,6 +330,11 @@ impl Network {
         sizes.extend(&config.control_hidden);
         sizes.push(7);
         let control = Mlp::uniform(init, &sizes);
+        // Drawn after every other weight, so a configuration without it starts from the
+        // same weights as before it existed.
+        let temperature = config
+            .learned_temperature
+            .then(|| init.param(vec![0.0], [1]));
         Self {
             rgb,
             depth,
@@ -324,6 +342,7 @@ impl Network {
             conv3,
             aux,
             control,
+            temperature,
             feed_aux: config.feed_aux,
         }
     }
@@ -336,7 +355,7 @@ impl Network {
         );
         let x = self.conv2.forward_relu(x);
         let x = self.conv3.forward_relu(x);
-        spatial_soft_argmax(x)
+        spatial_soft_argmax_sharpened(x, self.temperature.as_ref().map(|t| t.val()))
     }
 
     /// Eqs. 1 to 3 for a batch.
