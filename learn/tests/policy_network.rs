@@ -5,7 +5,7 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 use vril_learn::policy::loss;
-use vril_learn::policy::network::{gabor_bank, spatial_soft_argmax};
+use vril_learn::policy::network::{gabor_bank, spatial_soft_argmax, spatial_soft_argmax_sharpened};
 use vril_learn::policy::{AuxHead, ConvInit, LossWeights, Network, NetworkConfig};
 
 fn t2(v: &[f32], n: usize, k: usize, device: &Device) -> Tensor<2> {
@@ -164,6 +164,91 @@ fn gabor_bank_filters_are_zero_mean_and_of_fixed_norm() {
             assert!(a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-4));
         }
     }
+}
+
+#[test]
+fn a_sharper_soft_argmax_finds_a_small_faint_part_the_fixed_one_averages_away() {
+    // The small network's feature map (29x19) with a part 2x2 map pixels across at (x 4,
+    // y 3), one ReLU unit brighter than the rest: the fixed softmax's point lies near the
+    // map's centre, a gain of e^3 (the learned temperature's gamma = 3) puts it on the part.
+    let device = Device::flex();
+    let (h, w) = (19, 29);
+    let mut v = vec![0f32; h * w];
+    for (y, x) in [(3, 4), (3, 5), (4, 4), (4, 5)] {
+        v[y * w + x] = 1.0;
+    }
+    let map = || Tensor::<4>::from_data(TensorData::new(v.clone(), [1, 1, h, w]), &device);
+    let want = [
+        -1.0 + 2.0 * 4.5 / (w - 1) as f32,
+        -1.0 + 2.0 * 3.5 / (h - 1) as f32,
+    ];
+    let miss = |f: &[f32]| (f[0] - want[0]).hypot(f[1] - want[1]);
+    let fixed = floats(spatial_soft_argmax(map()));
+    assert_eq!(
+        fixed,
+        floats(spatial_soft_argmax_sharpened(
+            map(),
+            Some(Tensor::zeros([1], &device))
+        )),
+        "gamma 0 is the fixed softmax"
+    );
+    let sharp = floats(spatial_soft_argmax_sharpened(
+        map(),
+        Some(Tensor::from_data(TensorData::new(vec![3.0f32], [1]), &device)),
+    ));
+    assert!(miss(&fixed) > 0.5, "fixed {fixed:?}, part at {want:?}");
+    assert!(miss(&sharp) < 0.05, "sharpened {sharp:?}, part at {want:?}");
+}
+
+#[test]
+fn a_learned_temperature_starts_as_the_fixed_softmax_and_round_trips() {
+    let device = Device::flex();
+    let fixed = NetworkConfig::small();
+    let learned = NetworkConfig {
+        learned_temperature: true,
+        ..NetworkConfig::small()
+    };
+    let heads = AuxHead::for_task(vril_sim::tasks::TaskName::Plane);
+    let (w, h) = fixed.input_size();
+    let inputs = || vril_learn::policy::Inputs {
+        rgb: Tensor::from_data(
+            TensorData::new(
+                (0..3 * w * h).map(|i| ((i % 23) as f32) / 23.0 - 0.5).collect(),
+                [1, 3, h, w],
+            ),
+            &device,
+        ),
+        depth: Tensor::from_data(
+            TensorData::new(
+                (0..w * h).map(|i| ((i % 5) as f32) / 5.0).collect(),
+                [1, 1, h, w],
+            ),
+            &device,
+        ),
+        points: Tensor::from_data(TensorData::new(vec![0.2f32; 45], [1, 45]), &device),
+    };
+    let a = Network::new(&fixed, &heads, 3, &device);
+    let b = Network::new(&learned, &heads, 3, &device);
+    assert_eq!(a.softmax_gain(), None);
+    assert_eq!(b.softmax_gain(), Some(1.0));
+    let out = |n: &Network| floats(n.forward(inputs()).control);
+    assert_eq!(out(&a), out(&b), "the same weights and the same softmax at the start");
+    let dir = std::env::temp_dir().join(format!("vril-temperature-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("w.bpk");
+    vril_learn::policy::save_weights(&b, &path).unwrap();
+    let loaded =
+        vril_learn::policy::load_weights(Network::new(&learned, &heads, 9, &device), &path)
+            .unwrap();
+    assert_eq!(loaded.softmax_gain(), Some(1.0));
+    assert_eq!(out(&b), out(&loaded));
+    std::fs::remove_dir_all(&dir).unwrap();
+    // A model description from before the field reads as the fixed softmax, and one
+    // without a learned temperature is written as before.
+    let text = serde_json::to_string(&fixed).unwrap();
+    assert!(!text.contains("learned_temperature"), "{text}");
+    let back: NetworkConfig = serde_json::from_str(&text).unwrap();
+    assert!(!back.learned_temperature);
 }
 
 #[test]

@@ -347,6 +347,14 @@ impl Network {
         }
     }
 
+    /// The soft-argmax's learned inverse temperature `exp(gamma)`, or None when the
+    /// configuration has none (the fixed softmax's is 1).
+    pub fn softmax_gain(&self) -> Option<f32> {
+        self.temperature
+            .as_ref()
+            .map(|t| t.val().exp().into_scalar::<f32>())
+    }
+
     /// `f_t` (Eq. 1) with the last feature map before the soft-argmax.
     pub fn features(&self, rgb: Tensor<4>, depth: Tensor<4>) -> Tensor<2> {
         let x = Tensor::cat(
