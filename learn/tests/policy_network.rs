@@ -194,7 +194,10 @@ fn a_sharper_soft_argmax_finds_a_small_faint_part_the_fixed_one_averages_away() 
     );
     let sharp = floats(spatial_soft_argmax_sharpened(
         map(),
-        Some(Tensor::from_data(TensorData::new(vec![3.0f32], [1]), &device)),
+        Some(Tensor::from_data(
+            TensorData::new(vec![3.0f32], [1]),
+            &device,
+        )),
     ));
     assert!(miss(&fixed) > 0.5, "fixed {fixed:?}, part at {want:?}");
     assert!(miss(&sharp) < 0.05, "sharpened {sharp:?}, part at {want:?}");
@@ -213,7 +216,9 @@ fn a_learned_temperature_starts_as_the_fixed_softmax_and_round_trips() {
     let inputs = || vril_learn::policy::Inputs {
         rgb: Tensor::from_data(
             TensorData::new(
-                (0..3 * w * h).map(|i| ((i % 23) as f32) / 23.0 - 0.5).collect(),
+                (0..3 * w * h)
+                    .map(|i| ((i % 23) as f32) / 23.0 - 0.5)
+                    .collect(),
                 [1, 3, h, w],
             ),
             &device,
@@ -232,7 +237,11 @@ fn a_learned_temperature_starts_as_the_fixed_softmax_and_round_trips() {
     assert_eq!(a.softmax_gain(), None);
     assert_eq!(b.softmax_gain(), Some(1.0));
     let out = |n: &Network| floats(n.forward(inputs()).control);
-    assert_eq!(out(&a), out(&b), "the same weights and the same softmax at the start");
+    assert_eq!(
+        out(&a),
+        out(&b),
+        "the same weights and the same softmax at the start"
+    );
     let dir = std::env::temp_dir().join(format!("vril-temperature-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("w.bpk");

@@ -1,0 +1,144 @@
+//! Does a trained policy's vision see where the task's object is? For every successful
+//! episode of the datasets, the model's feature points `f_t` on the episode's first frame
+//! are compared with where the demonstration first closed the gripper (the mean of its
+//! three points at the first tick the demonstrated command is closed): per feature point
+//! the correlation of its x and y with that place's x and y across episodes, and how much
+//! of the place a least-squares fit from all feature points explains on episodes it was
+//! not fitted on (R^2, even episodes fit, odd ones scored). A policy whose first frame
+//! carries no news of the grasp's place can only go to the demonstrations' mean.
+//!
+//! `feature_points MODEL_DIR DATASET_DIR...` (prints one JSON object).
+use burn::tensor::Device;
+use nalgebra::{DMatrix, DVector};
+use vril_learn::policy::{Network, PolicyMeta, load_weights};
+use vril_learn::train::TrainingData;
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa <= 0.0 || sbb <= 0.0 {
+        0.0
+    } else {
+        sab / (saa * sbb).sqrt()
+    }
+}
+
+/// R^2 on the odd rows of a ridge least-squares fit of `y` from `x` on the even rows.
+fn held_out_r2(x: &[Vec<f64>], y: &[f64]) -> f64 {
+    let k = x[0].len() + 1;
+    let rows = |odd: bool| -> Vec<usize> { (0..y.len()).filter(|i| (i % 2 == 1) == odd).collect() };
+    let design = |idx: &[usize]| {
+        DMatrix::from_fn(
+            idx.len(),
+            k,
+            |r, c| {
+                if c == 0 { 1.0 } else { x[idx[r]][c - 1] }
+            },
+        )
+    };
+    let (fit, score) = (rows(false), rows(true));
+    let a = design(&fit);
+    let b = DVector::from_iterator(fit.len(), fit.iter().map(|&i| y[i]));
+    let gram = a.transpose() * &a + DMatrix::identity(k, k) * 1e-6;
+    let Some(w) = gram.cholesky().map(|c| c.solve(&(a.transpose() * b))) else {
+        return f64::NAN;
+    };
+    let pred = design(&score) * w;
+    let mean = score.iter().map(|&i| y[i]).sum::<f64>() / score.len() as f64;
+    let (mut res, mut tot) = (0.0, 0.0);
+    for (r, &i) in score.iter().enumerate() {
+        res += (y[i] - pred[r]).powi(2);
+        tot += (y[i] - mean).powi(2);
+    }
+    1.0 - res / tot
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<std::path::PathBuf> = std::env::args_os().skip(1).map(Into::into).collect();
+    let [model, data @ ..] = args.as_slice() else {
+        return Err("usage: feature_points MODEL_DIR DATASET_DIR...".into());
+    };
+    if data.is_empty() {
+        return Err("usage: feature_points MODEL_DIR DATASET_DIR...".into());
+    }
+    let device = Device::flex();
+    let meta = PolicyMeta::read(model)?;
+    let network = load_weights(
+        Network::new(&meta.network, &meta.heads, 0, &device),
+        &model.join("weights.bpk"),
+    )?;
+    let mut set = TrainingData::load(data, &meta.network, 0.0, 0)?;
+    set.normalizer = meta.normalizer.clone();
+    let (mut feats, mut place) = (Vec::new(), Vec::new());
+    let mut start = 0;
+    for source in &set.sources {
+        let range: Vec<usize> = (start..start + source.samples).collect();
+        start += source.samples;
+        let batch = set.batch(&range, &device);
+        let control = batch.control.into_data().as_slice::<f32>()?.to_vec();
+        let points = batch
+            .inputs
+            .points
+            .clone()
+            .into_data()
+            .as_slice::<f32>()?
+            .to_vec();
+        let width = points.len() / range.len();
+        let Some(t) = (0..range.len()).find(|&t| control[t * 7 + 6] >= 0.5) else {
+            continue;
+        };
+        // p_t's three points, x then y: the newest tick comes first (normalised, which
+        // is affine per axis and leaves the correlations as they are).
+        let row = &points[t * width..t * width + 9];
+        let mean = |axis: usize| f64::from(row[axis] + row[3 + axis] + row[6 + axis]) / 3.0;
+        place.push([mean(0), mean(1)]);
+        let f = network
+            .features(
+                batch.inputs.rgb.clone().narrow(0, 0, 1),
+                batch.inputs.depth.clone().narrow(0, 0, 1),
+            )
+            .into_data()
+            .as_slice::<f32>()?
+            .to_vec();
+        feats.push(f.into_iter().map(f64::from).collect::<Vec<f64>>());
+    }
+    if feats.len() < 4 {
+        return Err(format!("only {} episodes close the gripper", feats.len()).into());
+    }
+    let k = feats[0].len() / 2;
+    let column = |j: usize| feats.iter().map(|f| f[j]).collect::<Vec<f64>>();
+    let target = |a: usize| place.iter().map(|p| p[a]).collect::<Vec<f64>>();
+    let (px, py) = (target(0), target(1));
+    let mut per_point = Vec::new();
+    for i in 0..k {
+        let (fx, fy) = (column(i), column(k + i));
+        let sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|a| (a - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        per_point.push(serde_json::json!({
+            "point": i,
+            "spread_xy": [sd(&fx), sd(&fy)],
+            "r_fx_place_x": correlation(&fx, &px),
+            "r_fx_place_y": correlation(&fx, &py),
+            "r_fy_place_x": correlation(&fy, &px),
+            "r_fy_place_y": correlation(&fy, &py),
+        }));
+    }
+    let out = serde_json::json!({
+        "model": model.display().to_string(),
+        "episodes": feats.len(),
+        "softmax_gain": network.softmax_gain(),
+        "held_out_r2_place_x": held_out_r2(&feats, &px),
+        "held_out_r2_place_y": held_out_r2(&feats, &py),
+        "points": per_point,
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
