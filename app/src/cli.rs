@@ -32,6 +32,18 @@ pub fn parse_split(split: &str) -> anyhow::Result<vril_sim::tasks::Split> {
     }
 }
 
+/// `--learned-temperature [one|per-point]` as `(learned, per point)`.
+pub fn learned_temperature(flag: Option<&str>) -> anyhow::Result<(bool, bool)> {
+    match flag {
+        None => Ok((false, false)),
+        Some("one") => Ok((true, false)),
+        Some("per-point") => Ok((true, true)),
+        Some(other) => {
+            anyhow::bail!("--learned-temperature {other:?}: use one (the flag alone) or per-point")
+        }
+    }
+}
+
 /// `--ema-decay` and `--history-noise` against the ranges `TrainConfig` accepts, naming
 /// the flag (training would refuse them too, but by the field's name).
 pub fn check_average_and_noise(ema_decay: f64, history_noise: f64) -> anyhow::Result<()> {

@@ -103,6 +103,9 @@ pub struct QuickstartConfig {
     /// The soft-argmax's temperature is learned (see
     /// `NetworkConfig::learned_temperature`).
     pub learned_temperature: bool,
+    /// With it, one temperature per feature point (see
+    /// `NetworkConfig::temperature_per_point`).
+    pub temperature_per_point: bool,
 }
 
 /// The quickstart's noise on the gripper-point history (see
@@ -145,6 +148,7 @@ impl QuickstartConfig {
             aux_losses: true,
             gripper_input: false,
             learned_temperature: false,
+            temperature_per_point: false,
         }
     }
 }
@@ -424,6 +428,7 @@ fn stages(
     }
     network.gripper_input = config.gripper_input;
     network.learned_temperature = config.learned_temperature;
+    network.temperature_per_point = config.temperature_per_point;
     let mut train = vril_learn::train::TrainConfig::new(network);
     train.steps = config.steps;
     train.seed = config.seed;

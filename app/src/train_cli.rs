@@ -367,10 +367,11 @@ pub struct TrainCli {
     /// Gabor filters at norm 0.1). Default: the config's (small: he, paper: uniform).
     #[arg(long)]
     pub conv_init: Option<String>,
-    /// The spatial soft-argmax's temperature is learned (Levine et al. 2016), starting
-    /// at the fixed softmax's.
-    #[arg(long)]
-    pub learned_temperature: bool,
+    /// The spatial soft-argmax's temperature is learned, starting at the fixed
+    /// softmax's: one for all feature points (`one`, Levine et al. 2016; the flag alone)
+    /// or one per point (`per-point`).
+    #[arg(long, num_args = 0..=1, default_missing_value = "one", value_name = "ONE|PER-POINT")]
+    pub learned_temperature: Option<String>,
     /// Validate and checkpoint every this many steps.
     #[arg(long, default_value_t = 250)]
     pub every: u64,
@@ -427,7 +428,10 @@ impl TrainCli {
             first_layer.as_deref(),
             conv_init.as_deref(),
         )?);
-        train_config.network.learned_temperature = learned_temperature;
+        (
+            train_config.network.learned_temperature,
+            train_config.network.temperature_per_point,
+        ) = crate::cli::learned_temperature(learned_temperature.as_deref())?;
         train_config.steps = steps;
         train_config.batch = batch;
         train_config.weight_decay = weight_decay;

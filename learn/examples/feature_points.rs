@@ -134,7 +134,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = serde_json::json!({
         "model": model.display().to_string(),
         "episodes": feats.len(),
-        "softmax_gain": network.softmax_gain(),
+        "softmax_gains": network.softmax_gains(),
         "held_out_r2_place_x": held_out_r2(&feats, &px),
         "held_out_r2_place_y": held_out_r2(&feats, &py),
         "points": per_point,

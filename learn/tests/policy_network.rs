@@ -234,8 +234,8 @@ fn a_learned_temperature_starts_as_the_fixed_softmax_and_round_trips() {
     };
     let a = Network::new(&fixed, &heads, 3, &device);
     let b = Network::new(&learned, &heads, 3, &device);
-    assert_eq!(a.softmax_gain(), None);
-    assert_eq!(b.softmax_gain(), Some(1.0));
+    assert_eq!(a.softmax_gains(), None);
+    assert_eq!(b.softmax_gains(), Some(vec![1.0]));
     let out = |n: &Network| floats(n.forward(inputs()).control);
     assert_eq!(
         out(&a),
@@ -249,15 +249,23 @@ fn a_learned_temperature_starts_as_the_fixed_softmax_and_round_trips() {
     let loaded =
         vril_learn::policy::load_weights(Network::new(&learned, &heads, 9, &device), &path)
             .unwrap();
-    assert_eq!(loaded.softmax_gain(), Some(1.0));
+    assert_eq!(loaded.softmax_gains(), Some(vec![1.0]));
     assert_eq!(out(&b), out(&loaded));
+    // One per feature point: 16 for the small network, the same outputs at the start.
+    let per_point = NetworkConfig {
+        temperature_per_point: true,
+        ..learned.clone()
+    };
+    let c = Network::new(&per_point, &heads, 3, &device);
+    assert_eq!(c.softmax_gains(), Some(vec![1.0; per_point.conv_filters]));
+    assert_eq!(out(&a), out(&c));
     std::fs::remove_dir_all(&dir).unwrap();
     // A model description from before the field reads as the fixed softmax, and one
     // without a learned temperature is written as before.
     let text = serde_json::to_string(&fixed).unwrap();
     assert!(!text.contains("learned_temperature"), "{text}");
     let back: NetworkConfig = serde_json::from_str(&text).unwrap();
-    assert!(!back.learned_temperature);
+    assert!(!back.learned_temperature && !back.temperature_per_point);
 }
 
 #[test]

@@ -88,9 +88,10 @@ pub struct ReproduceArgs {
     /// The control head also reads whether the gripper is closed.
     #[arg(long)]
     pub gripper_input: bool,
-    /// The spatial soft-argmax's temperature is learned (Levine et al. 2016).
-    #[arg(long)]
-    pub learned_temperature: bool,
+    /// The spatial soft-argmax's temperature is learned: one for all feature points
+    /// (`one`, Levine et al. 2016; the flag alone) or one per point (`per-point`).
+    #[arg(long, num_args = 0..=1, default_missing_value = "one", value_name = "ONE|PER-POINT")]
+    pub learned_temperature: Option<String>,
     /// Only this row, by its key in the table's JSON (repeat the flag): its `row.json`
     /// only, not the table's files (`vril reproduce report` joins the rows). What a
     /// `--slurm` row job runs.
@@ -197,7 +198,8 @@ impl ReproduceCli {
                 recipe.history_noise_past_only = common.history_noise_past_only;
                 recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
                 recipe.gripper_input = common.gripper_input;
-                recipe.learned_temperature = common.learned_temperature;
+                (recipe.learned_temperature, recipe.temperature_per_point) =
+                    crate::cli::learned_temperature(common.learned_temperature.as_deref())?;
                 if common.slurm {
                     for (flag, n) in [
                         ("--demo-shards", common.demo_shards),

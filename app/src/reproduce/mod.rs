@@ -145,6 +145,9 @@ pub struct Recipe {
     /// The soft-argmax's temperature is learned.
     #[serde(default)]
     pub learned_temperature: bool,
+    /// With it, one temperature per feature point.
+    #[serde(default)]
+    pub temperature_per_point: bool,
     /// How the learning rate changes over a run.
     #[serde(default)]
     pub schedule: vril_learn::train::Schedule,
@@ -173,6 +176,7 @@ impl Recipe {
             history_noise_past_only: q.history_noise_past_only,
             gripper_input: q.gripper_input,
             learned_temperature: q.learned_temperature,
+            temperature_per_point: q.temperature_per_point,
             schedule: q.schedule,
             train_seed: q.seed,
             test_first_seed: 0,
@@ -210,6 +214,9 @@ impl Recipe {
         }
         if self.learned_temperature {
             a.push("--learned-temperature".to_owned());
+            if self.temperature_per_point {
+                a.push("per-point".to_owned());
+            }
         }
         a
     }
@@ -345,6 +352,7 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.history_noise_past_only = recipe.history_noise_past_only;
     config.gripper_input = recipe.gripper_input;
     config.learned_temperature = recipe.learned_temperature;
+    config.temperature_per_point = recipe.temperature_per_point;
     config.schedule = recipe.schedule;
     config.seed = recipe.train_seed;
     config.network = recipe.network.clone();

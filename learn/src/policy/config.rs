@@ -88,6 +88,12 @@ pub struct NetworkConfig {
     /// only when on.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub learned_temperature: bool,
+    /// With [`Self::learned_temperature`]: one `gamma` per channel (feature point)
+    /// instead of one for all, so a point that follows a small part can sharpen while
+    /// one that follows a large one stays soft. Absent in models saved before it: off;
+    /// written only when on.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub temperature_per_point: bool,
 }
 
 impl NetworkConfig {
@@ -107,6 +113,7 @@ impl NetworkConfig {
             conv_init: ConvInit::Uniform,
             gripper_input: false,
             learned_temperature: false,
+            temperature_per_point: false,
         }
     }
 
@@ -142,6 +149,7 @@ impl NetworkConfig {
             conv_init: ConvInit::He,
             gripper_input: false,
             learned_temperature: false,
+            temperature_per_point: false,
         }
     }
 

@@ -181,11 +181,14 @@ pub fn spatial_soft_argmax(x: Tensor<4>) -> Tensor<2> {
     spatial_soft_argmax_sharpened(x, None)
 }
 
-/// [`spatial_soft_argmax`] of `x * exp(log_gain)` (`log_gain` `[1]`, the learned inverse
-/// temperature's log), or of `x` itself without one.
+/// [`spatial_soft_argmax`] of `x * exp(log_gain)` (`log_gain` `[1]` or one per channel
+/// `[c]`: the learned inverse temperature's log), or of `x` itself without one.
 pub fn spatial_soft_argmax_sharpened(x: Tensor<4>, log_gain: Option<Tensor<1>>) -> Tensor<2> {
     let x = match log_gain {
-        Some(g) => x * g.exp().reshape([1, 1, 1, 1]),
+        Some(g) => {
+            let [k] = g.dims();
+            x * g.exp().reshape([1, k, 1, 1])
+        }
         None => x,
     };
     let [n, c, h, w] = x.dims();
@@ -285,8 +288,8 @@ pub struct Network {
     conv3: Conv,
     aux: Vec<Mlp>,
     control: Mlp,
-    /// `[1]`: the log of the soft-argmax's learned inverse temperature
-    /// ([`NetworkConfig::learned_temperature`]).
+    /// `[1]` or `[c]`: the log of the soft-argmax's learned inverse temperature
+    /// ([`NetworkConfig::learned_temperature`], [`NetworkConfig::temperature_per_point`]).
     temperature: Option<Param<Tensor<1>>>,
     #[module(skip)]
     feed_aux: bool,
@@ -332,9 +335,14 @@ impl Network {
         let control = Mlp::uniform(init, &sizes);
         // Drawn after every other weight, so a configuration without it starts from the
         // same weights as before it existed.
+        let gammas = if config.temperature_per_point {
+            config.conv_filters
+        } else {
+            1
+        };
         let temperature = config
             .learned_temperature
-            .then(|| init.param(vec![0.0], [1]));
+            .then(|| init.param(vec![0.0; gammas], [gammas]));
         Self {
             rgb,
             depth,
@@ -347,12 +355,17 @@ impl Network {
         }
     }
 
-    /// The soft-argmax's learned inverse temperature `exp(gamma)`, or None when the
-    /// configuration has none (the fixed softmax's is 1).
-    pub fn softmax_gain(&self) -> Option<f32> {
-        self.temperature
-            .as_ref()
-            .map(|t| t.val().exp().into_scalar::<f32>())
+    /// The soft-argmax's learned inverse temperatures `exp(gamma)` (one, or one per
+    /// feature point), or None when the configuration has none (the fixed softmax's is 1).
+    pub fn softmax_gains(&self) -> Option<Vec<f32>> {
+        self.temperature.as_ref().map(|t| {
+            t.val()
+                .exp()
+                .into_data()
+                .as_slice::<f32>()
+                .map(<[f32]>::to_vec)
+                .unwrap_or_default()
+        })
     }
 
     /// `f_t` (Eq. 1) with the last feature map before the soft-argmax.
