@@ -32,6 +32,14 @@ pub fn parse_split(split: &str) -> anyhow::Result<vril_sim::tasks::Split> {
     }
 }
 
+/// `--history-dropout`, a share.
+pub fn history_dropout(share: f64) -> anyhow::Result<f64> {
+    if !(0.0..=1.0).contains(&share) {
+        anyhow::bail!("--history-dropout must be a share in [0, 1], got {share}");
+    }
+    Ok(share)
+}
+
 /// `--learned-temperature [one|per-point]` as `(learned, per point)`.
 pub fn learned_temperature(flag: Option<&str>) -> anyhow::Result<(bool, bool)> {
     match flag {

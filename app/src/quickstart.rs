@@ -83,6 +83,9 @@ pub struct QuickstartConfig {
     pub history_noise_m: f64,
     /// The history noise spares the current points `p_t`.
     pub history_noise_past_only: bool,
+    /// The share of training samples whose past history stands still at `p_t`
+    /// (`TrainConfig::history_dropout`).
+    pub history_dropout: f64,
     /// How the learning rate changes over the run.
     pub schedule: vril_learn::train::Schedule,
     /// How the convolutions after the first RGB layer start (`None`: `small`'s, He's).
@@ -140,6 +143,7 @@ impl QuickstartConfig {
             ema_decay: DEFAULT_EMA_DECAY,
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
             history_noise_past_only: false,
+            history_dropout: 0.0,
             schedule: vril_learn::train::Schedule::Constant,
             conv_init: None,
             network: "small".into(),
@@ -435,6 +439,7 @@ fn stages(
     train.ema_decay = config.ema_decay;
     train.history_noise_m = config.history_noise_m;
     train.history_noise_past_only = config.history_noise_past_only;
+    train.history_dropout = config.history_dropout;
     train.schedule = config.schedule;
     if !config.aux_losses {
         train.loss.aux = 0.0;

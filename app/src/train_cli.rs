@@ -354,6 +354,10 @@ pub struct TrainCli {
     /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
     #[arg(long)]
     pub history_noise_past_only: bool,
+    /// The share of training samples whose past gripper points stand still at the
+    /// current ones, as at an episode's first tick (0 to 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub history_dropout: f64,
     /// How the learning rate changes over the run: constant (the paper's) or cosine
     /// (half a cosine down to zero at the last step).
     #[arg(long, default_value = "constant")]
@@ -401,6 +405,7 @@ impl TrainCli {
             ema_decay,
             history_noise,
             history_noise_past_only,
+            history_dropout,
             lr_schedule,
             first_layer,
             conv_init,
@@ -439,6 +444,7 @@ impl TrainCli {
         train_config.ema_decay = ema_decay;
         train_config.history_noise_m = history_noise;
         train_config.history_noise_past_only = history_noise_past_only;
+        train_config.history_dropout = crate::cli::history_dropout(history_dropout)?;
         train_config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
         train_config.validate_every = every;
         train_config.checkpoint_every = every;

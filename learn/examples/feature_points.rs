@@ -5,7 +5,10 @@
 //! the correlation of its x and y with that place's x and y across episodes, and how much
 //! of the place a least-squares fit from all feature points explains on episodes it was
 //! not fitted on (R^2, even episodes fit, odd ones scored). A policy whose first frame
-//! carries no news of the grasp's place can only go to the demonstrations' mean.
+//! carries no news of the grasp's place can only go to the demonstrations' mean. Then the
+//! first tick's linear velocity, as demonstrated and as the model gives it on that frame:
+//! how each follows the place, and how much of the demonstrated one the feature points
+//! explain.
 //!
 //! `feature_points MODEL_DIR DATASET_DIR...` (prints one JSON object).
 use burn::tensor::Device;
@@ -76,6 +79,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut set = TrainingData::load(data, &meta.network, 0.0, 0)?;
     set.normalizer = meta.normalizer.clone();
     let (mut feats, mut place) = (Vec::new(), Vec::new());
+    // The first tick's linear velocity (x, y), demonstrated and as the model gives it.
+    let (mut shown, mut given) = (Vec::new(), Vec::new());
     let mut start = 0;
     for source in &set.sources {
         let range: Vec<usize> = (start..start + source.samples).collect();
@@ -98,14 +103,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let row = &points[t * width..t * width + 9];
         let mean = |axis: usize| f64::from(row[axis] + row[3 + axis] + row[6 + axis]) / 3.0;
         place.push([mean(0), mean(1)]);
-        let f = network
-            .features(
-                batch.inputs.rgb.clone().narrow(0, 0, 1),
-                batch.inputs.depth.clone().narrow(0, 0, 1),
-            )
-            .into_data()
-            .as_slice::<f32>()?
-            .to_vec();
+        let out = network.forward(vril_learn::policy::Inputs {
+            rgb: batch.inputs.rgb.clone().narrow(0, 0, 1),
+            depth: batch.inputs.depth.clone().narrow(0, 0, 1),
+            points: batch.inputs.points.clone().narrow(0, 0, 1),
+        });
+        let u = out.control.into_data().as_slice::<f32>()?.to_vec();
+        shown.push([f64::from(control[3]), f64::from(control[4])]);
+        given.push([f64::from(u[3]), f64::from(u[4])]);
+        let f = out.features.into_data().as_slice::<f32>()?.to_vec();
         feats.push(f.into_iter().map(f64::from).collect::<Vec<f64>>());
     }
     if feats.len() < 4 {
@@ -115,6 +121,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let column = |j: usize| feats.iter().map(|f| f[j]).collect::<Vec<f64>>();
     let target = |a: usize| place.iter().map(|p| p[a]).collect::<Vec<f64>>();
     let (px, py) = (target(0), target(1));
+    let axis = |v: &[[f64; 2]], a: usize| v.iter().map(|p| p[a]).collect::<Vec<f64>>();
     let mut per_point = Vec::new();
     for i in 0..k {
         let (fx, fy) = (column(i), column(k + i));
@@ -137,6 +144,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "softmax_gains": network.softmax_gains(),
         "held_out_r2_place_x": held_out_r2(&feats, &px),
         "held_out_r2_place_y": held_out_r2(&feats, &py),
+        "first_velocity": {
+            "r_shown_vx_place_x": correlation(&axis(&shown, 0), &px),
+            "r_shown_vy_place_y": correlation(&axis(&shown, 1), &py),
+            "r_given_vx_place_x": correlation(&axis(&given, 0), &px),
+            "r_given_vy_place_y": correlation(&axis(&given, 1), &py),
+            "r_given_shown_vx": correlation(&axis(&given, 0), &axis(&shown, 0)),
+            "r_given_shown_vy": correlation(&axis(&given, 1), &axis(&shown, 1)),
+            "held_out_r2_shown_vx_from_points": held_out_r2(&feats, &axis(&shown, 0)),
+            "held_out_r2_shown_vy_from_points": held_out_r2(&feats, &axis(&shown, 1)),
+        },
         "points": per_point,
     });
     println!("{}", serde_json::to_string_pretty(&out)?);

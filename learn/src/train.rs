@@ -78,6 +78,16 @@ pub struct TrainConfig {
     /// seeds, it did not change the mean success (69 % either way), only its spread.
     #[serde(default)]
     pub history_noise_past_only: bool,
+    /// The share of training samples (drawn per sample and step) whose past ticks
+    /// `p_{t-4:t-1}` are replaced by the current points `p_t`, as if the hand had stood
+    /// still, before the history noise (0: none). At an episode's first tick the history
+    /// is the hand standing still, and there only the image says where to go; at every
+    /// later tick the demonstrated motion is also in the history, which a network can
+    /// copy instead of looking. Still histories at every tick make the image the only
+    /// source of the motion for this share of the samples. Validation batches are never
+    /// changed.
+    #[serde(default)]
+    pub history_dropout: f64,
     /// How the learning rate changes over the run.
     #[serde(default)]
     pub schedule: Schedule,
@@ -150,6 +160,7 @@ impl TrainConfig {
             ema_decay: 0.0,
             history_noise_m: 0.0,
             history_noise_past_only: false,
+            history_dropout: 0.0,
             schedule: Schedule::Constant,
         }
     }
@@ -168,6 +179,9 @@ impl TrainConfig {
         }
         if !HISTORY_NOISE_RANGE_M.contains(&self.history_noise_m) {
             return bad("the history noise must be in [0, 1) m");
+        }
+        if !(0.0..=1.0).contains(&self.history_dropout) {
+            return bad("the history dropout must be a share in [0, 1]");
         }
         if !EMA_DECAY_RANGE.contains(&self.ema_decay) {
             return bad("the weight average's decay must be in [0, 1)");
@@ -428,14 +442,12 @@ impl TrainingData {
         self.batch_perturbed(indices, device, None)
     }
 
-    /// [`Self::batch`] with Gaussian noise of standard deviation `noise.1` (m), drawn
-    /// from `noise.0`, on every coordinate of the gripper-point histories, or, when
-    /// `noise.2` says so, on their four past ticks `p_{t-4:t-1}` only.
+    /// [`Self::batch`] with the gripper-point histories perturbed as `perturb` says.
     pub fn batch_perturbed(
         &self,
         indices: &[usize],
         device: &Device,
-        mut noise: Option<(&mut Pcg64Mcg, f64, bool)>,
+        mut perturb: Option<Perturbation<'_>>,
     ) -> Batch {
         let n = indices.len();
         let first = &self.examples[indices[0]].frame;
@@ -453,11 +465,8 @@ impl TrainingData {
             e.frame
                 .push_normalised(&self.normalizer, &mut rgb, &mut depth);
             let mut history = e.points.map(f64::from);
-            if let Some((rng, sigma, past_only)) = noise.as_mut() {
-                let skip = if *past_only { POINTS_PER_TICK } else { 0 };
-                for p in history.iter_mut().skip(skip) {
-                    *p += *sigma * standard_normal(rng);
-                }
+            if let Some(p) = perturb.as_mut() {
+                p.apply(&mut history);
             }
             points.extend(self.normalizer.points(&history));
             if self.gripper_input {
@@ -511,6 +520,42 @@ impl TrainingData {
             h.update(&[u8::from(s.validation)]);
         }
         format!("{:08x}-{}", h.finalize(), self.downsample)
+    }
+}
+
+/// How a training batch's gripper-point histories are perturbed, drawn from `rng`.
+pub struct Perturbation<'a> {
+    /// The draws.
+    pub rng: &'a mut Pcg64Mcg,
+    /// Gaussian noise (m, standard deviation) on every coordinate
+    /// ([`TrainConfig::history_noise_m`]).
+    pub noise_m: f64,
+    /// The noise spares `p_t` ([`TrainConfig::history_noise_past_only`]).
+    pub noise_past_only: bool,
+    /// The share of samples whose past ticks become `p_t` ([`TrainConfig::history_dropout`]).
+    pub dropout: f64,
+}
+
+impl Perturbation<'_> {
+    /// Perturbs one history `p_{t-4:t}` (newest first): no draw is made for a part that
+    /// is off, so a run without dropout draws the noise it drew before the dropout existed.
+    fn apply(&mut self, history: &mut [f64; GRIPPER_HISTORY_LEN]) {
+        if self.dropout > 0.0 && self.rng.random::<f64>() < self.dropout {
+            let (now, past) = history.split_at_mut(POINTS_PER_TICK);
+            for tick in past.chunks_exact_mut(POINTS_PER_TICK) {
+                tick.copy_from_slice(now);
+            }
+        }
+        if self.noise_m > 0.0 {
+            let skip = if self.noise_past_only {
+                POINTS_PER_TICK
+            } else {
+                0
+            };
+            for p in history.iter_mut().skip(skip) {
+                *p += self.noise_m * standard_normal(self.rng);
+            }
+        }
     }
 }
 
@@ -793,10 +838,15 @@ impl Trainer {
             &self.data.train,
             self.config.batch,
         );
-        let sigma = self.config.history_noise_m;
         let mut rng = noise_rng(self.config.seed, self.step);
-        let noise = (sigma > 0.0).then_some((&mut rng, sigma, self.config.history_noise_past_only));
-        let batch = self.data.batch_perturbed(&idx, &train_device, noise);
+        let perturb = (self.config.history_noise_m > 0.0 || self.config.history_dropout > 0.0)
+            .then_some(Perturbation {
+                rng: &mut rng,
+                noise_m: self.config.history_noise_m,
+                noise_past_only: self.config.history_noise_past_only,
+                dropout: self.config.history_dropout,
+            });
+        let batch = self.data.batch_perturbed(&idx, &train_device, perturb);
         let (loss, report) = batch_loss(&self.network, &self.data.heads, &self.config.loss, batch);
         let grads = GradientsParams::from_grads(loss.backward(), &self.network);
         self.network = self.optimizer.step(
@@ -1049,6 +1099,64 @@ mod tests {
             .to_vec()
     }
 
+    /// 2 cm of history noise, on the past ticks only when `past_only`.
+    fn noise(rng: &mut Pcg64Mcg, past_only: bool) -> Perturbation<'_> {
+        Perturbation {
+            rng,
+            noise_m: 0.02,
+            noise_past_only: past_only,
+            dropout: 0.0,
+        }
+    }
+
+    #[test]
+    fn history_dropout_makes_a_share_of_histories_stand_still_at_the_current_points() {
+        let data = tiny_data();
+        let device = Device::flex();
+        let clean = points(data.batch(&[0, 1], &device));
+        let still = |rng: &mut Pcg64Mcg, dropout: f64| {
+            points(data.batch_perturbed(
+                &[0, 1],
+                &device,
+                Some(Perturbation {
+                    rng,
+                    noise_m: 0.0,
+                    noise_past_only: false,
+                    dropout,
+                }),
+            ))
+        };
+        // All: every tick of every row is that row's p_t.
+        let all = still(&mut noise_rng(7, 3), 1.0);
+        let n = GRIPPER_HISTORY_LEN;
+        for (row, clean_row) in all.chunks(n).zip(clean.chunks(n)) {
+            for tick in row.chunks(POINTS_PER_TICK) {
+                assert_eq!(tick, &clean_row[..POINTS_PER_TICK]);
+            }
+        }
+        // None: the clean batch.
+        assert_eq!(still(&mut noise_rng(7, 3), 0.0), clean);
+        // Half, over many draws: about half the rows stand still, the rest are untouched.
+        let mut rng = noise_rng(1, 1);
+        let (mut stood, mut rows) = (0, 0);
+        for _ in 0..200 {
+            for (row, clean_row) in still(&mut rng, 0.5).chunks(n).zip(clean.chunks(n)) {
+                rows += 1;
+                if row != clean_row {
+                    stood += 1;
+                    assert!(
+                        row.chunks(POINTS_PER_TICK)
+                            .all(|t| t == &row[..POINTS_PER_TICK])
+                    );
+                }
+            }
+        }
+        assert!(
+            (150..=250).contains(&stood),
+            "{stood} of {rows} rows stood still"
+        );
+    }
+
     #[test]
     fn history_noise_moves_the_history_and_can_spare_the_current_points() {
         let data = tiny_data();
@@ -1057,7 +1165,7 @@ mod tests {
         for past_only in [false, true] {
             let mut rng = noise_rng(7, 3);
             let noisy =
-                points(data.batch_perturbed(&[0, 1], &device, Some((&mut rng, 0.02, past_only))));
+                points(data.batch_perturbed(&[0, 1], &device, Some(noise(&mut rng, past_only))));
             let first = if past_only { POINTS_PER_TICK } else { 0 };
             for (row, (c, n)) in clean
                 .chunks(GRIPPER_HISTORY_LEN)
@@ -1078,7 +1186,7 @@ mod tests {
             // byte-identical.
             let mut again = noise_rng(7, 3);
             let twice =
-                points(data.batch_perturbed(&[0, 1], &device, Some((&mut again, 0.02, past_only))));
+                points(data.batch_perturbed(&[0, 1], &device, Some(noise(&mut again, past_only))));
             assert_eq!(noisy, twice);
         }
     }
@@ -1093,7 +1201,7 @@ mod tests {
         let clean = points(data.batch(&[0, 1], &device));
         assert_eq!(clean.len(), 2 * width);
         let mut rng = noise_rng(7, 3);
-        let noisy = points(data.batch_perturbed(&[1, 0], &device, Some((&mut rng, 0.02, false))));
+        let noisy = points(data.batch_perturbed(&[1, 0], &device, Some(noise(&mut rng, false))));
         for (rows, order) in [(&clean, [0.0, 1.0]), (&noisy, [1.0, 0.0])] {
             let states: Vec<f32> = rows.chunks(width).map(|r| r[width - 1]).collect();
             assert_eq!(

@@ -82,6 +82,10 @@ pub struct ReproduceArgs {
     /// The history noise spares the current gripper points `p_t`.
     #[arg(long)]
     pub history_noise_past_only: bool,
+    /// The share of training samples whose past gripper points stand still at the
+    /// current ones, as at an episode's first tick (0 to 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub history_dropout: f64,
     /// How the learning rate changes over each run: constant (the paper's) or cosine.
     #[arg(long, default_value = "constant")]
     pub lr_schedule: String,
@@ -196,6 +200,7 @@ impl ReproduceCli {
                 recipe.eval_episodes = common.episodes;
                 recipe.max_demos = common.max_demos;
                 recipe.history_noise_past_only = common.history_noise_past_only;
+                recipe.history_dropout = crate::cli::history_dropout(common.history_dropout)?;
                 recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
                 recipe.gripper_input = common.gripper_input;
                 (recipe.learned_temperature, recipe.temperature_per_point) =

@@ -139,6 +139,9 @@ pub struct Recipe {
     /// The history noise spares the current points `p_t`.
     #[serde(default)]
     pub history_noise_past_only: bool,
+    /// The share of training samples whose past history stands still at `p_t`.
+    #[serde(default)]
+    pub history_dropout: f64,
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
@@ -174,6 +177,7 @@ impl Recipe {
             eval_episodes: q.eval_episodes,
             history_noise_m: q.history_noise_m,
             history_noise_past_only: q.history_noise_past_only,
+            history_dropout: q.history_dropout,
             gripper_input: q.gripper_input,
             learned_temperature: q.learned_temperature,
             temperature_per_point: q.temperature_per_point,
@@ -211,6 +215,12 @@ impl Recipe {
         }
         if self.gripper_input {
             a.push("--gripper-input".to_owned());
+        }
+        if self.history_dropout > 0.0 {
+            a.extend([
+                "--history-dropout".to_owned(),
+                self.history_dropout.to_string(),
+            ]);
         }
         if self.learned_temperature {
             a.push("--learned-temperature".to_owned());
@@ -350,6 +360,7 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.eval_episodes = recipe.eval_episodes;
     config.history_noise_m = recipe.history_noise_m;
     config.history_noise_past_only = recipe.history_noise_past_only;
+    config.history_dropout = recipe.history_dropout;
     config.gripper_input = recipe.gripper_input;
     config.learned_temperature = recipe.learned_temperature;
     config.temperature_per_point = recipe.temperature_per_point;
