@@ -86,6 +86,9 @@ pub struct QuickstartConfig {
     /// The share of training samples whose past history stands still at `p_t`
     /// (`TrainConfig::history_dropout`).
     pub history_dropout: f64,
+    /// Each dimension of the control loss in units of its spread
+    /// (`TrainConfig::scaled_control_loss`).
+    pub scaled_control_loss: bool,
     /// How the learning rate changes over the run.
     pub schedule: vril_learn::train::Schedule,
     /// How the convolutions after the first RGB layer start (`None`: `small`'s, He's).
@@ -144,6 +147,7 @@ impl QuickstartConfig {
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
             history_noise_past_only: false,
             history_dropout: 0.0,
+            scaled_control_loss: false,
             schedule: vril_learn::train::Schedule::Constant,
             conv_init: None,
             network: "small".into(),
@@ -440,6 +444,7 @@ fn stages(
     train.history_noise_m = config.history_noise_m;
     train.history_noise_past_only = config.history_noise_past_only;
     train.history_dropout = config.history_dropout;
+    train.scaled_control_loss = config.scaled_control_loss;
     train.schedule = config.schedule;
     if !config.aux_losses {
         train.loss.aux = 0.0;

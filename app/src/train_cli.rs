@@ -358,6 +358,10 @@ pub struct TrainCli {
     /// current ones, as at an episode's first tick (0 to 1).
     #[arg(long, default_value_t = 0.0)]
     pub history_dropout: f64,
+    /// The control loss weighs each dimension of (omega, v) by the inverse of its
+    /// spread in the demonstrations (the paper's: m/s and rad/s as they are).
+    #[arg(long)]
+    pub scaled_control_loss: bool,
     /// How the learning rate changes over the run: constant (the paper's) or cosine
     /// (half a cosine down to zero at the last step).
     #[arg(long, default_value = "constant")]
@@ -406,6 +410,7 @@ impl TrainCli {
             history_noise,
             history_noise_past_only,
             history_dropout,
+            scaled_control_loss,
             lr_schedule,
             first_layer,
             conv_init,
@@ -445,6 +450,7 @@ impl TrainCli {
         train_config.history_noise_m = history_noise;
         train_config.history_noise_past_only = history_noise_past_only;
         train_config.history_dropout = crate::cli::history_dropout(history_dropout)?;
+        train_config.scaled_control_loss = scaled_control_loss;
         train_config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
         train_config.validate_every = every;
         train_config.checkpoint_every = every;

@@ -81,6 +81,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut feats, mut place) = (Vec::new(), Vec::new());
     // The first tick's linear velocity (x, y), demonstrated and as the model gives it.
     let (mut shown, mut given) = (Vec::new(), Vec::new());
+    // The same at later ticks, where the history has the motion too.
+    const TICKS: [usize; 4] = [0, 2, 5, 10];
+    // Every sample's (omega, v), demonstrated and given.
+    let (mut all_shown, mut all_given) = (vec![Vec::new(); 6], vec![Vec::new(); 6]);
+    let (mut shown_at, mut given_at) =
+        (vec![Vec::new(); TICKS.len()], vec![Vec::new(); TICKS.len()]);
     let mut start = 0;
     for source in &set.sources {
         let range: Vec<usize> = (start..start + source.samples).collect();
@@ -103,15 +109,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let row = &points[t * width..t * width + 9];
         let mean = |axis: usize| f64::from(row[axis] + row[3 + axis] + row[6 + axis]) / 3.0;
         place.push([mean(0), mean(1)]);
-        let out = network.forward(vril_learn::policy::Inputs {
-            rgb: batch.inputs.rgb.clone().narrow(0, 0, 1),
-            depth: batch.inputs.depth.clone().narrow(0, 0, 1),
-            points: batch.inputs.points.clone().narrow(0, 0, 1),
-        });
+        let out = network.forward(batch.inputs.clone());
         let u = out.control.into_data().as_slice::<f32>()?.to_vec();
+        for (k, &tick) in TICKS.iter().enumerate() {
+            let t = tick.min(range.len() - 1);
+            shown_at[k].push([f64::from(control[t * 7 + 3]), f64::from(control[t * 7 + 4])]);
+            given_at[k].push([f64::from(u[t * 7 + 3]), f64::from(u[t * 7 + 4])]);
+        }
+        for t in 0..range.len() {
+            for d in 0..6 {
+                all_shown[d].push(f64::from(control[t * 7 + d]));
+                all_given[d].push(f64::from(u[t * 7 + d]));
+            }
+        }
         shown.push([f64::from(control[3]), f64::from(control[4])]);
         given.push([f64::from(u[3]), f64::from(u[4])]);
-        let f = out.features.into_data().as_slice::<f32>()?.to_vec();
+        let f = out
+            .features
+            .narrow(0, 0, 1)
+            .into_data()
+            .as_slice::<f32>()?
+            .to_vec();
         feats.push(f.into_iter().map(f64::from).collect::<Vec<f64>>());
     }
     if feats.len() < 4 {
@@ -154,6 +172,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "held_out_r2_shown_vx_from_points": held_out_r2(&feats, &axis(&shown, 0)),
             "held_out_r2_shown_vy_from_points": held_out_r2(&feats, &axis(&shown, 1)),
         },
+        "given_against_shown_by_tick": TICKS.iter().enumerate().map(|(k, t)| serde_json::json!({
+            "tick": t,
+            "r_vx": correlation(&axis(&given_at[k], 0), &axis(&shown_at[k], 0)),
+            "r_vy": correlation(&axis(&given_at[k], 1), &axis(&shown_at[k], 1)),
+        })).collect::<Vec<_>>(),
+        "all_samples_r_given_shown_omega_v": (0..6)
+            .map(|d| correlation(&all_given[d], &all_shown[d]))
+            .collect::<Vec<_>>(),
+        "all_samples_mean_abs_shown_omega_v": (0..6)
+            .map(|d| all_shown[d].iter().map(|a| a.abs()).sum::<f64>() / all_shown[d].len() as f64)
+            .collect::<Vec<_>>(),
         "points": per_point,
     });
     println!("{}", serde_json::to_string_pretty(&out)?);

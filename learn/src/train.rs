@@ -88,6 +88,16 @@ pub struct TrainConfig {
     /// changed.
     #[serde(default)]
     pub history_dropout: f64,
+    /// `L_l2` and `L_l1` weigh each dimension of `(omega, v)` by the inverse of its
+    /// spread in the training samples (the standard deviation, at least
+    /// [`CONTROL_SCALE_FLOOR`]), scaled so that predicting zero costs what it costs
+    /// unweighted: an error of one standard deviation costs the same on every
+    /// dimension. Unweighted (the paper's, in m/s and rad/s), a dimension that moves
+    /// little counts little; plane's sideways `v_x` (mean |v_x| 1.2 cm/s against 6-8 for
+    /// `v_y`, `v_z` and the yaw rate) decides which wheels the hand goes to. The factors
+    /// are set from the data when training starts ([`LossWeights::control_dims`]).
+    #[serde(default)]
+    pub scaled_control_loss: bool,
     /// How the learning rate changes over the run.
     #[serde(default)]
     pub schedule: Schedule,
@@ -161,6 +171,7 @@ impl TrainConfig {
             history_noise_m: 0.0,
             history_noise_past_only: false,
             history_dropout: 0.0,
+            scaled_control_loss: false,
             schedule: Schedule::Constant,
         }
     }
@@ -192,6 +203,10 @@ impl TrainConfig {
         Ok(())
     }
 }
+
+/// The least spread (m/s or rad/s) [`TrainConfig::scaled_control_loss`] divides by: a
+/// dimension the demonstrations hardly use is not blown up.
+pub const CONTROL_SCALE_FLOOR: f64 = 0.01;
 
 /// One training example: the network's view of `o_t`, `u_t` and the labels.
 #[derive(Clone, Debug)]
@@ -414,6 +429,32 @@ impl TrainingData {
             depth_std,
             aux_mean,
         }
+    }
+
+    /// [`TrainConfig::scaled_control_loss`]'s factors for the training examples: per
+    /// dimension of `(omega, v)` `c / max(sd, floor)`, with `c` such that the weighted
+    /// mean absolute value summed over the dimensions equals the unweighted one (all 1
+    /// when every demonstrated control is zero).
+    pub fn control_scale(&self) -> [f32; 6] {
+        let mut inverse = [1f64; 6];
+        let mut mean_abs = [0f64; 6];
+        let n = self.train.len().max(1) as f64;
+        for d in 0..6 {
+            let (_, sd) = mean_std(self.train.iter().map(|&i| self.examples[i].control[d]));
+            inverse[d] = 1.0 / f64::from(sd).max(CONTROL_SCALE_FLOOR);
+            mean_abs[d] = self
+                .train
+                .iter()
+                .map(|&i| f64::from(self.examples[i].control[d].abs()))
+                .sum::<f64>()
+                / n;
+        }
+        let plain: f64 = mean_abs.iter().sum();
+        let weighted: f64 = mean_abs.iter().zip(&inverse).map(|(m, w)| m * w).sum();
+        if plain <= 0.0 || weighted <= 0.0 {
+            return [1.0; 6];
+        }
+        inverse.map(|w| (w * plain / weighted) as f32)
     }
 
     /// Indices of the validation examples.
@@ -746,12 +787,15 @@ impl Trainer {
     /// one of the same configuration and data. Returns the trainer and the step resumed
     /// from (0 for a fresh start).
     pub fn new(
-        config: TrainConfig,
+        mut config: TrainConfig,
         data: TrainingData,
         out: &Path,
         device: Device,
     ) -> Result<(Self, u64), LearnError> {
         config.validate()?;
+        if config.scaled_control_loss {
+            config.loss.control_dims = Some(data.control_scale());
+        }
         if data.train.is_empty() {
             return Err(LearnError::Config("no training examples".into()));
         }
@@ -1107,6 +1151,41 @@ mod tests {
             noise_past_only: past_only,
             dropout: 0.0,
         }
+    }
+
+    #[test]
+    fn the_scaled_control_loss_prices_one_spread_the_same_on_every_dimension() {
+        let mut data = tiny_data();
+        // v_x spreads 2 cm/s, v_y 20 cm/s, the rest never move.
+        data.examples[0].control = [0.0, 0.0, 0.0, 0.02, 0.2, 0.0, 0.0];
+        data.examples[1].control = [0.0, 0.0, 0.0, -0.02, -0.2, 0.0, 1.0];
+        let w = data.control_scale();
+        assert!((w[3] / w[4] - 10.0).abs() < 1e-3, "{w:?}");
+        // Predicting zero costs what it costs unweighted: 0.02 + 0.2 per sample.
+        let cost = 0.02 * w[3] + 0.2 * w[4];
+        assert!((cost - 0.22).abs() < 1e-5, "{w:?}");
+        // The still dimensions are held at the floor's factor, not blown up.
+        assert!((w[0] / w[3] - 2.0).abs() < 1e-3, "{w:?}");
+        // The loss: an error of one spread on v_x costs what one on v_y costs.
+        let device = Device::flex();
+        let t = |v: [f32; 7]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [1, 7]), &device);
+        let weights = LossWeights {
+            control_dims: Some(w),
+            ..LossWeights::default()
+        };
+        let zero = [0.0; 7];
+        let l1 = |u: [f32; 7]| {
+            f64::from(
+                crate::policy::loss::total(&weights, t(u), t(zero), Vec::new())
+                    .l1
+                    .into_scalar::<f32>(),
+            )
+        };
+        let (x, y) = (
+            l1([0.0, 0.0, 0.0, 0.02, 0.0, 0.0, 0.0]),
+            l1([0.0, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0]),
+        );
+        assert!((x - y).abs() < 1e-6 && x > 0.0, "{x} {y}");
     }
 
     #[test]

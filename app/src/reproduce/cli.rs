@@ -86,6 +86,10 @@ pub struct ReproduceArgs {
     /// current ones, as at an episode's first tick (0 to 1).
     #[arg(long, default_value_t = 0.0)]
     pub history_dropout: f64,
+    /// The control loss weighs each dimension of (omega, v) by the inverse of its
+    /// spread in the demonstrations (the paper's: m/s and rad/s as they are).
+    #[arg(long)]
+    pub scaled_control_loss: bool,
     /// How the learning rate changes over each run: constant (the paper's) or cosine.
     #[arg(long, default_value = "constant")]
     pub lr_schedule: String,
@@ -201,6 +205,7 @@ impl ReproduceCli {
                 recipe.max_demos = common.max_demos;
                 recipe.history_noise_past_only = common.history_noise_past_only;
                 recipe.history_dropout = crate::cli::history_dropout(common.history_dropout)?;
+                recipe.scaled_control_loss = common.scaled_control_loss;
                 recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
                 recipe.gripper_input = common.gripper_input;
                 (recipe.learned_temperature, recipe.temperature_per_point) =

@@ -142,6 +142,9 @@ pub struct Recipe {
     /// The share of training samples whose past history stands still at `p_t`.
     #[serde(default)]
     pub history_dropout: f64,
+    /// Each dimension of the control loss in units of its spread.
+    #[serde(default)]
+    pub scaled_control_loss: bool,
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
@@ -178,6 +181,7 @@ impl Recipe {
             history_noise_m: q.history_noise_m,
             history_noise_past_only: q.history_noise_past_only,
             history_dropout: q.history_dropout,
+            scaled_control_loss: q.scaled_control_loss,
             gripper_input: q.gripper_input,
             learned_temperature: q.learned_temperature,
             temperature_per_point: q.temperature_per_point,
@@ -215,6 +219,9 @@ impl Recipe {
         }
         if self.gripper_input {
             a.push("--gripper-input".to_owned());
+        }
+        if self.scaled_control_loss {
+            a.push("--scaled-control-loss".to_owned());
         }
         if self.history_dropout > 0.0 {
             a.extend([
@@ -361,6 +368,7 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.history_noise_m = recipe.history_noise_m;
     config.history_noise_past_only = recipe.history_noise_past_only;
     config.history_dropout = recipe.history_dropout;
+    config.scaled_control_loss = recipe.scaled_control_loss;
     config.gripper_input = recipe.gripper_input;
     config.learned_temperature = recipe.learned_temperature;
     config.temperature_per_point = recipe.temperature_per_point;

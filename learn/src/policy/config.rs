@@ -317,6 +317,11 @@ pub struct LossWeights {
     pub aux: f32,
     /// `lambda_g` (gripper cross-entropy).
     pub gripper: f32,
+    /// Per dimension of `(omega, v)`, the factor its error is multiplied by in `L_l2`
+    /// and `L_l1` (None: 1 for each, the paper's). See
+    /// [`crate::train::TrainConfig::scaled_control_loss`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control_dims: Option<[f32; 6]>,
 }
 
 impl Default for LossWeights {
@@ -328,6 +333,7 @@ impl Default for LossWeights {
             direction: 0.005,
             aux: 0.0001,
             gripper: 0.01,
+            control_dims: None,
         }
     }
 }

@@ -82,8 +82,19 @@ pub fn total(
     let u = demonstrated.clone().narrow(1, 0, 6);
     let g_hat = control.narrow(1, 6, 1);
     let g = demonstrated.narrow(1, 6, 1);
-    let l2v = l2(u_hat.clone(), u.clone());
-    let l1v = l1(u_hat.clone(), u.clone());
+    let (l2v, l1v) = match weights.control_dims {
+        // Scaling both sides scales the error.
+        Some(dims) => {
+            let s = Tensor::<1>::from_data(
+                burn::tensor::TensorData::new(dims.to_vec(), [6]),
+                &u.device(),
+            )
+            .reshape([1, 6]);
+            let (a, b) = (u_hat.clone() * s.clone(), u.clone() * s);
+            (l2(a.clone(), b.clone()), l1(a, b))
+        }
+        None => (l2(u_hat.clone(), u.clone()), l1(u_hat.clone(), u.clone())),
+    };
     let c = direction(u_hat, u);
     let gce = gripper_cross_entropy(g_hat, g);
     let aux: Vec<Tensor<1>> = aux
