@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
-    planar_distance, x_yaw,
+    planar_distance, slanted_grasp_segments, x_yaw,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -802,15 +802,17 @@ fn plan_plane(
         0 => {
             let w = ep.pose_of("wheels")?;
             // Pads on the base's long sides: the closing axis is the base's y. The
-            // approach flows into the descent (policies trained on a halt above the
-            // part closed there, in the air: grasp-and-place's recorded rollouts).
+            // wheels are a few centimetres from the start: the hand goes over and down
+            // at once, so every tick of the descent moves toward them (with the
+            // separate approach, the sideways move took the first two ticks and the
+            // policies came straight down wherever the wheels were).
             let at = down(
                 w.translation.x,
                 w.translation.y,
                 w.translation.z + HUB_GRASP,
                 x_yaw(&w),
             );
-            Some(grasp_segments(style, from, &at, top + 0.22, 3, 0.6, false))
+            Some(slanted_grasp_segments(style, from, &at, top + 0.22, 3, 0.6))
         }
         1..=4 => {
             // Align the base with the socket (rotation mod 180 degrees, measured grasp
