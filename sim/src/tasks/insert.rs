@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
-    planar_distance, slanted_grasp_segments, x_yaw,
+    planar_distance, x_yaw,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -333,6 +333,26 @@ fn plan_cube(
         }
         _ => None,
     }
+}
+
+/// A pick ([`grasp_segments`]) whose approach and descent become one straight line at
+/// constant speed from `from` to 3 cm above the grasp (over and down at once, turning as
+/// it goes) and the last 3 cm down at the same speed. Where the start is already near
+/// the part (plane's wheels, 3.5 cm off in x from the start), the separate approach does
+/// the whole sideways move in its first two ticks and then comes straight down: the
+/// demonstrations show sideways motion at two samples an episode, all from the start
+/// pose, and none after, and the policies learnt to come straight down wherever the part
+/// was. Here every tick of the way down moves toward the part.
+fn slanted(style: &Style, from: &Isometry3<f64>, mut segs: Vec<Segment>) -> Vec<Segment> {
+    if segs.len() < 2 {
+        return segs;
+    }
+    let at = segs[1].to;
+    let mut above = at;
+    above.translation.z += 0.03;
+    segs[0] = style.cruise_to(from, &above, false, 0.4);
+    segs[1] = style.cruise_to(&above, &at, false, 0.4);
+    segs
 }
 
 /// A pick whose approach halts above the part (minimum jerk, as before the flowing
@@ -812,7 +832,11 @@ fn plan_plane(
                 w.translation.z + HUB_GRASP,
                 x_yaw(&w),
             );
-            Some(slanted_grasp_segments(style, from, &at, top + 0.22, 3, 0.6))
+            Some(slanted(
+                style,
+                from,
+                grasp_segments(style, from, &at, top + 0.22, 3, 0.6, false),
+            ))
         }
         1..=4 => {
             // Align the base with the socket (rotation mod 180 degrees, measured grasp

@@ -872,38 +872,6 @@ pub(crate) fn grasp_segments(
     segs
 }
 
-/// Segments of a slanted top-down pick at `at` (tool point), from `from`: one straight
-/// line at constant speed to 3 cm above `at` (over and down at once, turning as it goes),
-/// then down the last 3 cm at the same speed, close for `close_ticks` and lift to
-/// `lift_z` at `lift_speed`. Where the start is already near the part (plane's wheels,
-/// 3.5 cm off in x from the start), [`grasp_segments`] does the whole sideways move in the
-/// approach's first two ticks and then comes straight down: the demonstrations then show
-/// sideways motion at two samples an episode, all from the start pose, and none after,
-/// so a policy learns to come straight down wherever the part is. Here every tick of the
-/// way down moves toward the part, at a velocity set by where the hand is against it.
-pub(crate) fn slanted_grasp_segments(
-    style: &Style,
-    from: &Isometry3<f64>,
-    at: &Isometry3<f64>,
-    lift_z: f64,
-    close_ticks: u32,
-    lift_speed: f64,
-) -> Vec<Segment> {
-    let mut above = *at;
-    above.translation.z += 0.03;
-    let over = style.cruise_to(from, &above, false, 0.4);
-    let down = style.cruise_to(&above, at, false, 0.4);
-    let mut lifted = *at;
-    lifted.translation.z = lift_z;
-    vec![
-        over,
-        down,
-        Style::hold(at, false, 1),
-        Style::hold(at, true, close_ticks),
-        style.move_to(at, &lifted, true, lift_speed, false),
-    ]
-}
-
 /// Which of a test split's `n` discrete initial states (or positions) initial state
 /// `seed` takes: the seeds go round them in turn, so an evaluation of `k * n`
 /// consecutive seeds visits each exactly `k` times (the paper spread its test trials
