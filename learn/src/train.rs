@@ -93,9 +93,11 @@ pub struct TrainConfig {
     /// [`CONTROL_SCALE_FLOOR`]), scaled so that predicting zero costs what it costs
     /// unweighted: an error of one standard deviation costs the same on every
     /// dimension. Unweighted (the paper's, in m/s and rad/s), a dimension that moves
-    /// little counts little; plane's sideways `v_x` (mean |v_x| 1.2 cm/s against 6-8 for
-    /// `v_y`, `v_z` and the yaw rate) decides which wheels the hand goes to. The factors
-    /// are set from the data when training starts ([`LossWeights::control_dims`]).
+    /// little counts little: plane's sideways `v_x`, which decides which wheels the hand
+    /// goes to, averages 1.2 cm/s against 6-7 for `v_y` and `v_z`. On plane it did not
+    /// make the policy follow `v_x` better (results/experiments/plane-scaled-control-loss).
+    /// The factors are set from the data when training starts
+    /// ([`LossWeights::control_dims`]).
     #[serde(default)]
     pub scaled_control_loss: bool,
     /// How the learning rate changes over the run.
