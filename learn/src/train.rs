@@ -90,9 +90,9 @@ pub struct TrainConfig {
     pub history_dropout: f64,
     /// `L_l2` and `L_l1` weigh each dimension of `(omega, v)` by the inverse of its
     /// spread in the training samples (the standard deviation, at least
-    /// [`CONTROL_SCALE_FLOOR`]), scaled so that predicting zero costs what it costs
-    /// unweighted: an error of one standard deviation costs the same on every
-    /// dimension. Unweighted (the paper's, in m/s and rad/s), a dimension that moves
+    /// [`CONTROL_SCALE_FLOOR`]), scaled so that predicting zero costs in `L_l1` what it
+    /// costs unweighted (`L_l2` squares the weighted error): an error of one standard
+    /// deviation costs the same on every dimension. Unweighted (the paper's, in m/s and rad/s), a dimension that moves
     /// little counts little: plane's sideways `v_x`, which decides which wheels the hand
     /// goes to, averages 1.2 cm/s against 6-7 for `v_y` and `v_z`. On plane it did not
     /// make the policy follow `v_x` better (results/experiments/plane-scaled-control-loss).

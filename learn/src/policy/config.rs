@@ -82,7 +82,7 @@ pub struct NetworkConfig {
     pub gripper_input: bool,
     /// The spatial soft-argmax has a learned temperature, as in Levine et al. 2016
     /// ([20], which section IV's network follows): its softmax reads the last feature
-    /// map times `exp(gamma)`, one learned `gamma` for every channel, starting at 0 (the
+    /// map times `exp(gamma)`, one learned `gamma` shared by all channels, starting at 0 (the
     /// fixed softmax's). A sharper softmax lets a feature point follow a part a few pixels
     /// across instead of the map's mean. Absent in models saved before it: off; written
     /// only when on.
