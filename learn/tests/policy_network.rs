@@ -166,6 +166,30 @@ fn gabor_bank_filters_are_zero_mean_and_of_fixed_norm() {
     }
 }
 
+/// One observation's inputs for `config`: a fixed pattern of colours, depths and points.
+fn patterned_inputs(config: &NetworkConfig, device: &Device) -> vril_learn::policy::Inputs {
+    let (w, h) = config.input_size();
+    vril_learn::policy::Inputs {
+        rgb: Tensor::from_data(
+            TensorData::new(
+                (0..3 * w * h)
+                    .map(|i| ((i % 17) as f32) / 17.0 - 0.5)
+                    .collect(),
+                [1, 3, h, w],
+            ),
+            device,
+        ),
+        depth: Tensor::from_data(
+            TensorData::new(
+                (0..w * h).map(|i| ((i % 7) as f32) / 7.0).collect(),
+                [1, 1, h, w],
+            ),
+            device,
+        ),
+        points: Tensor::from_data(TensorData::new(vec![0.1f32; 45], [1, 45]), device),
+    }
+}
+
 #[test]
 fn a_sharper_soft_argmax_finds_a_small_faint_part_the_fixed_one_averages_away() {
     // The small network's feature map (29x19) with a part 2x2 map pixels across at (x 4,
@@ -212,26 +236,7 @@ fn a_learned_temperature_starts_as_the_fixed_softmax_and_round_trips() {
         ..NetworkConfig::small()
     };
     let heads = AuxHead::for_task(vril_sim::tasks::TaskName::Plane);
-    let (w, h) = fixed.input_size();
-    let inputs = || vril_learn::policy::Inputs {
-        rgb: Tensor::from_data(
-            TensorData::new(
-                (0..3 * w * h)
-                    .map(|i| ((i % 23) as f32) / 23.0 - 0.5)
-                    .collect(),
-                [1, 3, h, w],
-            ),
-            &device,
-        ),
-        depth: Tensor::from_data(
-            TensorData::new(
-                (0..w * h).map(|i| ((i % 5) as f32) / 5.0).collect(),
-                [1, 1, h, w],
-            ),
-            &device,
-        ),
-        points: Tensor::from_data(TensorData::new(vec![0.2f32; 45], [1, 45]), &device),
-    };
+    let inputs = || patterned_inputs(&fixed, &device);
     let a = Network::new(&fixed, &heads, 3, &device);
     let b = Network::new(&learned, &heads, 3, &device);
     assert_eq!(a.softmax_gains(), None);
@@ -273,26 +278,7 @@ fn same_seed_same_network_and_weights_round_trip_to_identical_outputs() {
     let device = Device::flex();
     let config = NetworkConfig::small();
     let heads = AuxHead::for_task(vril_sim::tasks::TaskName::Pushing);
-    let (w, h) = config.input_size();
-    let inputs = || vril_learn::policy::Inputs {
-        rgb: Tensor::from_data(
-            TensorData::new(
-                (0..3 * w * h)
-                    .map(|i| ((i % 17) as f32) / 17.0 - 0.5)
-                    .collect(),
-                [1, 3, h, w],
-            ),
-            &device,
-        ),
-        depth: Tensor::from_data(
-            TensorData::new(
-                (0..w * h).map(|i| ((i % 7) as f32) / 7.0).collect(),
-                [1, 1, h, w],
-            ),
-            &device,
-        ),
-        points: Tensor::from_data(TensorData::new(vec![0.1f32; 45], [1, 45]), &device),
-    };
+    let inputs = || patterned_inputs(&config, &device);
     let a = Network::new(&config, &heads, 7, &device);
     let b = Network::new(&config, &heads, 7, &device);
     let c = Network::new(&config, &heads, 8, &device);
