@@ -156,7 +156,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "r_fy_place_y": correlation(&fy, &py),
         }));
     }
+    let command = std::iter::once("cargo run -p vril-learn --example feature_points --".to_owned())
+        .chain(args.iter().map(|a| a.display().to_string()))
+        .collect::<Vec<_>>()
+        .join(" ");
     let out = serde_json::json!({
+        "command": command,
         "model": model.display().to_string(),
         "episodes": feats.len(),
         "softmax_gains": network.softmax_gains(),

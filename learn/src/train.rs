@@ -693,8 +693,50 @@ pub enum TrainEvent {
 struct CheckpointState {
     step: u64,
     dir: String,
+    /// CRC of the configuration's JSON (steps left out) and the data's fingerprint: all
+    /// that checkpoints written before `config` was kept here carry.
     fingerprint: String,
     validation_loss: Option<f64>,
+    /// The configuration trained (steps left out). A resume compares it field by field,
+    /// so a vril that adds a field with a default that changes nothing still resumes
+    /// the checkpoints of the vril before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    config: Option<TrainConfig>,
+    /// The data's fingerprint ([`TrainingData::fingerprint`]), with `config`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    data: Option<String>,
+}
+
+/// The fields `TrainConfig` gained after checkpoints carried only a CRC of its JSON,
+/// newest first, each as serde_json writes it when it is off: a checkpoint of a vril
+/// that did not have them hashed the same text without them.
+const FIELDS_ADDED_SINCE_CRC: [&str; 2] =
+    [",\"scaled_control_loss\":false", ",\"history_dropout\":0.0"];
+
+/// The configuration texts a checkpoint that carries only a CRC may have hashed: the
+/// text as this vril writes it, then without each newer field in turn, as long as those
+/// fields are off (a field that is on was not there to be left out).
+fn legacy_config_texts(config_json: &str) -> Vec<String> {
+    let mut texts = vec![config_json.to_string()];
+    let mut text = config_json.to_string();
+    for field in FIELDS_ADDED_SINCE_CRC {
+        if !text.contains(field) {
+            break;
+        }
+        text = text.replacen(field, "", 1);
+        texts.push(text.clone());
+    }
+    texts
+}
+
+/// Whether a checkpoint was written by a run of this configuration on this data.
+fn same_run(state: &CheckpointState, config: &TrainConfig, config_json: &str, data: &str) -> bool {
+    match (&state.config, &state.data) {
+        (Some(c), Some(d)) => c == config && d == data,
+        _ => legacy_config_texts(config_json).iter().any(|text| {
+            state.fingerprint == format!("{:08x}-{data}", crc32fast::hash(text.as_bytes()))
+        }),
+    }
 }
 
 const CHECKPOINT_STATE: &str = "checkpoint.json";
@@ -748,6 +790,8 @@ pub struct Trainer {
     step: u64,
     validation_loss: Option<f64>,
     fingerprint: String,
+    /// The configuration as the checkpoints record it (steps left out).
+    config_trained: TrainConfig,
 }
 
 fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
@@ -824,7 +868,7 @@ impl Trainer {
             let state: CheckpointState = serde_json::from_str(&text).map_err(|e| {
                 LearnError::format(&state_path, format!("not a vril checkpoint: {e}"))
             })?;
-            if state.fingerprint != fingerprint {
+            if !same_run(&state, &for_print, &config_json, &data.fingerprint()) {
                 return Err(LearnError::Config(format!(
                     "{} holds a checkpoint of another training run (different configuration or data); choose another --out or remove it",
                     out.display()
@@ -855,6 +899,7 @@ impl Trainer {
                 step,
                 validation_loss,
                 fingerprint,
+                config_trained: for_print,
             },
             step,
         ))
@@ -962,6 +1007,8 @@ impl Trainer {
             dir: name.clone(),
             fingerprint: self.fingerprint.clone(),
             validation_loss: self.validation_loss,
+            config: Some(self.config_trained.clone()),
+            data: Some(self.data.fingerprint()),
         };
         let state_path = self.out.join(CHECKPOINT_STATE);
         let json = serde_json::to_vec_pretty(&state)
@@ -1086,6 +1133,80 @@ pub fn evaluate_loss(
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
     use super::*;
+
+    fn state_of(config: Option<&TrainConfig>, config_text: &str, data: &str) -> CheckpointState {
+        CheckpointState {
+            step: 10,
+            dir: "checkpoint-10".into(),
+            fingerprint: format!("{:08x}-{data}", crc32fast::hash(config_text.as_bytes())),
+            validation_loss: None,
+            config: config.cloned(),
+            data: config.map(|_| data.to_string()),
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_resumes_across_vrils_that_add_fields_which_are_off_and_not_otherwise() {
+        let config = TrainConfig::new(NetworkConfig::small());
+        let text = serde_json::to_string(&config).unwrap();
+        // The two fields are written, off, by this vril.
+        for field in FIELDS_ADDED_SINCE_CRC {
+            assert!(text.contains(field), "{field} not in {text}");
+        }
+        let data = "0badcafe-2";
+        // Checkpoints that carry only a CRC, of the text of a vril before history dropout,
+        // between it and the scaled control loss, and of this one: all the same run.
+        let before_both = text
+            .replace(FIELDS_ADDED_SINCE_CRC[0], "")
+            .replace(FIELDS_ADDED_SINCE_CRC[1], "");
+        let before_scaled = text.replace(FIELDS_ADDED_SINCE_CRC[0], "");
+        for old in [&before_both, &before_scaled, &text] {
+            assert!(same_run(&state_of(None, old, data), &config, &text, data));
+            assert!(!same_run(
+                &state_of(None, old, data),
+                &config,
+                &text,
+                "0badcafe-1"
+            ));
+        }
+        // A run with history dropout on was never one of a vril without it.
+        let mut dropout = config.clone();
+        dropout.history_dropout = 0.5;
+        let dropout_text = serde_json::to_string(&dropout).unwrap();
+        assert!(!same_run(
+            &state_of(None, &before_both, data),
+            &dropout,
+            &dropout_text,
+            data
+        ));
+        // Checkpoints that carry the configuration compare it field by field: a field
+        // the writing vril did not have reads as its default.
+        let mut stored: serde_json::Value = serde_json::to_value(&config).unwrap();
+        stored.as_object_mut().unwrap().remove("history_dropout");
+        stored
+            .as_object_mut()
+            .unwrap()
+            .remove("scaled_control_loss");
+        let older: TrainConfig = serde_json::from_value(stored).unwrap();
+        assert!(same_run(
+            &state_of(Some(&older), "", data),
+            &config,
+            &text,
+            data
+        ));
+        assert!(!same_run(
+            &state_of(Some(&older), "", data),
+            &dropout,
+            &dropout_text,
+            data
+        ));
+        assert!(!same_run(
+            &state_of(Some(&older), "", data),
+            &config,
+            &text,
+            "0badcafe-1"
+        ));
+    }
 
     #[test]
     fn the_cosine_schedule_starts_at_the_rate_halves_midway_and_ends_at_zero() {
