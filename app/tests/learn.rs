@@ -184,7 +184,8 @@ fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
         "{err}"
     );
     // A checkpoint written by a vril that did not have a field which is off here (as
-    // `history_dropout` is) resumes: the field reads as its default. Four more steps.
+    // `history_dropout` is) resumes: the field reads as its default. Its CRC is made
+    // wrong, so only the stored configuration can let it resume. Four more steps.
     let state_path = c.join("checkpoint.json");
     let mut state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&state_path).unwrap()).unwrap();
@@ -195,9 +196,11 @@ fn a_killed_training_resumes_to_the_weights_of_an_uninterrupted_run() {
             .remove("history_dropout")
             .is_some()
     );
+    state["fingerprint"] = serde_json::Value::String("00000000-not-this-run".into());
     std::fs::write(&state_path, serde_json::to_vec(&state).unwrap()).unwrap();
     let resumed = train_with(&data, &c, steps + 4, 4, &[]);
     assert_eq!(resumed["steps"].as_u64().unwrap(), steps + 4);
+    assert_eq!(resumed["resumed_from"].as_u64().unwrap(), steps);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -697,21 +697,25 @@ struct CheckpointState {
     /// that checkpoints written before `config` was kept here carry.
     fingerprint: String,
     validation_loss: Option<f64>,
-    /// The configuration trained (steps left out). A resume compares it field by field,
-    /// so a vril that adds a field with a default that changes nothing still resumes
-    /// the checkpoints of the vril before it.
+    /// The configuration trained (steps left out), as JSON. A resume reads it as a
+    /// `TrainConfig` and compares that field by field, so a vril that adds a field whose
+    /// default changes nothing still resumes the checkpoints of the vril before it; a
+    /// field this vril does not know (a newer vril's) makes it another run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    config: Option<TrainConfig>,
+    config: Option<serde_json::Value>,
     /// The data's fingerprint ([`TrainingData::fingerprint`]), with `config`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     data: Option<String>,
 }
 
-/// The fields `TrainConfig` gained after checkpoints carried only a CRC of its JSON,
-/// newest first, each as serde_json writes it when it is off: a checkpoint of a vril
-/// that did not have them hashed the same text without them.
-const FIELDS_ADDED_SINCE_CRC: [&str; 2] =
-    [",\"scaled_control_loss\":false", ",\"history_dropout\":0.0"];
+/// The fields `TrainConfig` gained since 8d851a9, when checkpoints carried only a CRC of
+/// its JSON: newest first, each with the field after it as serde_json writes them when
+/// it is off (its comma and the next field's), and what is left when it is taken out. A
+/// checkpoint of a vril that did not have them hashed the text without them.
+const FIELDS_ADDED_SINCE_CRC: [(&str, &str); 2] = [
+    (",\"scaled_control_loss\":false,", ","),
+    (",\"history_dropout\":0.0,", ","),
+];
 
 /// The configuration texts a checkpoint that carries only a CRC may have hashed: the
 /// text as this vril writes it, then without each newer field in turn, as long as those
@@ -719,20 +723,37 @@ const FIELDS_ADDED_SINCE_CRC: [&str; 2] =
 fn legacy_config_texts(config_json: &str) -> Vec<String> {
     let mut texts = vec![config_json.to_string()];
     let mut text = config_json.to_string();
-    for field in FIELDS_ADDED_SINCE_CRC {
+    for (field, rest) in FIELDS_ADDED_SINCE_CRC {
         if !text.contains(field) {
             break;
         }
-        text = text.replacen(field, "", 1);
+        text = text.replacen(field, rest, 1);
         texts.push(text.clone());
     }
     texts
 }
 
-/// Whether a checkpoint was written by a run of this configuration on this data.
+/// Whether every key of `stored`, at every depth of its objects, is also in `full`.
+fn keys_within(stored: &serde_json::Value, full: &serde_json::Value) -> bool {
+    match (stored, full) {
+        (serde_json::Value::Object(s), serde_json::Value::Object(f)) => s
+            .iter()
+            .all(|(k, v)| f.get(k).is_some_and(|w| keys_within(v, w))),
+        _ => true,
+    }
+}
+
+/// Whether a checkpoint was written by a run of `config` (steps left out; `config_json`
+/// its JSON) on the data of fingerprint `data`.
 fn same_run(state: &CheckpointState, config: &TrainConfig, config_json: &str, data: &str) -> bool {
     match (&state.config, &state.data) {
-        (Some(c), Some(d)) => c == config && d == data,
+        (Some(stored), Some(d)) => {
+            d == data
+                && serde_json::from_value::<TrainConfig>(stored.clone()).is_ok_and(|read| {
+                    read == *config
+                        && serde_json::to_value(&read).is_ok_and(|full| keys_within(stored, &full))
+                })
+        }
         _ => legacy_config_texts(config_json).iter().any(|text| {
             state.fingerprint == format!("{:08x}-{data}", crc32fast::hash(text.as_bytes()))
         }),
@@ -791,7 +812,7 @@ pub struct Trainer {
     validation_loss: Option<f64>,
     fingerprint: String,
     /// The configuration as the checkpoints record it (steps left out).
-    config_trained: TrainConfig,
+    config_trained: serde_json::Value,
 }
 
 fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
@@ -899,7 +920,8 @@ impl Trainer {
                 step,
                 validation_loss,
                 fingerprint,
-                config_trained: for_print,
+                config_trained: serde_json::from_str(&config_json)
+                    .map_err(|e| LearnError::Config(format!("encoding the config: {e}")))?,
             },
             step,
         ))
@@ -1134,14 +1156,18 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
     use super::*;
 
-    fn state_of(config: Option<&TrainConfig>, config_text: &str, data: &str) -> CheckpointState {
+    fn state_of(
+        config: Option<serde_json::Value>,
+        config_text: &str,
+        data: &str,
+    ) -> CheckpointState {
         CheckpointState {
             step: 10,
             dir: "checkpoint-10".into(),
             fingerprint: format!("{:08x}-{data}", crc32fast::hash(config_text.as_bytes())),
             validation_loss: None,
-            config: config.cloned(),
-            data: config.map(|_| data.to_string()),
+            data: config.as_ref().map(|_| data.to_string()),
+            config,
         }
     }
 
@@ -1149,19 +1175,26 @@ mod tests {
     fn a_checkpoint_resumes_across_vrils_that_add_fields_which_are_off_and_not_otherwise() {
         let config = TrainConfig::new(NetworkConfig::small());
         let text = serde_json::to_string(&config).unwrap();
-        // The two fields are written, off, by this vril.
-        for field in FIELDS_ADDED_SINCE_CRC {
-            assert!(text.contains(field), "{field} not in {text}");
-        }
         let data = "0badcafe-2";
-        // Checkpoints that carry only a CRC, of the text of a vril before history dropout,
-        // between it and the scaled control loss, and of this one: all the same run.
-        let before_both = text
-            .replace(FIELDS_ADDED_SINCE_CRC[0], "")
-            .replace(FIELDS_ADDED_SINCE_CRC[1], "");
-        let before_scaled = text.replace(FIELDS_ADDED_SINCE_CRC[0], "");
+        // Checkpoints that carry only a CRC. The texts of the vrils before a78557d (no
+        // scaled control loss) and before 8d851a9 (no history dropout either), written
+        // out here rather than from FIELDS_ADDED_SINCE_CRC, and of this one: one run.
+        let before_scaled = text.replacen(
+            ",\"scaled_control_loss\":false,\"schedule\"",
+            ",\"schedule\"",
+            1,
+        );
+        let before_both =
+            before_scaled.replacen(",\"history_dropout\":0.0,\"schedule\"", ",\"schedule\"", 1);
+        assert!(
+            before_both.len() < before_scaled.len() && before_scaled.len() < text.len(),
+            "{text}"
+        );
         for old in [&before_both, &before_scaled, &text] {
-            assert!(same_run(&state_of(None, old, data), &config, &text, data));
+            assert!(
+                same_run(&state_of(None, old, data), &config, &text, data),
+                "{old}"
+            );
             assert!(!same_run(
                 &state_of(None, old, data),
                 &config,
@@ -1169,43 +1202,69 @@ mod tests {
                 "0badcafe-1"
             ));
         }
-        // A run with history dropout on was never one of a vril without it.
-        let mut dropout = config.clone();
-        dropout.history_dropout = 0.5;
-        let dropout_text = serde_json::to_string(&dropout).unwrap();
-        assert!(!same_run(
-            &state_of(None, &before_both, data),
-            &dropout,
-            &dropout_text,
-            data
-        ));
-        // Checkpoints that carry the configuration compare it field by field: a field
-        // the writing vril did not have reads as its default.
-        let mut stored: serde_json::Value = serde_json::to_value(&config).unwrap();
-        stored.as_object_mut().unwrap().remove("history_dropout");
-        stored
-            .as_object_mut()
-            .unwrap()
-            .remove("scaled_control_loss");
-        let older: TrainConfig = serde_json::from_value(stored).unwrap();
+        // A run with history dropout on was never one of a vril without it, and a value
+        // that starts like the off one (0.05) is not taken for it.
+        for share in [0.5, 0.05] {
+            let mut dropout = config.clone();
+            dropout.history_dropout = share;
+            let dropout_text = serde_json::to_string(&dropout).unwrap();
+            assert!(!same_run(
+                &state_of(None, &before_both, data),
+                &dropout,
+                &dropout_text,
+                data
+            ));
+            assert_eq!(
+                legacy_config_texts(&dropout_text).len(),
+                2,
+                "{dropout_text}"
+            );
+        }
+        // Checkpoints that carry the configuration: a field the writing vril did not have
+        // reads as its default; a field this one does not know, or a value it cannot
+        // read, is another run; so is a different value or other data.
+        let stored = |edit: &dyn Fn(&mut serde_json::Map<String, serde_json::Value>)| {
+            let mut v = serde_json::to_value(&config).unwrap();
+            edit(v.as_object_mut().unwrap());
+            Some(v)
+        };
+        let older = stored(&|m| {
+            m.remove("history_dropout");
+            m.remove("scaled_control_loss");
+        });
+        // The CRC is of another text: only the stored configuration can say "same run".
         assert!(same_run(
-            &state_of(Some(&older), "", data),
+            &state_of(older.clone(), "", data),
             &config,
             &text,
             data
         ));
         assert!(!same_run(
-            &state_of(Some(&older), "", data),
-            &dropout,
-            &dropout_text,
-            data
-        ));
-        assert!(!same_run(
-            &state_of(Some(&older), "", data),
+            &state_of(older, "", data),
             &config,
             &text,
             "0badcafe-1"
         ));
+        let newer = stored(&|m| {
+            m.insert("future_field".into(), serde_json::Value::Bool(true));
+        });
+        assert!(!same_run(&state_of(newer, "", data), &config, &text, data));
+        let unreadable = stored(&|m| {
+            m.insert(
+                "schedule".into(),
+                serde_json::Value::String("linear".into()),
+            );
+        });
+        assert!(!same_run(
+            &state_of(unreadable, "", data),
+            &config,
+            &text,
+            data
+        ));
+        let other = stored(&|m| {
+            m.insert("history_dropout".into(), serde_json::json!(0.5));
+        });
+        assert!(!same_run(&state_of(other, "", data), &config, &text, data));
     }
 
     #[test]
