@@ -813,6 +813,8 @@ pub struct Trainer {
     fingerprint: String,
     /// The configuration as the checkpoints record it (steps left out).
     config_trained: serde_json::Value,
+    /// The data's fingerprint, as the checkpoints record it.
+    data_fingerprint: String,
 }
 
 fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
@@ -871,10 +873,10 @@ impl Trainer {
         for_print.steps = 0;
         let config_json = serde_json::to_string(&for_print)
             .map_err(|e| LearnError::Config(format!("encoding the config: {e}")))?;
+        let data_fingerprint = data.fingerprint();
         let fingerprint = format!(
-            "{:08x}-{}",
+            "{:08x}-{data_fingerprint}",
             crc32fast::hash(config_json.as_bytes()),
-            data.fingerprint()
         );
         let train_device = device.clone().autodiff();
         let mut network = Network::new(&config.network, &data.heads, config.seed, &train_device);
@@ -889,7 +891,7 @@ impl Trainer {
             let state: CheckpointState = serde_json::from_str(&text).map_err(|e| {
                 LearnError::format(&state_path, format!("not a vril checkpoint: {e}"))
             })?;
-            if !same_run(&state, &for_print, &config_json, &data.fingerprint()) {
+            if !same_run(&state, &for_print, &config_json, &data_fingerprint) {
                 return Err(LearnError::Config(format!(
                     "{} holds a checkpoint of another training run (different configuration or data); choose another --out or remove it",
                     out.display()
@@ -920,6 +922,7 @@ impl Trainer {
                 step,
                 validation_loss,
                 fingerprint,
+                data_fingerprint,
                 config_trained: serde_json::from_str(&config_json)
                     .map_err(|e| LearnError::Config(format!("encoding the config: {e}")))?,
             },
@@ -1030,7 +1033,7 @@ impl Trainer {
             fingerprint: self.fingerprint.clone(),
             validation_loss: self.validation_loss,
             config: Some(self.config_trained.clone()),
-            data: Some(self.data.fingerprint()),
+            data: Some(self.data_fingerprint.clone()),
         };
         let state_path = self.out.join(CHECKPOINT_STATE);
         let json = serde_json::to_vec_pretty(&state)
