@@ -385,8 +385,8 @@ pub struct OperatorView {
     /// transparent, which the hole metric reads).
     pub background: wgpu::Color,
     /// Pixels between the camera samples the surface is drawn from: 1 draws every
-    /// pixel; 2 draws a quarter of the triangles, for software rasterisers that cannot
-    /// keep an interactive frame rate at 1 (see [`CloudStride`]).
+    /// pixel; 2 draws a quarter of the triangles (a window instead renders the head
+    /// camera coarser and draws it at 1: see [`CloudSpacing`]).
     pub stride: u32,
 }
 
@@ -394,61 +394,85 @@ pub struct OperatorView {
 /// near the head passes 1 % (1.1 % measured), at 2 it stays under (0.85 %).
 pub const MAX_STRIDE: u32 = 2;
 
-/// Chooses the cloud's stride from measured frame times: coarser when frames take
-/// longer than the budget; finer again when the finer stride has not been measured over
-/// budget lately (a measurement expires after [`CloudStride::MEMORY`] decisions, so a
-/// transient slow spell does not pin the view coarse for ever).
+/// The sample spacings (camera pixels between the samples the cloud is drawn from) a
+/// window may draw at, finest first. At spacing `s` it renders the head camera at 1/s of
+/// its resolution each way ([`cloud_intrinsics`]) and draws all of it: 640x480, 320x240
+/// and 256x192 for the Carmine. The hole fraction near the head stays under 1 % at each
+/// (0.60 % at 2 and 0.64 % at 2.5 measured; 240x180, spacing 2.67, gave 0.86 % and
+/// 213x160, spacing 3, 1.12 %), while the mesh has 1, 1/4 and 4/25 of the triangles.
+pub const CLOUD_SPACINGS: [f32; 3] = [1.0, 2.0, 2.5];
+
+/// The head camera `full` rendered at sample spacing `spacing` (one of
+/// [`CLOUD_SPACINGS`]): 1/spacing of its resolution each way, rounded.
+pub fn cloud_intrinsics(
+    full: &vril_sim::CameraIntrinsics,
+    spacing: f32,
+) -> vril_sim::CameraIntrinsics {
+    let side = |n: u32| ((n as f32 / spacing).round() as u32).max(1);
+    full.scaled(side(full.width), side(full.height))
+}
+
+/// Chooses the cloud's sample spacing from measured frame times, among
+/// [`CLOUD_SPACINGS`]: coarser when frames take longer than the budget; finer again when
+/// the finer spacing has not been measured over budget lately (a measurement expires
+/// after [`CloudSpacing::MEMORY`] decisions, so a transient slow spell does not pin the
+/// view coarse for ever).
 #[derive(Clone, Debug, PartialEq)]
-pub struct CloudStride {
+pub struct CloudSpacing {
     /// The frame time wanted (s).
     pub budget_s: f64,
-    /// The stride now.
-    pub stride: u32,
+    /// Index of the spacing now in [`CLOUD_SPACINGS`].
+    level: usize,
     recent: Vec<f64>,
-    /// Per stride: the last median measured there and the decision it was made at.
-    measured: [Option<(f64, u64)>; MAX_STRIDE as usize + 1],
+    /// Per spacing: the last median measured there and the decision it was made at.
+    measured: [Option<(f64, u64)>; CLOUD_SPACINGS.len()],
     decisions: u64,
 }
 
-impl CloudStride {
+impl CloudSpacing {
     /// Frames per decision (their median decides).
     pub const WINDOW: usize = 8;
     /// Decisions a measurement is remembered for.
     pub const MEMORY: u64 = 30;
 
-    /// Starts at stride 1 with a budget of `budget_s` a frame.
+    /// Starts at the finest spacing (1) with a budget of `budget_s` a frame.
     pub fn new(budget_s: f64) -> Self {
         Self {
             budget_s,
-            stride: 1,
+            level: 0,
             recent: Vec::new(),
-            measured: [None; MAX_STRIDE as usize + 1],
+            measured: [None; CLOUD_SPACINGS.len()],
             decisions: 0,
         }
     }
 
-    /// Counts one frame that took `frame_s`; returns the stride for the next frame.
-    pub fn observe(&mut self, frame_s: f64) -> u32 {
+    /// The spacing now (camera pixels).
+    pub fn spacing(&self) -> f32 {
+        CLOUD_SPACINGS[self.level]
+    }
+
+    /// Counts one frame that took `frame_s`; returns the spacing for the next frame.
+    pub fn observe(&mut self, frame_s: f64) -> f32 {
         self.recent.push(frame_s);
         if self.recent.len() < Self::WINDOW {
-            return self.stride;
+            return self.spacing();
         }
         self.recent.sort_by(f64::total_cmp);
         let median = self.recent[self.recent.len() / 2];
         self.recent.clear();
         self.decisions += 1;
-        self.measured[self.stride as usize] = Some((median, self.decisions));
+        self.measured[self.level] = Some((median, self.decisions));
         if median > self.budget_s {
-            self.stride = (self.stride + 1).min(MAX_STRIDE);
-        } else if self.stride > 1 {
-            let finer = self.measured[self.stride as usize - 1];
+            self.level = (self.level + 1).min(CLOUD_SPACINGS.len() - 1);
+        } else if self.level > 0 {
+            let finer = self.measured[self.level - 1];
             let over = finer
                 .is_some_and(|(m, at)| m > self.budget_s && self.decisions - at < Self::MEMORY);
             if !over {
-                self.stride -= 1;
+                self.level -= 1;
             }
         }
-        self.stride
+        self.spacing()
     }
 }
 

@@ -185,23 +185,23 @@ fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_h
     }
 }
 
-/// What the desktop draws at stride `s`: the head camera rendered at 1/s of its
-/// resolution each way, drawn whole (a grid of samples of the same spacing as the full
-/// frame at stride s, for a fraction of the camera's render).
+/// What the desktop draws at sample spacing `s`: the head camera rendered at 1/s of its
+/// resolution each way, drawn whole (a grid of samples `s` camera pixels apart, for a
+/// fraction of the camera's render).
 #[test]
 fn the_head_camera_at_the_desktops_coarser_resolutions_keeps_holes_under_one_percent() {
     let gpu = common::gpu();
     let scene = common::table_scene();
     let mut view = OperatorView::new(&gpu);
     let full = scene.head_camera.intrinsics;
-    for stride in 2..=vril_render::MAX_STRIDE {
-        let k = full.scaled(full.width / stride, full.height / stride);
+    for &spacing in &vril_render::CLOUD_SPACINGS[1..] {
+        let k = vril_render::cloud_intrinsics(&full, spacing);
         let mut renderer = SceneRenderer::new(&gpu);
         let mut source = RgbdTarget::new(&gpu, k).unwrap();
         renderer.render_scene(&scene, &mut source);
         let head = source.read().unwrap();
         let mut probe = HoleProbe::new(&gpu, 640, 480, &Frustum::from_intrinsics(&full)).unwrap();
-        let what = format!("head camera {}x{}", k.width, k.height);
+        let what = format!("head camera {}x{} (spacing {spacing})", k.width, k.height);
         let worst = worst_near_holes(
             &scene,
             &mut renderer,
@@ -220,40 +220,45 @@ fn the_head_camera_at_the_desktops_coarser_resolutions_keeps_holes_under_one_per
 }
 
 #[test]
-fn the_stride_coarsens_over_budget_and_refines_once_the_finer_one_is_forgotten() {
-    use vril_render::CloudStride;
-    let mut c = CloudStride::new(0.045);
-    let feed = |c: &mut CloudStride, s: f64| {
-        for _ in 0..CloudStride::WINDOW {
+fn the_spacing_coarsens_over_budget_and_refines_once_the_finer_one_is_forgotten() {
+    use vril_render::{CLOUD_SPACINGS, CloudSpacing};
+    let coarsest = CLOUD_SPACINGS[CLOUD_SPACINGS.len() - 1];
+    let mut c = CloudSpacing::new(0.045);
+    let feed = |c: &mut CloudSpacing, s: f64| {
+        for _ in 0..CloudSpacing::WINDOW {
             c.observe(s);
         }
-        c.stride
+        c.spacing()
     };
-    assert_eq!(feed(&mut c, 0.100), 2, "over budget: coarser");
-    assert_eq!(feed(&mut c, 0.100), 2, "never coarser than MAX_STRIDE");
-    // Inside the budget at 2, but 1 was just measured over it: stay.
-    assert_eq!(feed(&mut c, 0.030), 2);
+    assert_eq!(feed(&mut c, 0.100), 2.0, "over budget: coarser, one step");
+    assert_eq!(feed(&mut c, 0.100), coarsest, "over budget again: coarser");
+    assert_eq!(feed(&mut c, 0.100), coarsest, "never coarser than the last");
+    // Inside the budget at the coarsest, but 2 was just measured over it: stay.
+    assert_eq!(feed(&mut c, 0.030), coarsest);
     // One slow frame in a window changes nothing (the median decides).
-    for i in 0..CloudStride::WINDOW {
+    for i in 0..CloudSpacing::WINDOW {
         c.observe(if i == 0 { 1.0 } else { 0.030 });
     }
-    assert_eq!(c.stride, 2);
+    assert_eq!(c.spacing(), coarsest);
     let mut waited = 0;
-    while feed(&mut c, 0.030) == 2 {
+    while feed(&mut c, 0.030) == coarsest {
         waited += 1;
         assert!(
-            waited <= CloudStride::MEMORY,
-            "stride 1 is never tried again"
+            waited <= CloudSpacing::MEMORY,
+            "spacing 2 is never tried again"
         );
     }
     assert_eq!(
-        c.stride, 1,
-        "the slow measurement at 1 expired: try it again"
+        c.spacing(),
+        2.0,
+        "the slow measurement at 2 expired: try it again"
     );
-    // Stride 1 was measured at the first of the four decisions above.
+    // Spacing 2 was measured at the second of the five decisions above.
     assert_eq!(
         waited,
-        CloudStride::MEMORY - 4,
+        CloudSpacing::MEMORY - 4,
         "retried when its measurement expired"
     );
+    // 1 was measured over budget at the first decision, longer ago than 2: expired too.
+    assert_eq!(feed(&mut c, 0.030), 1.0, "and then 1");
 }

@@ -40,8 +40,8 @@ pub struct AppBench {
     pub frame_ms: f64,
     /// Frames per second from the median.
     pub fps: f64,
-    /// The cloud's sample stride the loop settled at.
-    pub cloud_stride: u32,
+    /// The cloud's sample spacing the loop settled at (camera pixels).
+    pub cloud_spacing: f32,
     /// Each part's mean wall milliseconds a frame in the loop as it runs (the first 10
     /// frames left out; a part that waits for the GPU counts the wait); they add up to
     /// the mean frame time (`frame_ms` is the median).
@@ -188,7 +188,7 @@ pub fn app(
         } else {
             0.0
         },
-        cloud_stride: report.cloud_stride,
+        cloud_spacing: report.cloud_spacing,
         frame_parts_ms: report.frame_parts_ms,
         frame_parts_drained_ms: report.frame_parts_drained_ms,
         drained_frames: report.drained_frames,
@@ -213,8 +213,13 @@ impl AppBench {
         }
         s += &format!("machine: {}\n", self.machine.line());
         s += &format!(
-            "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud stride {}), {} frames\n",
-            self.window[0], self.window[1], self.frame_ms, self.fps, self.cloud_stride, self.frames
+            "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud spacing {} px), {} frames\n",
+            self.window[0],
+            self.window[1],
+            self.frame_ms,
+            self.fps,
+            self.cloud_spacing,
+            self.frames
         );
         let line = |parts: &[FramePartMs]| {
             let total: f64 = parts.iter().map(|p| p.ms).sum();

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use nalgebra::Vector3;
 use vril_render::{
-    CloudStride, CloudStyle, Eye, Gpu, Hud, OperatorView, Overlays, RgbdTarget, SceneRenderer,
+    CloudSpacing, CloudStyle, Eye, Gpu, Hud, OperatorView, Overlays, RgbdTarget, SceneRenderer,
 };
 use vril_sim::camera::CameraIntrinsics;
 use vril_sim::{Arm, Scene};
@@ -73,8 +73,9 @@ pub fn run(
 pub struct DesktopOptions {
     /// Draw this many frames, then close.
     pub frames: Option<u64>,
-    /// A fixed cloud stride (none: chosen from frame times).
-    pub stride: Option<u32>,
+    /// A fixed cloud sample spacing, one of [`vril_render::CLOUD_SPACINGS`] (none:
+    /// chosen from frame times).
+    pub stride: Option<f32>,
     /// Write the run's report here (atomically) five times a second, for programs that
     /// watch the session (tests wait on it instead of sleeping).
     pub status_file: Option<std::path::PathBuf>,
@@ -91,13 +92,13 @@ pub struct DesktopOptions {
     pub eval_episodes: Option<u64>,
     /// Frames (by number, from 0) drawn with the GPU drained after each part of the
     /// frame, for the benchmark's breakdown of where a frame's time goes; they are left
-    /// out of the frame time and of the cloud stride's choice.
+    /// out of the frame time and of the cloud spacing's choice.
     pub drain_frames: Option<std::ops::Range<u64>>,
 }
 
-/// The head camera's target at its full resolution divided by `stride`.
-fn head_target(gpu: &Gpu, full: &CameraIntrinsics, stride: u32) -> anyhow::Result<RgbdTarget> {
-    let k = full.scaled(full.width / stride, full.height / stride);
+/// The head camera's target at its full resolution divided by `spacing`.
+fn head_target(gpu: &Gpu, full: &CameraIntrinsics, spacing: f32) -> anyhow::Result<RgbdTarget> {
+    let k = vril_render::cloud_intrinsics(full, spacing);
     RgbdTarget::new(gpu, k)
         .with_context(|| format!("the head camera target at {}x{}", k.width, k.height))
 }
@@ -218,18 +219,18 @@ struct Desktop {
     egui_renderer: egui_wgpu::Renderer,
     scene_renderer: SceneRenderer,
     /// The head camera's operator frames, rendered at its full resolution divided by
-    /// the cloud's stride and drawn at stride 1: a grid of samples of the same spacing
-    /// as drawing the full frame at that stride, for a quarter of the render at 2.
+    /// the cloud's sample spacing and drawn whole (at the view's stride 1): a grid of
+    /// samples that far apart, for a quarter of the render at 2.
     head: RgbdTarget,
     /// The head camera at its full resolution.
     head_intrinsics: CameraIntrinsics,
-    /// The cloud's stride now: what the head camera's resolution is divided by.
-    cloud_stride: u32,
+    /// The cloud's sample spacing now: what the head camera's resolution is divided by.
+    cloud_spacing: f32,
     /// The head camera must be rendered again (its resolution changed).
     head_stale: bool,
     view: OperatorView,
-    /// Chooses the cloud's stride from frame times (none: fixed by the caller).
-    stride: Option<CloudStride>,
+    /// Chooses the cloud's sample spacing from frame times (none: fixed by the caller).
+    spacing: Option<CloudSpacing>,
     session: Session,
     task: String,
     camera: FreeCamera,
@@ -318,8 +319,8 @@ impl Desktop {
         let (scene, scene_number) = session.scene();
         let scene = scene.context("the session published no scene")?;
         let head_camera = scene.head_camera;
-        let cloud_stride = options.stride.unwrap_or(1);
-        let head = head_target(gpu, &head_camera.intrinsics, cloud_stride)?;
+        let cloud_spacing = options.stride.unwrap_or(1.0);
+        let head = head_target(gpu, &head_camera.intrinsics, cloud_spacing)?;
         // Start behind and above the head, looking at the table in front of the robot.
         let eye = head_camera.world_from_camera.translation.vector + Vector3::new(-0.25, 0.0, 0.15);
         let camera = FreeCamera::looking(eye, Vector3::new(0.62, -0.05, 0.7));
@@ -334,7 +335,7 @@ impl Desktop {
             scene_renderer: SceneRenderer::new(gpu),
             head,
             head_intrinsics: head_camera.intrinsics,
-            cloud_stride,
+            cloud_spacing,
             head_stale: false,
             view: {
                 // Opaque: the panel has no fill, so this colour is under it too, and a
@@ -343,9 +344,9 @@ impl Desktop {
                 v.background.a = 1.0;
                 v
             },
-            stride: match stride {
+            spacing: match stride {
                 Some(_) => None,
-                None => Some(CloudStride::new(FRAME_BUDGET_S)),
+                None => Some(CloudSpacing::new(FRAME_BUDGET_S)),
             },
             status: session.status(),
             session,
@@ -566,17 +567,17 @@ impl Desktop {
         };
         self.stats
             .record(kind, took, &clock.s, self.status.real_time_factor);
-        if let Some(s) = self.stride.as_mut()
+        if let Some(s) = self.spacing.as_mut()
             && !drained
         {
-            let stride = s.observe(took.as_secs_f64());
-            if stride != self.cloud_stride {
-                self.head = head_target(&self.gpu, &self.head_intrinsics, stride)?;
-                self.cloud_stride = stride;
+            let spacing = s.observe(took.as_secs_f64());
+            if spacing != self.cloud_spacing {
+                self.head = head_target(&self.gpu, &self.head_intrinsics, spacing)?;
+                self.cloud_spacing = spacing;
                 self.head_stale = true;
             }
         }
-        self.stats.stride = self.cloud_stride;
+        self.stats.spacing = self.cloud_spacing;
         Ok(!quit)
     }
 

@@ -89,8 +89,8 @@ pub struct FramePartMs {
 pub struct FrameStats {
     /// Frames drawn.
     pub frames: u64,
-    /// The cloud's sample stride at the end.
-    pub stride: u32,
+    /// The cloud's sample spacing at the end (camera pixels).
+    pub spacing: f32,
     frame_s: Vec<f64>,
     rtf: Vec<f64>,
     input_s: Vec<f64>,
@@ -161,9 +161,9 @@ pub struct TeleopReport {
     pub frames: u64,
     /// Median frame time (ms), the first 10 frames left out (start-up).
     pub frame_ms: f64,
-    /// The cloud's sample stride at the end (1: every camera pixel; N: the head camera
-    /// rendered at 1/N of its resolution each way).
-    pub cloud_stride: u32,
+    /// The cloud's sample spacing at the end, in camera pixels (1: every camera pixel;
+    /// s: the head camera rendered at 1/s of its resolution each way).
+    pub cloud_spacing: f32,
     /// Median physics real-time factor while the window ran.
     pub physics_rtf: f64,
     /// Median frame time (ms) while the learner trained in the background (after its
@@ -248,7 +248,7 @@ impl TeleopReport {
             } else {
                 &settled
             }) * 1e3,
-            cloud_stride: stats.stride,
+            cloud_spacing: stats.spacing,
             physics_rtf: median(&stats.rtf),
             frame_ms_training: (stats.frame_s_training.len() > 10)
                 .then(|| median(&stats.frame_s_training[10..]) * 1e3),
@@ -275,11 +275,11 @@ impl TeleopReport {
     /// A readable summary.
     pub fn summary(&self) -> String {
         let mut s = format!(
-            "{}: {} frames, {:.1} ms a frame (median, cloud stride {}), physics {:.2}x real time, {} episodes kept\n",
+            "{}: {} frames, {:.1} ms a frame (median, cloud spacing {} px), physics {:.2}x real time, {} episodes kept\n",
             self.task,
             self.frames,
             self.frame_ms,
-            self.cloud_stride,
+            self.cloud_spacing,
             self.physics_rtf,
             self.episodes_kept
         );
@@ -402,11 +402,11 @@ pub struct TeleopCli {
     /// Draw this many frames, then stop (a recording in progress is kept).
     #[arg(long)]
     pub frames: Option<u64>,
-    /// Draw the cloud from every N-th camera pixel (1 or 2; default: chosen from the
-    /// frame rate, 1 on a GPU): the window's head camera is rendered at 1/N of its
-    /// resolution each way and drawn whole.
+    /// Draw the cloud from samples N camera pixels apart (1, 2 or 2.5; default: chosen
+    /// from the frame rate, 1 on a GPU): the window's head camera is rendered at 1/N of
+    /// its resolution each way (640x480, 320x240, 256x192) and drawn whole.
     #[arg(long)]
-    pub stride: Option<u32>,
+    pub stride: Option<f32>,
     /// Stream recorded ticks to Rerun: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
     /// the web viewer on loopback and prints its URL).
     #[arg(long)]
@@ -455,8 +455,13 @@ impl TeleopCli {
                 "--train-steps must be between 1 and 10000000 and --eval-episodes between 1 and 100000"
             );
         }
-        if stride.is_some_and(|s| !(1..=vril_render::MAX_STRIDE).contains(&s)) {
-            anyhow::bail!("--stride must be between 1 and {}", vril_render::MAX_STRIDE);
+        if let Some(s) = stride
+            && !vril_render::CLOUD_SPACINGS.contains(&s)
+        {
+            anyhow::bail!(
+                "--stride {s}: the cloud is drawn at a spacing of {:?} camera pixels",
+                vril_render::CLOUD_SPACINGS
+            );
         }
         let rerun_target = rerun;
         let rerun = rerun_target
