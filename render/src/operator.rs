@@ -346,6 +346,11 @@ struct CloudBinding {
     mesh_indices: wgpu::Buffer,
     skirt_indices: wgpu::Buffer,
     indices_group: wgpu::BindGroup,
+    /// The source's frame and the stride the index buffers were classified for (none:
+    /// not yet). They depend on nothing else, so a frame drawn again from the same
+    /// camera frame reuses them (a headset at 90 Hz draws each 30 Hz camera frame three
+    /// times; the desktop on lavapipe, at about 20 Hz, gets a new camera frame every time).
+    classified: Option<(u64, u32)>,
 }
 
 /// Draws the operator's view. Holds its pipelines (one set per target format), Z
@@ -886,6 +891,7 @@ impl OperatorView {
                 mesh_indices,
                 skirt_indices,
                 indices_group,
+                classified: None,
             });
         }
         let k = source.intrinsics;
@@ -1106,7 +1112,10 @@ impl OperatorView {
         let Some(cloud) = &self.cloud_binding else {
             return Err(RenderError::Invalid("no cloud source bound".into()));
         };
-        if style == CloudStyle::Surface {
+        // Marked classified only once submitted (an error below drops the encoder).
+        let classified = Some((source.generation, self.stride));
+        let classify = style == CloudStyle::Surface && cloud.classified != classified;
+        if classify {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("cloud classify"),
                 timestamp_writes: None,
@@ -1189,6 +1198,9 @@ impl OperatorView {
             }
         }
         self.gpu.queue.submit([encoder.finish()]);
+        if classify && let Some(cloud) = self.cloud_binding.as_mut() {
+            cloud.classified = classified;
+        }
         Ok(())
     }
 }

@@ -435,6 +435,7 @@ impl SceneRenderer {
     /// intrinsics' range reads 0 (no return).
     pub fn render(&mut self, target: &mut RgbdTarget, world_from_camera: &Isometry3<f64>) {
         target.world_from_camera = *world_from_camera;
+        target.generation += 1;
         let k = target.intrinsics;
         let camera = ViewCamera::from_intrinsics(*world_from_camera, &k);
         let uniform = ViewUniform::new(

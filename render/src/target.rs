@@ -113,6 +113,9 @@ pub struct RgbdTarget {
     pub intrinsics: CameraIntrinsics,
     /// Pose the last frame was rendered from.
     pub world_from_camera: Isometry3<f64>,
+    /// Frames rendered into it so far: what was derived from one frame (the operator
+    /// view's mesh) holds while this stays the same.
+    pub(crate) generation: u64,
     pub(crate) colour: wgpu::Texture,
     pub(crate) colour_view: wgpu::TextureView,
     pub(crate) depth_m: wgpu::Texture,
@@ -141,6 +144,7 @@ impl RgbdTarget {
             gpu: gpu.clone(),
             intrinsics,
             world_from_camera: Isometry3::identity(),
+            generation: 0,
             colour_view: colour.create_view(&Default::default()),
             depth_m_view: depth_m.create_view(&Default::default()),
             zbuffer_view: zbuffer.create_view(&Default::default()),
@@ -156,12 +160,13 @@ impl RgbdTarget {
         (self.intrinsics.width, self.intrinsics.height)
     }
 
-    /// The colour texture (sRGB, for display or further passes).
+    /// The colour texture (sRGB, for display or further passes; for reading: the frame
+    /// in it is [`crate::SceneRenderer::render`]'s).
     pub fn colour_texture(&self) -> &wgpu::Texture {
         &self.colour
     }
 
-    /// The metric depth texture (R32Float metres).
+    /// The metric depth texture (R32Float metres; for reading, as the colour texture).
     pub fn depth_texture(&self) -> &wgpu::Texture {
         &self.depth_m
     }

@@ -108,3 +108,70 @@ fn a_stereo_pair_with_asymmetric_frustums_draws_each_eye_as_a_single_view_would(
     );
     common::assert_snapshot("stereo_left_540x600", w, h, &l);
 }
+
+/// The mesh is classified once per camera frame and stride, and a frame drawn again
+/// reuses it: after the camera frame changes, or the stride does, the view must draw
+/// exactly what a fresh view draws from that frame, never the old mesh.
+#[test]
+fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_draws_them() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let (mut renderer, mut target) = common::head_rgbd(&gpu, &scene);
+    let out = OffscreenTarget::new(&gpu, 320, 180).unwrap();
+    let camera = ViewCamera::look_at(
+        Point3::new(0.25, 0.35, 1.4),
+        Point3::new(0.75, 0.0, 0.74),
+        55f64.to_radians(),
+        320.0 / 180.0,
+    );
+    let draw = |view: &mut OperatorView, target: &RgbdTarget| {
+        view.render(
+            target,
+            &Overlays::default(),
+            CloudStyle::Surface,
+            &[out.eye(camera)],
+        )
+        .unwrap();
+        out.read_rgba().unwrap()
+    };
+    // Pixels that differ (an image's bytes in a failure message would be megabytes).
+    let differing = |a: &[u8], b: &[u8]| {
+        a.chunks_exact(4)
+            .zip(b.chunks_exact(4))
+            .filter(|(p, q)| p != q)
+            .count()
+    };
+    let mut view = OperatorView::new(&gpu);
+    let first = draw(&mut view, &target);
+    let again = draw(&mut view, &target);
+    assert_eq!(differing(&again, &first), 0, "the same frame drawn again");
+
+    // Every shape but the table 12 cm to the side: a camera frame with other cuts.
+    let mut moved = scene.clone();
+    for s in moved.shapes.iter_mut().skip(1) {
+        s.world_from_shape.translation.vector.y += 0.12;
+    }
+    renderer.render_scene(&moved, &mut target);
+    let after = draw(&mut view, &target);
+    assert!(differing(&after, &first) > 1000, "the moved shapes show");
+    let fresh = draw(&mut OperatorView::new(&gpu), &target);
+    assert_eq!(
+        differing(&after, &fresh),
+        0,
+        "the new camera frame, as a fresh view draws it"
+    );
+
+    view.stride = 2;
+    let coarse = draw(&mut view, &target);
+    let mut fresh_view = OperatorView::new(&gpu);
+    fresh_view.stride = 2;
+    let fresh = draw(&mut fresh_view, &target);
+    assert_eq!(differing(&coarse, &fresh), 0, "the new stride, as fresh");
+    assert!(
+        differing(&coarse, &after) > 0,
+        "stride 2 draws another mesh"
+    );
+    view.stride = 1;
+    let back = draw(&mut view, &target);
+    assert_eq!(differing(&back, &after), 0, "and back at stride 1");
+}
