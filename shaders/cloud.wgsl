@@ -1,5 +1,5 @@
 // The operator's picture of the world: the head camera's RGB-D frame turned into a
-// coloured surface on the GPU. `cs_classify` decides, once per frame, which triangles of
+// coloured surface on the GPU. `cs_classify` decides, once per camera frame, which triangles of
 // the depth mesh over the pixel centres survive (cut where depth jumps or is missing)
 // and which pixels need a skirt (on a cut or the image border), writing two index
 // buffers in pixel order (dropped triangles are degenerate, so the draw order and hence

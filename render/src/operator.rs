@@ -364,6 +364,8 @@ pub struct OperatorView {
     cloud_layout: wgpu::BindGroupLayout,
     indices_layout: wgpu::BindGroupLayout,
     classify: wgpu::ComputePipeline,
+    /// Times the mesh was classified (see [`OperatorView::classifications`]).
+    classifications: u64,
     cloud_pipeline_layout: wgpu::PipelineLayout,
     overlay_pipeline_layout: wgpu::PipelineLayout,
     text_pipeline_layout: wgpu::PipelineLayout,
@@ -492,6 +494,21 @@ fn depth_state(write: bool, compare: wgpu::CompareFunction) -> Option<wgpu::Dept
 }
 
 impl OperatorView {
+    /// How many times this view has classified a mesh: once per camera frame and stride
+    /// drawn, however many frames draw it.
+    pub fn classifications(&self) -> u64 {
+        self.classifications
+    }
+
+    /// Forgets the mesh classified from the source's last camera frame: the next
+    /// [`OperatorView::render`] classifies it again, as it does for a new camera frame
+    /// (for benchmarks that time what a new frame costs while drawing one frame over).
+    pub fn forget_mesh(&mut self) {
+        if let Some(b) = self.cloud_binding.as_mut() {
+            b.classified = None;
+        }
+    }
+
     /// Shaders, layouts and buffers on `gpu`.
     pub fn new(gpu: &Gpu) -> Self {
         let device = &gpu.device;
@@ -636,6 +653,7 @@ impl OperatorView {
             cloud_layout,
             indices_layout,
             classify,
+            classifications: 0,
             cloud_pipeline_layout,
             overlay_pipeline_layout,
             text_pipeline_layout,
@@ -1200,6 +1218,7 @@ impl OperatorView {
         self.gpu.queue.submit([encoder.finish()]);
         if classify && let Some(cloud) = self.cloud_binding.as_mut() {
             cloud.classified = classified;
+            self.classifications += 1;
         }
         Ok(())
     }

@@ -145,8 +145,9 @@ fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_
     let first = draw(&mut view, &target);
     let again = draw(&mut view, &target);
     assert_eq!(differing(&again, &first), 0, "the same frame drawn again");
+    assert_eq!(view.classifications(), 1, "from the mesh classified once");
 
-    // Every shape but the table 12 cm to the side: a camera frame with other cuts.
+    // Every shape but the floor 12 cm to the side: a camera frame with other cuts.
     let mut moved = scene.clone();
     for s in moved.shapes.iter_mut().skip(1) {
         s.world_from_shape.translation.vector.y += 0.12;
@@ -160,6 +161,7 @@ fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_
         0,
         "the new camera frame, as a fresh view draws it"
     );
+    assert_eq!(view.classifications(), 2);
 
     view.stride = 2;
     let coarse = draw(&mut view, &target);
@@ -174,4 +176,5 @@ fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_
     view.stride = 1;
     let back = draw(&mut view, &target);
     assert_eq!(differing(&back, &after), 0, "and back at stride 1");
+    assert_eq!(view.classifications(), 4, "once for each stride change");
 }

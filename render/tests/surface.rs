@@ -156,7 +156,7 @@ fn worst_near_holes(
 }
 
 #[test]
-fn every_stride_the_desktop_may_drop_to_keeps_holes_under_one_percent_near_the_head() {
+fn every_stride_the_view_draws_at_keeps_holes_under_one_percent_near_the_head() {
     let Probing {
         scene,
         mut renderer,

@@ -30,13 +30,14 @@ pub struct RenderBench {
     pub camera_160_ms: f64,
     /// Upload + render + readback of the 640x480 operator frame.
     pub camera_640_ms: f64,
-    /// Operator view 1280x720 from the 640x480 cloud, with overlays and HUD.
+    /// Operator view 1280x720 from the 640x480 cloud, with overlays and HUD, each frame
+    /// classified again (as for a new camera frame).
     pub operator_720p_ms: f64,
     /// The same view with the cloud drawn from every second sample (stride 2: the grid
-    /// the desktop loop drops to on a software rasteriser, where it renders the head
-    /// camera at 320x240 and draws all of it).
+    /// of the desktop's spacing 2, where it renders the head camera at 320x240 and draws
+    /// all of it; on a software rasteriser it goes on to 2.5, 256x192).
     pub operator_720p_stride2_ms: f64,
-    /// Both eyes at 1080x1200, one submission.
+    /// Both eyes at 1080x1200, one submission, each frame classified again.
     pub stereo_ms: f64,
     /// Worst hole fraction of the surface within 0.3 m and 20 degrees of the head.
     pub hole_fraction: f64,
@@ -162,6 +163,7 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
     let operator_ms = |view: &mut OperatorView, stride: u32| {
         view.stride = stride;
         let ms = time_ms(frames, || {
+            view.forget_mesh();
             view.render(
                 &big,
                 &overlays,
@@ -187,6 +189,7 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         ),
     };
     let stereo_ms = time_ms(frames, || {
+        view.forget_mesh();
         view.render(
             &big,
             &overlays,

@@ -424,7 +424,7 @@ impl Desktop {
         let camera_due = self
             .camera_rendered
             .is_none_or(|t| t.elapsed() >= CAMERA_PERIOD);
-        // A new target (the stride changed) is rendered at once: it holds no frame yet.
+        // A new target (the spacing changed) is rendered at once: it holds no frame yet.
         if self.head_stale || (number != self.scene_number && camera_due) {
             self.scene_renderer.upload(&scene);
             self.scene_renderer
