@@ -1,13 +1,13 @@
 // The operator's picture of the world: the head camera's RGB-D frame turned into a
-// coloured surface on the GPU. `cs_classify` decides, once per camera frame, which triangles of
-// the depth mesh over the pixel centres survive (cut where depth jumps or is missing)
-// and which pixels need a skirt (on a cut or the image border), writing two index
-// buffers in pixel order (dropped triangles are degenerate, so the draw order and hence
-// the picture is deterministic); `vs_mesh` then shades each pixel's vertex once per use
-// of the vertex cache, not six times, and `vs_skirt` covers the full footprint of every
-// skirt pixel so silhouettes keep their true extent; `vs_points` is the naive one-pixel
-// point cloud, for comparison. Pixel (i, j) has its
-// centre at (i + 0.5, j + 0.5); camera frame optical (x right, y down, z forward).
+// coloured surface on the GPU. `cs_classify` decides, once per camera frame, which
+// triangles of the depth mesh over the pixel centres survive (cut where depth jumps or
+// is missing) and which pixels need a skirt (on a cut or the image border), writing two
+// index buffers in pixel order (dropped triangles are degenerate, so the draw order and
+// hence the picture is deterministic); `vs_mesh` then shades each pixel's vertex once
+// per use of the vertex cache, not six times, and `vs_skirt` covers the full footprint of
+// every skirt pixel so silhouettes keep their true extent; `vs_points` is the naive
+// one-pixel point cloud, for comparison. Pixel (i, j) has its centre at (i + 0.5,
+// j + 0.5); camera frame optical (x right, y down, z forward).
 
 struct Cloud {
     world_from_camera: mat4x4<f32>,

@@ -29,6 +29,17 @@ fn camera_colour_and_depth_match_their_snapshots() {
     common::assert_snapshot("camera_colour_160", 160, 120, &rgb_to_rgba(&frame.rgb));
 }
 
+/// A view beside and a little above the head, looking at the table, for a `w` x `h`
+/// target.
+fn beside_the_head(w: u32, h: u32) -> ViewCamera {
+    ViewCamera::look_at(
+        Point3::new(0.25, 0.35, 1.4),
+        Point3::new(0.75, 0.0, 0.74),
+        55f64.to_radians(),
+        f64::from(w) / f64::from(h),
+    )
+}
+
 #[test]
 fn operator_view_with_overlays_and_hud_matches_its_snapshot() {
     let gpu = common::gpu();
@@ -36,13 +47,7 @@ fn operator_view_with_overlays_and_hud_matches_its_snapshot() {
     let (_, target) = common::head_rgbd(&gpu, &scene);
     let mut view = OperatorView::new(&gpu);
     let out = OffscreenTarget::new(&gpu, 1280, 720).unwrap();
-    // Beside and a little above the head, looking at the table.
-    let camera = ViewCamera::look_at(
-        Point3::new(0.25, 0.35, 1.4),
-        Point3::new(0.75, 0.0, 0.74),
-        55f64.to_radians(),
-        1280.0 / 720.0,
-    );
+    let camera = beside_the_head(1280, 720);
     let hud = Hud::status("stack cube", true, 12, 34.5);
     view.render(
         &target,
@@ -118,12 +123,7 @@ fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_
     let scene = common::table_scene();
     let (mut renderer, mut target) = common::head_rgbd(&gpu, &scene);
     let out = OffscreenTarget::new(&gpu, 320, 180).unwrap();
-    let camera = ViewCamera::look_at(
-        Point3::new(0.25, 0.35, 1.4),
-        Point3::new(0.75, 0.0, 0.74),
-        55f64.to_radians(),
-        320.0 / 180.0,
-    );
+    let camera = beside_the_head(320, 180);
     let draw = |view: &mut OperatorView, target: &RgbdTarget| {
         view.render(
             target,

@@ -75,7 +75,7 @@ pub struct DesktopOptions {
     pub frames: Option<u64>,
     /// A fixed cloud sample spacing, one of [`vril_render::CLOUD_SPACINGS`] (none:
     /// chosen from frame times).
-    pub stride: Option<f32>,
+    pub spacing: Option<f32>,
     /// Write the run's report here (atomically) five times a second, for programs that
     /// watch the session (tests wait on it instead of sleeping).
     pub status_file: Option<std::path::PathBuf>,
@@ -258,7 +258,7 @@ impl Desktop {
         config: SessionConfig,
         options: DesktopOptions,
     ) -> anyhow::Result<Self> {
-        let stride = options.stride;
+        let spacing = options.spacing;
         let task = config.task.as_str().to_owned();
         let dataset = config.out.clone();
         let attributes = Window::default_attributes()
@@ -319,7 +319,7 @@ impl Desktop {
         let (scene, scene_number) = session.scene();
         let scene = scene.context("the session published no scene")?;
         let head_camera = scene.head_camera;
-        let cloud_spacing = options.stride.unwrap_or(1.0);
+        let cloud_spacing = options.spacing.unwrap_or(1.0);
         let head = head_target(gpu, &head_camera.intrinsics, cloud_spacing)?;
         // Start behind and above the head, looking at the table in front of the robot.
         let eye = head_camera.world_from_camera.translation.vector + Vector3::new(-0.25, 0.0, 0.15);
@@ -344,7 +344,7 @@ impl Desktop {
                 v.background.a = 1.0;
                 v
             },
-            spacing: match stride {
+            spacing: match spacing {
                 Some(_) => None,
                 None => Some(CloudSpacing::new(FRAME_BUDGET_S)),
             },

@@ -483,7 +483,7 @@ impl TeleopCli {
             xr,
             desktop: desktop::DesktopOptions {
                 frames,
-                stride,
+                spacing: stride,
                 status_file: status_file.clone(),
                 circle_input: false,
                 train_at_frame: None,
