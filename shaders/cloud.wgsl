@@ -60,7 +60,9 @@ fn culled() -> VertexOut {
 fn emit(p: vec2<i32>, uv: vec2<f32>, depth_m: f32) -> VertexOut {
     var out: VertexOut;
     out.clip = view.clip_from_world * unproject(uv, depth_m);
-    out.colour = textureLoad(colour_tex, p, 0).rgb;
+    // Encoded here, per vertex, for a UNORM target: the colour then interpolates in
+    // sRGB space, and no fragment pays for the encoding.
+    out.colour = target_colour(textureLoad(colour_tex, p, 0).rgb);
     return out;
 }
 

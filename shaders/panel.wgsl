@@ -34,5 +34,9 @@ fn vs_panel(@builtin(vertex_index) vi: u32, p: PanelIn) -> VertexOut {
 @fragment
 fn fs_panel(in: VertexOut) -> @location(0) vec4<f32> {
     // egui's colours are premultiplied; the pipeline blends them as such.
-    return textureSample(panel, panel_sampler, in.uv);
+    let c = textureSample(panel, panel_sampler, in.uv);
+    if c.a <= 0.0 {
+        return c;
+    }
+    return vec4<f32>(target_colour(c.rgb / c.a) * c.a, c.a);
 }

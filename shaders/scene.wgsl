@@ -62,5 +62,5 @@ fn fs_camera(in: VertexOut) -> CameraOut {
 
 @fragment
 fn fs_overlay(in: VertexOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(shade(in.normal_world, in.colour.rgb), in.colour.a);
+    return vec4<f32>(target_colour(shade(in.normal_world, in.colour.rgb)), in.colour.a);
 }

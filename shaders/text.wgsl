@@ -39,8 +39,9 @@ fn vs_text(@builtin(vertex_index) vi: u32, quad: QuadIn) -> VertexOut {
 
 @fragment
 fn fs_text(in: VertexOut) -> @location(0) vec4<f32> {
+    let colour = vec4<f32>(target_colour(in.colour.rgb), in.colour.a);
     if in.glyph < 0 {
-        return in.colour;
+        return colour;
     }
     let cell = min(vec2<i32>(in.uv * vec2<f32>(GLYPH_W, GLYPH_H)), vec2<i32>(4, 6));
     let texel = vec2<i32>(in.glyph * 5 + cell.x, cell.y);
@@ -48,5 +49,5 @@ fn fs_text(in: VertexOut) -> @location(0) vec4<f32> {
     if on < 0.5 {
         discard;
     }
-    return in.colour;
+    return colour;
 }

@@ -14,3 +14,21 @@ struct View {
 };
 
 @group(0) @binding(0) var<uniform> view: View;
+
+// True for a target that stores the values it is given (a UNORM window surface): the
+// shaders then encode their linear colour to sRGB themselves. An sRGB target encodes
+// in hardware, which on lavapipe costs every fragment; a shader that encodes per vertex
+// (the cloud) or over a small area (overlays, text) costs less.
+override ENCODE_SRGB: bool = false;
+
+// `linear` as the target wants it: unchanged for an sRGB target, sRGB-encoded for a
+// UNORM one (IEC 61966-2-1).
+fn target_colour(linear: vec3<f32>) -> vec3<f32> {
+    if !ENCODE_SRGB {
+        return linear;
+    }
+    let c = clamp(linear, vec3<f32>(0.0), vec3<f32>(1.0));
+    let low = c * 12.92;
+    let high = 1.055 * pow(c, vec3<f32>(1.0 / 2.4)) - vec3<f32>(0.055);
+    return select(high, low, c <= vec3<f32>(0.0031308));
+}

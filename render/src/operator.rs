@@ -483,6 +483,28 @@ impl CloudSpacing {
     }
 }
 
+/// `linear` as a clear of a target of `format` must give it: unchanged for an sRGB
+/// target (which encodes it), sRGB-encoded for a UNORM one, as the shaders' colours are.
+fn clear_colour(linear: wgpu::Color, format: wgpu::TextureFormat) -> wgpu::Color {
+    if format.is_srgb() {
+        return linear;
+    }
+    let encode = |c: f64| {
+        let c = c.clamp(0.0, 1.0);
+        if c <= 0.003_130_8 {
+            c * 12.92
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        }
+    };
+    wgpu::Color {
+        r: encode(linear.r),
+        g: encode(linear.g),
+        b: encode(linear.b),
+        a: linear.a,
+    }
+}
+
 fn depth_state(write: bool, compare: wgpu::CompareFunction) -> Option<wgpu::DepthStencilState> {
     Some(wgpu::DepthStencilState {
         format: DEPTH_FORMAT,
@@ -700,6 +722,13 @@ impl OperatorView {
         let overlay_layout = &self.overlay_pipeline_layout;
         let text_layout = &self.text_pipeline_layout;
         self.pipelines.entry(format).or_insert_with(|| {
+            // A UNORM target stores what the shaders give it, so they encode to sRGB
+            // themselves (see `target_colour` in view.wgsl).
+            let constants = [("ENCODE_SRGB", if format.is_srgb() { 0.0 } else { 1.0 })];
+            let options = || wgpu::PipelineCompilationOptions {
+                constants: &constants,
+                ..Default::default()
+            };
             let blend = Some(wgpu::ColorTargetState {
                 format,
                 blend: Some(wgpu::BlendState::ALPHA_BLENDING),
@@ -712,7 +741,7 @@ impl OperatorView {
                     vertex: wgpu::VertexState {
                         module: cloud_shader,
                         entry_point: Some(entry),
-                        compilation_options: Default::default(),
+                        compilation_options: options(),
                         buffers: &[],
                     },
                     primitive: wgpu::PrimitiveState {
@@ -724,7 +753,7 @@ impl OperatorView {
                     fragment: Some(wgpu::FragmentState {
                         module: cloud_shader,
                         entry_point: Some("fs_cloud"),
-                        compilation_options: Default::default(),
+                        compilation_options: options(),
                         targets: &[Some(format.into())],
                     }),
                     multiview_mask: None,
@@ -738,7 +767,7 @@ impl OperatorView {
                 vertex: wgpu::VertexState {
                     module: scene_shader,
                     entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
+                    compilation_options: options(),
                     buffers: &buffers,
                 },
                 primitive: Default::default(),
@@ -759,7 +788,7 @@ impl OperatorView {
                 fragment: Some(wgpu::FragmentState {
                     module: scene_shader,
                     entry_point: Some("fs_overlay"),
-                    compilation_options: Default::default(),
+                    compilation_options: options(),
                     targets: std::slice::from_ref(&blend),
                 }),
                 multiview_mask: None,
@@ -773,7 +802,7 @@ impl OperatorView {
                 vertex: wgpu::VertexState {
                     module: text_shader,
                     entry_point: Some("vs_text"),
-                    compilation_options: Default::default(),
+                    compilation_options: options(),
                     buffers: &[Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<TextQuad>() as u64,
                         step_mode: wgpu::VertexStepMode::Instance,
@@ -786,7 +815,7 @@ impl OperatorView {
                 fragment: Some(wgpu::FragmentState {
                     module: text_shader,
                     entry_point: Some("fs_text"),
-                    compilation_options: Default::default(),
+                    compilation_options: options(),
                     targets: &[blend],
                 }),
                 multiview_mask: None,
@@ -800,7 +829,7 @@ impl OperatorView {
                 vertex: wgpu::VertexState {
                     module: panel_shader,
                     entry_point: Some("vs_panel"),
-                    compilation_options: Default::default(),
+                    compilation_options: options(),
                     buffers: &[Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<PanelQuad>() as u64,
                         step_mode: wgpu::VertexStepMode::Instance,
@@ -814,7 +843,7 @@ impl OperatorView {
                 fragment: Some(wgpu::FragmentState {
                     module: panel_shader,
                     entry_point: Some("fs_panel"),
-                    compilation_options: Default::default(),
+                    compilation_options: options(),
                     targets: &[Some(wgpu::ColorTargetState {
                         format,
                         blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
@@ -1158,7 +1187,7 @@ impl OperatorView {
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(self.background),
+                        load: wgpu::LoadOp::Clear(clear_colour(self.background, eye.format)),
                         store: wgpu::StoreOp::Store,
                     },
                 })],
@@ -1224,12 +1253,14 @@ impl OperatorView {
     }
 }
 
-/// An offscreen colour target (sRGB RGBA8) that can be read back: the operator view
-/// in tests and benchmarks, or a texture a desktop app shows.
+/// An offscreen colour target (RGBA8, sRGB unless made [`OffscreenTarget::with_format`])
+/// that can be read back: the operator view in tests and benchmarks, or a texture a
+/// desktop app shows.
 pub struct OffscreenTarget {
     gpu: Gpu,
     texture: wgpu::Texture,
     view: wgpu::TextureView,
+    format: wgpu::TextureFormat,
     readback: wgpu::Buffer,
     /// Width in pixels.
     pub width: u32,
@@ -1238,8 +1269,25 @@ pub struct OffscreenTarget {
 }
 
 impl OffscreenTarget {
-    /// A `width` x `height` target.
+    /// A `width` x `height` target (sRGB RGBA8, [`COLOUR_FORMAT`]).
     pub fn new(gpu: &Gpu, width: u32, height: u32) -> Result<Self, RenderError> {
+        Self::with_format(gpu, width, height, COLOUR_FORMAT)
+    }
+
+    /// A `width` x `height` target of `format`: `Rgba8UnormSrgb` or `Rgba8Unorm` (what a
+    /// window's surface may be; the view draws the same colours into either).
+    pub fn with_format(
+        gpu: &Gpu,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
+        use wgpu::TextureFormat as F;
+        if !matches!(format, F::Rgba8UnormSrgb | F::Rgba8Unorm) {
+            return Err(RenderError::Invalid(format!(
+                "an offscreen target of {format:?}: only Rgba8UnormSrgb and Rgba8Unorm"
+            )));
+        }
         let max = gpu.device.limits().max_texture_dimension_2d;
         if width == 0 || height == 0 || width > max || height > max {
             return Err(RenderError::Invalid(format!(
@@ -1252,11 +1300,12 @@ impl OffscreenTarget {
             "offscreen",
             width,
             height,
-            COLOUR_FORMAT,
+            format,
             U::RENDER_ATTACHMENT | U::COPY_SRC | U::TEXTURE_BINDING,
         );
         Ok(Self {
             gpu: gpu.clone(),
+            format,
             view: texture.create_view(&Default::default()),
             readback: readback_buffer(gpu, "offscreen readback", width, height),
             texture,
@@ -1270,7 +1319,7 @@ impl OffscreenTarget {
         Eye {
             camera,
             target: &self.view,
-            format: COLOUR_FORMAT,
+            format: self.format,
             width: self.width,
             height: self.height,
             scissor: None,
@@ -1287,7 +1336,8 @@ impl OffscreenTarget {
         &self.view
     }
 
-    /// Reads the image back: sRGB RGBA8, row-major from the top-left.
+    /// Reads the image back: RGBA8 (sRGB-encoded values, whichever the format),
+    /// row-major from the top-left.
     pub fn read_rgba(&self) -> Result<Vec<u8>, RenderError> {
         let mut encoder = self
             .gpu

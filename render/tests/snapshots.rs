@@ -178,3 +178,60 @@ fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_
     assert_eq!(differing(&back, &after), 0, "and back at stride 1");
     assert_eq!(view.classifications(), 4, "once for each stride change");
 }
+
+/// A window's UNORM surface (the desktop's choice: the shaders encode to sRGB there,
+/// which on lavapipe costs less than an sRGB surface's encoding of every fragment) shows
+/// the cloud and its opaque overlays in the colours an sRGB target shows. Translucent
+/// overlays blend in sRGB space there, as egui's panel does, so they may mix darker.
+#[test]
+fn a_unorm_surface_shows_the_colours_an_srgb_target_shows() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let (_, target) = common::head_rgbd(&gpu, &scene);
+    let (w, h) = (640, 360);
+    let camera = beside_the_head(w, h);
+    let srgb = OffscreenTarget::new(&gpu, w, h).unwrap();
+    let unorm = OffscreenTarget::with_format(&gpu, w, h, wgpu::TextureFormat::Rgba8Unorm).unwrap();
+    let mut view = OperatorView::new(&gpu);
+    view.background.a = 1.0;
+    let draw = |view: &mut OperatorView, out: &OffscreenTarget, overlays: &Overlays| {
+        view.render(&target, overlays, CloudStyle::Surface, &[out.eye(camera)])
+            .unwrap();
+        out.read_rgba().unwrap()
+    };
+    // Per pixel, the largest difference of a channel (0-255).
+    let differences = |a: &[u8], b: &[u8]| -> Vec<u8> {
+        a.chunks_exact(4)
+            .zip(b.chunks_exact(4))
+            .map(|(p, q)| (0..4).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0))
+            .collect()
+    };
+
+    // The cloud and the background alone: the same picture within rounding. Colours
+    // interpolate in sRGB space between the samples, a change of a level or two.
+    let d = differences(
+        &draw(&mut view, &srgb, &Overlays::none()),
+        &draw(&mut view, &unorm, &Overlays::none()),
+    );
+    let within_2 = d.iter().filter(|&&x| x <= 2).count() as f64 / d.len() as f64;
+    let mean = d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64;
+    assert!(
+        within_2 >= 0.99 && mean < 0.1,
+        "the cloud on a UNORM surface: {:.3} % of pixels within 2 levels of the sRGB \
+         target's, a mean difference of {mean:.3} levels",
+        100.0 * within_2
+    );
+
+    // With the markers, the grippers' ghosts and arrows and the HUD.
+    let overlays = Overlays::from_scene(&scene, Some(Hud::status("stack cube", true, 12, 34.5)));
+    let a = draw(&mut view, &srgb, &overlays);
+    let b = draw(&mut view, &unorm, &overlays);
+    let d = differences(&a, &b);
+    let mean = d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64;
+    let within_2 = d.iter().filter(|&&x| x <= 2).count() as f64 / d.len() as f64;
+    assert!(
+        mean < 2.0 && within_2 >= 0.9,
+        "with overlays: a mean difference of {mean:.2} levels, {:.1} % of pixels within 2",
+        100.0 * within_2
+    );
+}

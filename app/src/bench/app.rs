@@ -42,6 +42,8 @@ pub struct AppBench {
     pub fps: f64,
     /// The cloud's sample spacing the loop settled at (camera pixels).
     pub cloud_spacing: f32,
+    /// The format of the window's surface the loop drew into.
+    pub surface_format: String,
     /// Each part's mean wall milliseconds a frame in the loop as it runs (the first 10
     /// frames left out; a part that waits for the GPU counts the wait); they add up to
     /// the mean frame time (`frame_ms` is the median).
@@ -189,6 +191,7 @@ pub fn app(
             0.0
         },
         cloud_spacing: report.cloud_spacing,
+        surface_format: report.target_format.clone(),
         frame_parts_ms: report.frame_parts_ms,
         frame_parts_drained_ms: report.frame_parts_drained_ms,
         drained_frames: report.drained_frames,
@@ -213,12 +216,13 @@ impl AppBench {
         }
         s += &format!("machine: {}\n", self.machine.line());
         s += &format!(
-            "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud spacing {} px), {} frames\n",
+            "desktop loop {}x{}: {:.1} ms a frame ({:.1} fps, cloud spacing {} px, surface {}), {} frames\n",
             self.window[0],
             self.window[1],
             self.frame_ms,
             self.fps,
             self.cloud_spacing,
+            self.surface_format,
             self.frames
         );
         let line = |parts: &[FramePartMs]| {

@@ -273,13 +273,19 @@ impl Desktop {
             .create_surface(Arc::clone(&window))
             .context("a wgpu surface for the window")?;
         let caps = surface.get_capabilities(&gpu.adapter);
-        // The operator view draws straight into the surface and writes linear colour:
-        // an sRGB surface encodes it (egui draws into it too, in its linear mode).
+        // A UNORM surface where there is one: the operator view and egui then encode
+        // their colours to sRGB in their shaders (the cloud per vertex, egui in its gamma
+        // mode, which it prefers), where an sRGB surface encodes every fragment of the
+        // window (4-7 ms a frame on lavapipe). Either kind draws the same colours.
         let format = caps
             .formats
             .iter()
             .copied()
-            .find(|f| f.is_srgb())
+            .find(|f| {
+                use vril_render::wgpu::TextureFormat as F;
+                matches!(f, F::Bgra8Unorm | F::Rgba8Unorm)
+            })
+            .or_else(|| caps.formats.iter().copied().find(|f| f.is_srgb()))
             .or_else(|| caps.formats.first().copied())
             .with_context(|| {
                 format!(
@@ -578,6 +584,9 @@ impl Desktop {
             }
         }
         self.stats.spacing = self.cloud_spacing;
+        if self.stats.target_format.is_empty() {
+            self.stats.target_format = format!("{:?}", self.surface_config.format);
+        }
         Ok(!quit)
     }
 

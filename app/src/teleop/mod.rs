@@ -91,6 +91,9 @@ pub struct FrameStats {
     pub frames: u64,
     /// The cloud's sample spacing at the end (camera pixels).
     pub spacing: f32,
+    /// The format of the texture the loop draws into (a window's surface: `Bgra8Unorm`,
+    /// where the shaders encode to sRGB, or an sRGB one).
+    pub target_format: String,
     frame_s: Vec<f64>,
     rtf: Vec<f64>,
     input_s: Vec<f64>,
@@ -164,6 +167,8 @@ pub struct TeleopReport {
     /// The cloud's sample spacing at the end, in camera pixels (1: every camera pixel;
     /// s: the head camera rendered at 1/s of its resolution each way).
     pub cloud_spacing: f32,
+    /// The format of the texture the loop drew into (the window's surface).
+    pub target_format: String,
     /// Median physics real-time factor while the window ran.
     pub physics_rtf: f64,
     /// Median frame time (ms) while the learner trained in the background (after its
@@ -249,6 +254,7 @@ impl TeleopReport {
                 &settled
             }) * 1e3,
             cloud_spacing: stats.spacing,
+            target_format: stats.target_format.clone(),
             physics_rtf: median(&stats.rtf),
             frame_ms_training: (stats.frame_s_training.len() > 10)
                 .then(|| median(&stats.frame_s_training[10..]) * 1e3),
