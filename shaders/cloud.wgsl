@@ -3,8 +3,9 @@
 // triangles of the depth mesh over the pixel centres survive (cut where depth jumps or
 // is missing) and which pixels need a skirt (on a cut or the image border), writing two
 // index buffers in pixel order (dropped triangles are degenerate, so the draw order and
-// hence the picture is deterministic); `vs_mesh` then shades each pixel's vertex once
-// per use of the vertex cache, not six times, and `vs_skirt` covers the full footprint of
+// hence the picture is deterministic) and the mesh's vertices (world point and colour);
+// `vs_mesh` then only projects a vertex, once per use of the vertex cache, not six
+// times, and `vs_skirt` covers the full footprint of
 // every skirt pixel so silhouettes keep their true extent; `vs_points` is the naive
 // one-pixel point cloud, for comparison. Pixel (i, j) has its centre at (i + 0.5,
 // j + 0.5); camera frame optical (x right, y down, z forward).
@@ -24,6 +25,10 @@ struct Cloud {
 // Written by `cs_classify`, read as index buffers by the draws.
 @group(2) @binding(0) var<storage, read_write> mesh_indices: array<u32>;
 @group(2) @binding(1) var<storage, read_write> skirt_indices: array<u32>;
+// Also written by `cs_classify`, read as the mesh draw's vertex buffer: per grid sample
+// 16 bytes, its world point (x, y, z as f32) and its colour as the camera stored it
+// (sRGB RGBA8, alpha 255 where the sample has a return, else 0).
+@group(2) @binding(2) var<storage, read_write> mesh_vertices: array<u32>;
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
@@ -149,6 +154,17 @@ fn cs_classify(
         write_triangle(6u * q + 3u, l + x, l + x + y, l + y, g + x, g + x + y, g + y, n.x);
     }
     let d = tile_depth(l);
+    // The sample's mesh vertex, once per camera frame here rather than once per use of
+    // the vertex cache in every frame's draw (where a software rasteriser shades
+    // vertices on one thread).
+    let p = block_pixel(g);
+    let world = unproject(vec2<f32>(p) + vec2<f32>(0.5), d);
+    let srgb = srgb_from_linear(textureLoad(colour_tex, p, 0).rgb);
+    let v = 4u * i;
+    mesh_vertices[v] = bitcast<u32>(world.x);
+    mesh_vertices[v + 1u] = bitcast<u32>(world.y);
+    mesh_vertices[v + 2u] = bitcast<u32>(world.z);
+    mesh_vertices[v + 3u] = pack4x8unorm(vec4<f32>(srgb, select(0.0, 1.0, d > 0.0)));
     var boundary = g.x == 0 || g.y == 0 || g.x == n.x - 1 || g.y == n.y - 1;
     for (var dy = -1; dy <= 1; dy++) {
         for (var dx = -1; dx <= 1; dx++) {
@@ -172,17 +188,29 @@ fn cs_classify(
     }
 }
 
-// The mesh's vertex of grid sample `vi` (indexed by `mesh_indices`), at the centre of
-// the pixel that stands for it.
+// The mesh's vertex of a grid sample (indexed by `mesh_indices`), at the centre of the
+// pixel that stands for it, as `cs_classify` wrote it.
+struct MeshVertex {
+    @location(0) world: vec3<f32>,
+    // The camera's sRGB colour; alpha 0: no return.
+    @location(1) srgb: vec4<f32>,
+};
+
 @vertex
-fn vs_mesh(@builtin(vertex_index) vi: u32) -> VertexOut {
-    let n = grid_size();
-    let p = block_pixel(vec2<i32>(i32(vi % n.x), i32(vi / n.x)));
-    let d = depth_at(p);
-    if d <= 0.0 {
+fn vs_mesh(v: MeshVertex) -> VertexOut {
+    if v.srgb.a < 0.5 {
         return culled();
     }
-    return emit(p, vec2<f32>(p) + vec2<f32>(0.5), d);
+    var out: VertexOut;
+    out.clip = view.clip_from_world * vec4<f32>(v.world, 1.0);
+    // Passed through for a UNORM target (it interpolates in sRGB space and no fragment
+    // encodes); decoded for an sRGB one, which encodes each fragment.
+    if ENCODE_SRGB {
+        out.colour = v.srgb.rgb;
+    } else {
+        out.colour = linear_from_srgb(v.srgb.rgb);
+    }
+    return out;
 }
 
 // Corner `vi % 4` of the block of grid sample `vi / 4` (indexed by `skirt_indices`).

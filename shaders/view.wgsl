@@ -21,14 +21,26 @@ struct View {
 // (the cloud) or over a small area (overlays, text) costs less.
 override ENCODE_SRGB: bool = false;
 
-// `linear` as the target wants it: unchanged for an sRGB target, sRGB-encoded for a
-// UNORM one (IEC 61966-2-1).
-fn target_colour(linear: vec3<f32>) -> vec3<f32> {
-    if !ENCODE_SRGB {
-        return linear;
-    }
+// sRGB encoding and decoding (IEC 61966-2-1) of colour channels in 0..1.
+fn srgb_from_linear(linear: vec3<f32>) -> vec3<f32> {
     let c = clamp(linear, vec3<f32>(0.0), vec3<f32>(1.0));
     let low = c * 12.92;
     let high = 1.055 * pow(c, vec3<f32>(1.0 / 2.4)) - vec3<f32>(0.055);
     return select(high, low, c <= vec3<f32>(0.0031308));
+}
+
+fn linear_from_srgb(srgb: vec3<f32>) -> vec3<f32> {
+    let c = clamp(srgb, vec3<f32>(0.0), vec3<f32>(1.0));
+    let low = c / 12.92;
+    let high = pow((c + vec3<f32>(0.055)) / 1.055, vec3<f32>(2.4));
+    return select(high, low, c <= vec3<f32>(0.04045));
+}
+
+// `linear` as the target wants it: unchanged for an sRGB target, sRGB-encoded for a
+// UNORM one.
+fn target_colour(linear: vec3<f32>) -> vec3<f32> {
+    if !ENCODE_SRGB {
+        return linear;
+    }
+    return srgb_from_linear(linear);
 }

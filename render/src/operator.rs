@@ -324,6 +324,11 @@ struct TextQuad {
     glyph: i32,
 }
 
+/// Bytes of one mesh vertex `cs_classify` writes: world x, y, z (f32) and RGBA8 sRGB.
+const MESH_VERTEX_BYTES: u64 = 16;
+const MESH_VERTEX: [wgpu::VertexAttribute; 2] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
+
 /// HUD layout, in 1280x720 reference pixels.
 const HUD_MARGIN: f32 = 16.0;
 const HUD_FONT_PX: f32 = 3.0;
@@ -345,6 +350,8 @@ struct CloudBinding {
     /// through.
     mesh_indices: wgpu::Buffer,
     skirt_indices: wgpu::Buffer,
+    /// The mesh's vertices, one per grid sample (see `MESH_VERTEX`).
+    mesh_vertices: wgpu::Buffer,
     indices_group: wgpu::BindGroup,
     /// The source's frame and the stride the index buffers were classified for (none:
     /// not yet). They depend on nothing else, so a frame drawn again from the same
@@ -595,7 +602,7 @@ impl OperatorView {
         };
         let indices_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("cloud indices"),
-            entries: &[storage(0), storage(1)],
+            entries: &[storage(0), storage(1), storage(2)],
         });
         let cloud_pipeline_layout = pl("cloud", &[Some(&view_layout), Some(&cloud_layout)]);
         let classify_layout = pl(
@@ -734,7 +741,7 @@ impl OperatorView {
                 blend: Some(wgpu::BlendState::ALPHA_BLENDING),
                 write_mask: wgpu::ColorWrites::ALL,
             });
-            let cloud = |label: &str, entry: &str, topology| {
+            let cloud = |label: &str, entry: &str, topology, buffers| {
                 device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                     label: Some(label),
                     layout: Some(cloud_layout),
@@ -742,7 +749,7 @@ impl OperatorView {
                         module: cloud_shader,
                         entry_point: Some(entry),
                         compilation_options: options(),
-                        buffers: &[],
+                        buffers,
                     },
                     primitive: wgpu::PrimitiveState {
                         topology,
@@ -859,16 +866,23 @@ impl OperatorView {
                     "cloud mesh",
                     "vs_mesh",
                     wgpu::PrimitiveTopology::TriangleList,
+                    &[Some(wgpu::VertexBufferLayout {
+                        array_stride: MESH_VERTEX_BYTES,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &MESH_VERTEX,
+                    })],
                 ),
                 skirt: cloud(
                     "cloud skirt",
                     "vs_skirt",
                     wgpu::PrimitiveTopology::TriangleList,
+                    &[],
                 ),
                 points: cloud(
                     "cloud points",
                     "vs_points",
                     wgpu::PrimitiveTopology::PointList,
+                    &[],
                 ),
                 overlay,
                 text,
@@ -893,6 +907,12 @@ impl OperatorView {
             };
             let mesh_indices = index_buffer("cloud mesh indices", (w - 1) * (h - 1));
             let skirt_indices = index_buffer("cloud skirt indices", w * h);
+            let mesh_vertices = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("cloud mesh vertices"),
+                size: u64::from(w * h) * MESH_VERTEX_BYTES,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::VERTEX,
+                mapped_at_creation: false,
+            });
             let indices_group = self
                 .gpu
                 .device
@@ -907,6 +927,10 @@ impl OperatorView {
                         wgpu::BindGroupEntry {
                             binding: 1,
                             resource: skirt_indices.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 2,
+                            resource: mesh_vertices.as_entire_binding(),
                         },
                     ],
                 });
@@ -937,6 +961,7 @@ impl OperatorView {
                 group,
                 mesh_indices,
                 skirt_indices,
+                mesh_vertices,
                 indices_group,
                 classified: None,
             });
@@ -1213,6 +1238,7 @@ impl OperatorView {
             match style {
                 CloudStyle::Surface => {
                     pass.set_pipeline(&p.mesh);
+                    pass.set_vertex_buffer(0, cloud.mesh_vertices.slice(..));
                     pass.set_index_buffer(cloud.mesh_indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..(gw - 1) * (gh - 1) * 6, 0, 0..1);
                     pass.set_pipeline(&p.skirt);
