@@ -17,9 +17,13 @@ struct Cloud {
     // x: width, y: height (pixels), z: relative depth jump that cuts the mesh, w: the
     // grid stride (pixels between the samples drawn).
     size: vec4<f32>,
+    // x: the largest flat block drawn as two triangles, in quads a side (1: none; 2, 4
+    // or 8).
+    merge: vec4<f32>,
 };
 
 @group(1) @binding(0) var<uniform> cloud: Cloud;
+// The camera's colour as stored: sRGB-encoded values (a UNORM view, no decoding).
 @group(1) @binding(1) var colour_tex: texture_2d<f32>;
 @group(1) @binding(2) var depth_tex: texture_2d<f32>;
 // Written by `cs_classify`, read as index buffers by the draws.
@@ -65,9 +69,7 @@ fn culled() -> VertexOut {
 fn emit(p: vec2<i32>, uv: vec2<f32>, depth_m: f32) -> VertexOut {
     var out: VertexOut;
     out.clip = view.clip_from_world * unproject(uv, depth_m);
-    // Encoded here, per vertex, for a UNORM target: the colour then interpolates in
-    // sRGB space, and no fragment pays for the encoding.
-    out.colour = target_colour(textureLoad(colour_tex, p, 0).rgb);
+    out.colour = target_from_srgb(textureLoad(colour_tex, p, 0).rgb);
     return out;
 }
 
@@ -100,9 +102,93 @@ fn sample_depth(g: vec2<i32>) -> f32 {
 const TILE: i32 = 8;
 const HALO: i32 = 10;
 var<workgroup> tile: array<f32, 100>;
+// Per sample (1, r, g, b) / depth, with the colour as the camera stored it (sRGB): over a
+// plane of one colour gradient each is an affine function of the image position (what
+// a perspective-correct rasteriser interpolates), so its second differences vanish.
+// Zero where there is no return.
+var<workgroup> tile_q: array<vec4<f32>, 100>;
+// Whether each flat block of the tile is still flat: the 16 blocks of 2 x 2 quads
+// (row-major), then the 4 of 4 x 4, then the one of 8 x 8. Every invocation clears the
+// blocks its own checks fail (an AND: the order they run in does not matter).
+var<workgroup> flat: array<atomic<u32>, 21>;
 
 fn tile_depth(l: vec2<i32>) -> f32 {
     return tile[(l.y + 1) * HALO + (l.x + 1)];
+}
+
+fn tile_at(l: vec2<i32>) -> vec4<f32> {
+    return tile_q[(l.y + 1) * HALO + (l.x + 1)];
+}
+
+// A block of quads is flat when every quad's triangles exist and (1, r, g, b) / depth is
+// one affine function over its samples: it is then drawn as two triangles through its
+// corners. Each second difference may stray FLAT_DEPTH_STEP (relative to 1 / depth) and
+// FLAT_COLOUR_STEP (sRGB, times depth); over an 8 x 8 block that keeps every sample
+// within 32 steps, 0.05 % of its depth and 2/255 of its colour, of the two triangles.
+// On a software rasteriser the triangle count is most of the view's cost: a flat table
+// top then costs a few triangles, not thousands.
+const FLAT_DEPTH_STEP: f32 = 0.0005 / 32.0;
+const FLAT_COLOUR_STEP: f32 = 2.0 / 255.0 / 32.0;
+
+fn flat_slot(size: i32, block: vec2<i32>) -> u32 {
+    if size == 2 {
+        return u32(block.y * 4 + block.x);
+    }
+    if size == 4 {
+        return u32(16 + block.y * 2 + block.x);
+    }
+    return 20u;
+}
+
+fn not_flat(size: i32, block: vec2<i32>) {
+    atomicAnd(&flat[flat_slot(size, block)], 0u);
+}
+
+// Whether second difference `d` of the quantity, at a sample where it is `q`, is small
+// enough for a flat block.
+fn affine(d: vec4<f32>, q: vec4<f32>) -> bool {
+    return abs(d.x) <= FLAT_DEPTH_STEP * q.x && all(abs(d.yzw) <= vec3<f32>(FLAT_COLOUR_STEP * q.x));
+}
+
+// The quad with top-left sample `l` (tile position 0..7) cannot be in a flat block.
+fn quad_not_flat(l: vec2<i32>) {
+    for (var size = 2; size <= 8; size *= 2) {
+        not_flat(size, l / size);
+    }
+}
+
+// The second difference across sample `p` along `along` (x or y) fails: the blocks in
+// which `p` is not on an edge across that direction cannot be flat. `p` may be on the
+// tile's far edge (position 8), the near edge of no block of the tile.
+fn difference_not_flat(p: vec2<i32>, along: vec2<i32>) {
+    let across = vec2<i32>(1, 1) - along;
+    let a = dot(p, along);
+    let c = dot(p, across);
+    for (var size = 2; size <= 8; size *= 2) {
+        if a % size != 0 {
+            if c < 8 {
+                not_flat(size, along * (a / size) + across * (c / size));
+            }
+            if c % size == 0 && c > 0 {
+                not_flat(size, along * (a / size) + across * (c / size - 1));
+            }
+        }
+    }
+}
+
+// Checks the second difference across `p` along `along`; the samples' returns are the
+// quads' checks.
+fn check_difference(p: vec2<i32>, along: vec2<i32>) {
+    let q = tile_at(p);
+    let before = tile_at(p - along);
+    let after = tile_at(p + along);
+    if q.x > 0.0 && before.x > 0.0 && after.x > 0.0 && !affine(before - 2.0 * q + after, q) {
+        difference_not_flat(p, along);
+    }
+}
+
+fn mesh_index(g: vec2<i32>, n: i32) -> u32 {
+    return u32(g.y * n + g.x);
 }
 
 fn write_triangle(base: u32, la: vec2<i32>, lb: vec2<i32>, lc: vec2<i32>, ga: vec2<i32>, gb: vec2<i32>, gc: vec2<i32>, n: i32) {
@@ -120,9 +206,12 @@ fn write_triangle(base: u32, la: vec2<i32>, lb: vec2<i32>, lc: vec2<i32>, ga: ve
     }
 }
 
-// One invocation per grid sample: the two triangles of the quad whose top-left it is,
-// and its skirt. Index layout: quad q's triangles at 6q (over the grid minus its last
-// row and column), sample i's skirt at 6i, referring to skirt vertices 4i + corner.
+// One invocation per grid sample: the two triangles of the quad whose top-left it is
+// (or, for the top-left quad of a flat block, the block's two; the block's other quads
+// then have none), and its skirt. Index layout: quad q's triangles at 6q (over the grid
+// minus its last row and column), sample i's skirt at 6i, referring to skirt vertices
+// 4i + corner. Flat blocks are aligned to the tile, so the result does not depend on
+// the order anything runs in.
 @compute @workgroup_size(8, 8)
 fn cs_classify(
     @builtin(workgroup_id) wg: vec3<u32>,
@@ -134,13 +223,50 @@ fn cs_classify(
     for (var k = i32(li); k < HALO * HALO; k += TILE * TILE) {
         let g = origin + vec2<i32>(k % HALO, k / HALO);
         var d = 0.0;
+        var q = vec4<f32>(0.0);
         if g.x >= 0 && g.y >= 0 && g.x < n.x && g.y < n.y {
             d = sample_depth(g);
+            if d > 0.0 {
+                q = vec4<f32>(1.0, textureLoad(colour_tex, block_pixel(g), 0).rgb) / d;
+            }
         }
         tile[k] = d;
+        tile_q[k] = q;
+    }
+    // Blocks up to the largest allowed start flat; the checks below clear them.
+    let largest = u32(cloud.merge.x);
+    if li < 21u {
+        let size = select(select(2u, 4u, li >= 16u), 8u, li == 20u);
+        atomicStore(&flat[li], select(0u, 1u, size <= largest));
     }
     workgroupBarrier();
     let l = vec2<i32>(lid.xy);
+    let x = vec2<i32>(1, 0);
+    let y = vec2<i32>(0, 1);
+    // This invocation's quad (samples off the grid have no return, so a block reaching
+    // past it is not flat) and the second differences across its sample, and across the
+    // tile's far edge from the last row and column.
+    let triangles = connected(tile_depth(l), tile_depth(l + x))
+        && connected(tile_depth(l), tile_depth(l + y))
+        && connected(tile_depth(l + x), tile_depth(l + y))
+        && connected(tile_depth(l + x), tile_depth(l + x + y))
+        && connected(tile_depth(l + y), tile_depth(l + x + y));
+    if !triangles || !affine(tile_at(l) - tile_at(l + x) - tile_at(l + y) + tile_at(l + x + y), tile_at(l)) {
+        quad_not_flat(l);
+    }
+    if l.x > 0 {
+        check_difference(l, x);
+        if l.y == TILE - 1 {
+            check_difference(l + y, x);
+        }
+    }
+    if l.y > 0 {
+        check_difference(l, y);
+        if l.x == TILE - 1 {
+            check_difference(l + x, y);
+        }
+    }
+    workgroupBarrier();
     let g = vec2<i32>(wg.xy) * TILE + l;
     if g.x >= n.x || g.y >= n.y {
         return;
@@ -148,18 +274,41 @@ fn cs_classify(
     let i = u32(g.y * n.x + g.x);
     if g.x < n.x - 1 && g.y < n.y - 1 {
         let q = u32(g.y * (n.x - 1) + g.x);
-        let x = vec2<i32>(1, 0);
-        let y = vec2<i32>(0, 1);
-        write_triangle(6u * q, l, l + x, l + y, g, g + x, g + y, n.x);
-        write_triangle(6u * q + 3u, l + x, l + x + y, l + y, g + x, g + x + y, g + y, n.x);
+        // The largest flat block this quad is in.
+        var size = 1;
+        if atomicLoad(&flat[20]) != 0u {
+            size = 8;
+        } else if atomicLoad(&flat[flat_slot(4, l / 4)]) != 0u {
+            size = 4;
+        } else if atomicLoad(&flat[flat_slot(2, l / 2)]) != 0u {
+            size = 2;
+        }
+        let top_left = (l / size) * size;
+        if size == 1 {
+            write_triangle(6u * q, l, l + x, l + y, g, g + x, g + y, n.x);
+            write_triangle(6u * q + 3u, l + x, l + x + y, l + y, g + x, g + x + y, g + y, n.x);
+        } else if all(l == top_left) {
+            let b = g + x * size;
+            let c = g + y * size;
+            let d = b + y * size;
+            mesh_indices[6u * q] = mesh_index(g, n.x);
+            mesh_indices[6u * q + 1u] = mesh_index(b, n.x);
+            mesh_indices[6u * q + 2u] = mesh_index(c, n.x);
+            mesh_indices[6u * q + 3u] = mesh_index(b, n.x);
+            mesh_indices[6u * q + 4u] = mesh_index(d, n.x);
+            mesh_indices[6u * q + 5u] = mesh_index(c, n.x);
+        } else {
+            for (var k = 0u; k < 6u; k++) {
+                mesh_indices[6u * q + k] = 0u;
+            }
+        }
     }
     let d = tile_depth(l);
     // The sample's mesh vertex, once per camera frame here rather than once per use of
     // the vertex cache in every frame's draw (where a software rasteriser shades
     // vertices on one thread).
-    let p = block_pixel(g);
-    let world = unproject(vec2<f32>(p) + vec2<f32>(0.5), d);
-    let srgb = srgb_from_linear(textureLoad(colour_tex, p, 0).rgb);
+    let world = unproject(vec2<f32>(block_pixel(g)) + vec2<f32>(0.5), d);
+    let srgb = textureLoad(colour_tex, block_pixel(g), 0).rgb;
     let v = 4u * i;
     mesh_vertices[v] = bitcast<u32>(world.x);
     mesh_vertices[v + 1u] = bitcast<u32>(world.y);
@@ -203,13 +352,7 @@ fn vs_mesh(v: MeshVertex) -> VertexOut {
     }
     var out: VertexOut;
     out.clip = view.clip_from_world * vec4<f32>(v.world, 1.0);
-    // Passed through for a UNORM target (it interpolates in sRGB space and no fragment
-    // encodes); decoded for an sRGB one, which encodes each fragment.
-    if ENCODE_SRGB {
-        out.colour = v.srgb.rgb;
-    } else {
-        out.colour = linear_from_srgb(v.srgb.rgb);
-    }
+    out.colour = target_from_srgb(v.srgb.rgb);
     return out;
 }
 

@@ -44,3 +44,13 @@ fn target_colour(linear: vec3<f32>) -> vec3<f32> {
     }
     return srgb_from_linear(linear);
 }
+
+// A camera's sRGB-encoded colour as the target wants it: passed through for a UNORM
+// target (the colour then interpolates in sRGB space and no fragment encodes it),
+// decoded for an sRGB one, which encodes each fragment.
+fn target_from_srgb(srgb: vec3<f32>) -> vec3<f32> {
+    if ENCODE_SRGB {
+        return srgb;
+    }
+    return linear_from_srgb(srgb);
+}

@@ -306,6 +306,7 @@ struct CloudUniform {
     world_from_camera: [[f32; 4]; 4],
     intrinsics: [f32; 4],
     size: [f32; 4],
+    merge: [f32; 4],
 }
 
 #[repr(C)]
@@ -353,11 +354,12 @@ struct CloudBinding {
     /// The mesh's vertices, one per grid sample (see `MESH_VERTEX`).
     mesh_vertices: wgpu::Buffer,
     indices_group: wgpu::BindGroup,
-    /// The source's frame and the stride the index buffers were classified for (none:
-    /// not yet). They depend on nothing else, so a frame drawn again from the same
-    /// camera frame reuses them (a headset at 90 Hz draws each 30 Hz camera frame three
-    /// times; the desktop on lavapipe, at about 20 Hz, gets a new camera frame every time).
-    classified: Option<(u64, u32)>,
+    /// The source's frame, the stride and the largest flat block the index buffers were
+    /// classified for (none: not yet). They depend on nothing else, so a frame drawn
+    /// again from the same camera frame reuses them (a headset at 90 Hz draws each 30 Hz
+    /// camera frame three times; the desktop on lavapipe, at about 20 Hz, gets a new
+    /// camera frame every time).
+    classified: Option<(u64, u32, u32)>,
 }
 
 /// Draws the operator's view. Holds its pipelines (one set per target format), Z
@@ -402,6 +404,10 @@ pub struct OperatorView {
     /// pixel; 2 draws a quarter of the triangles (a window instead renders the head
     /// camera coarser and draws it at 1: see [`CloudSpacing`]).
     pub stride: u32,
+    /// The largest block of quads a side that may be drawn as two triangles where it is
+    /// flat (its samples on one plane and one colour gradient within 0.05 % of depth and
+    /// 2/255 of colour: `FLAT_DEPTH` in cloud.wgsl): 1 (never), 2, 4 or 8 (the default).
+    pub largest_flat_block: u32,
 }
 
 /// Most pixels between the samples the surface is drawn from: at 3 the hole fraction
@@ -536,6 +542,37 @@ impl OperatorView {
         if let Some(b) = self.cloud_binding.as_mut() {
             b.classified = None;
         }
+    }
+
+    /// The triangles the last classified mesh draws (degenerate ones, for cut or merged
+    /// quads, not counted): 0 before the first render. Reads the index buffer back: for
+    /// tests and benchmarks, not for a frame loop.
+    pub fn mesh_triangles(&self) -> Result<u64, RenderError> {
+        let Some(cloud) = &self.cloud_binding else {
+            return Ok(0);
+        };
+        let size = cloud.mesh_indices.size();
+        let readback = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cloud mesh indices readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("cloud mesh indices readback"),
+            });
+        encoder.copy_buffer_to_buffer(&cloud.mesh_indices, 0, &readback, 0, size);
+        self.gpu.queue.submit([encoder.finish()]);
+        self.gpu.read_buffer(&readback, |bytes| {
+            let indices: &[u32] = bytemuck::cast_slice(bytes);
+            indices
+                .chunks_exact(3)
+                .filter(|t| t[0] != t[1] || t[1] != t[2])
+                .count() as u64
+        })
     }
 
     /// Shaders, layouts and buffers on `gpu`.
@@ -715,6 +752,7 @@ impl OperatorView {
                 a: 0.0,
             },
             stride: 1,
+            largest_flat_block: 8,
         }
     }
 
@@ -901,7 +939,9 @@ impl OperatorView {
                 self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
                     size: u64::from(count) * 6 * 4,
-                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDEX,
+                    usage: wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::INDEX
+                        | wgpu::BufferUsages::COPY_SRC,
                     mapped_at_creation: false,
                 })
             };
@@ -947,7 +987,9 @@ impl OperatorView {
                         },
                         wgpu::BindGroupEntry {
                             binding: 1,
-                            resource: wgpu::BindingResource::TextureView(&source.colour_view),
+                            resource: wgpu::BindingResource::TextureView(
+                                &source.colour_srgb_bytes_view,
+                            ),
                         },
                         wgpu::BindGroupEntry {
                             binding: 2,
@@ -978,6 +1020,7 @@ impl OperatorView {
                 DEPTH_CUT_FRACTION,
                 self.stride as f32,
             ],
+            merge: [self.largest_flat_block as f32, 0.0, 0.0, 0.0],
         };
         self.gpu
             .queue
@@ -1146,6 +1189,12 @@ impl OperatorView {
                 self.stride
             )));
         }
+        if ![1, 2, 4, 8].contains(&self.largest_flat_block) {
+            return Err(RenderError::Invalid(format!(
+                "largest flat block {}: 1, 2, 4 or 8 quads a side",
+                self.largest_flat_block
+            )));
+        }
         let (w, h) = source.size();
         let groups = w.max(h).div_ceil(8);
         if w < 2
@@ -1185,7 +1234,7 @@ impl OperatorView {
             return Err(RenderError::Invalid("no cloud source bound".into()));
         };
         // Marked classified only once submitted (an error below drops the encoder).
-        let classified = Some((source.generation, self.stride));
+        let classified = Some((source.generation, self.stride, self.largest_flat_block));
         let classify = style == CloudStyle::Surface && cloud.classified != classified;
         if classify {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {

@@ -118,6 +118,9 @@ pub struct RgbdTarget {
     pub(crate) generation: u64,
     pub(crate) colour: wgpu::Texture,
     pub(crate) colour_view: wgpu::TextureView,
+    /// The colour texture viewed as UNORM: the sRGB-encoded values as stored, with no
+    /// decoding (the operator view's cloud works on them).
+    pub(crate) colour_srgb_bytes_view: wgpu::TextureView,
     pub(crate) depth_m: wgpu::Texture,
     pub(crate) depth_m_view: wgpu::TextureView,
     pub(crate) zbuffer_view: wgpu::TextureView,
@@ -137,7 +140,20 @@ impl RgbdTarget {
         }
         use wgpu::TextureUsages as U;
         let usage = U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC;
-        let colour = texture(gpu, "camera colour", w, h, COLOUR_FORMAT, usage);
+        let colour = gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("camera colour"),
+            size: wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: COLOUR_FORMAT,
+            usage,
+            view_formats: &[wgpu::TextureFormat::Rgba8Unorm],
+        });
         let depth_m = texture(gpu, "camera depth", w, h, METRIC_DEPTH_FORMAT, usage);
         let zbuffer = texture(gpu, "camera z", w, h, DEPTH_FORMAT, U::RENDER_ATTACHMENT);
         Ok(Self {
@@ -146,6 +162,11 @@ impl RgbdTarget {
             world_from_camera: Isometry3::identity(),
             generation: 0,
             colour_view: colour.create_view(&Default::default()),
+            colour_srgb_bytes_view: colour.create_view(&wgpu::TextureViewDescriptor {
+                label: Some("camera colour, sRGB values"),
+                format: Some(wgpu::TextureFormat::Rgba8Unorm),
+                ..Default::default()
+            }),
             depth_m_view: depth_m.create_view(&Default::default()),
             zbuffer_view: zbuffer.create_view(&Default::default()),
             colour,

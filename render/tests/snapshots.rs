@@ -235,3 +235,47 @@ fn a_unorm_surface_shows_the_colours_an_srgb_target_shows() {
         100.0 * within_2
     );
 }
+
+/// Flat blocks of the mesh (a table top, a wall) are drawn as two triangles each, which
+/// on a software rasteriser is most of the view's cost, and the picture stays the one
+/// the full mesh draws.
+#[test]
+fn flat_blocks_draw_the_full_meshs_picture_from_far_fewer_triangles() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let (_, target) = common::head_rgbd(&gpu, &scene);
+    let (w, h) = (640, 360);
+    let out = OffscreenTarget::new(&gpu, w, h).unwrap();
+    let camera = beside_the_head(w, h);
+    let draw = |largest: u32| {
+        let mut view = OperatorView::new(&gpu);
+        view.largest_flat_block = largest;
+        view.render(
+            &target,
+            &Overlays::none(),
+            CloudStyle::Surface,
+            &[out.eye(camera)],
+        )
+        .unwrap();
+        (out.read_rgba().unwrap(), view.mesh_triangles().unwrap())
+    };
+    let (full, all) = draw(1);
+    let (merged, fewer) = draw(8);
+    assert!(
+        fewer * 4 < all,
+        "the flat blocks drawn as two triangles each: {fewer} triangles, the full mesh {all}"
+    );
+    let d: Vec<u8> = full
+        .chunks_exact(4)
+        .zip(merged.chunks_exact(4))
+        .map(|(p, q)| (0..4).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0))
+        .collect();
+    let within_2 = d.iter().filter(|&&x| x <= 2).count() as f64 / d.len() as f64;
+    let mean = d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64;
+    assert!(
+        within_2 >= 0.995 && mean < 0.1,
+        "the merged mesh's picture: {:.3} % of pixels within 2 levels of the full mesh's, a \
+         mean difference of {mean:.3}",
+        100.0 * within_2
+    );
+}

@@ -37,6 +37,14 @@ pub struct RenderBench {
     /// of the desktop's spacing 2, where it renders the head camera at 320x240 and draws
     /// all of it; on a software rasteriser it goes on to 2.5, 256x192).
     pub operator_720p_stride2_ms: f64,
+    /// The 1280x720 view again from the mesh already classified (what a headset's
+    /// frames between two camera frames cost): the difference to `operator_720p_ms` is
+    /// the classification.
+    pub operator_720p_mesh_reused_ms: f64,
+    /// Triangles the 640x480 mesh draws, its flat blocks merged (two triangles each).
+    pub mesh_triangles: u64,
+    /// Triangles the same mesh draws with no block merged.
+    pub mesh_triangles_unmerged: u64,
     /// Both eyes at 1080x1200, one submission, each frame classified again.
     pub stereo_ms: f64,
     /// Worst hole fraction of the surface within 0.3 m and 20 degrees of the head.
@@ -176,6 +184,27 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         ms
     };
     let operator_720p_ms = operator_ms(&mut view, 1)?;
+    let mesh_triangles = view.mesh_triangles()?;
+    let operator_720p_mesh_reused_ms = time_ms(frames, || {
+        view.render(
+            &big,
+            &overlays,
+            CloudStyle::Surface,
+            &[desktop.eye(desktop_camera)],
+        )?;
+        gpu.wait()
+    })?;
+    let mesh_triangles_unmerged = {
+        let mut unmerged = OperatorView::new(&gpu);
+        unmerged.largest_flat_block = 1;
+        unmerged.render(
+            &big,
+            &overlays,
+            CloudStyle::Surface,
+            &[desktop.eye(desktop_camera)],
+        )?;
+        unmerged.mesh_triangles()?
+    };
     let operator_720p_stride2_ms = operator_ms(&mut view, 2)?;
     let left = OffscreenTarget::new(&gpu, 1080, 1200)?;
     let right = OffscreenTarget::new(&gpu, 1080, 1200)?;
@@ -245,6 +274,9 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         camera_640_ms,
         operator_720p_ms,
         operator_720p_stride2_ms,
+        operator_720p_mesh_reused_ms,
+        mesh_triangles,
+        mesh_triangles_unmerged,
         stereo_ms,
         hole_fraction_stride2: near_stride2[0],
         psnr_db_stride2: near_stride2[2],
@@ -278,6 +310,10 @@ impl RenderBench {
         s += &format!(
             "operator view 1280x720             {:>8.2} ms\n",
             self.operator_720p_ms
+        );
+        s += &format!(
+            "  the same, mesh reused            {:>8.2} ms  ({} triangles, {} unmerged)\n",
+            self.operator_720p_mesh_reused_ms, self.mesh_triangles, self.mesh_triangles_unmerged
         );
         s += &format!(
             "operator view 1280x720, stride 2   {:>8.2} ms  (holes {:.3} % worst near, PSNR {:.1} dB)\n",
