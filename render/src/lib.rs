@@ -14,6 +14,7 @@
 //! Start with [`Gpu::new`] (a clear [`RenderError::NoAdapter`] without any adapter),
 //! then [`SceneRenderer`], [`RgbdTarget`] and [`OperatorView`].
 
+mod cloud_mesh;
 pub mod font;
 mod gpu;
 mod head_camera;

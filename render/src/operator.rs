@@ -11,6 +11,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use vril_sim::Scene;
 use vril_sim::scene::{GripperOverlay, Marker, ShapeKind};
 
+use crate::cloud_mesh::{CloudMesh, classify};
 use crate::mesh::{Instance, UnitMesh};
 use crate::projection::ViewCamera;
 use crate::scene_pass::{
@@ -18,8 +19,8 @@ use crate::scene_pass::{
     vertex_layouts, view_bind_group_layout, view_uniforms,
 };
 use crate::target::{
-    COLOUR_FORMAT, DEPTH_FORMAT, RgbdTarget, copy_to_buffer, padded_row_bytes, readback_buffer,
-    texture,
+    COLOUR_FORMAT, DEPTH_FORMAT, RgbdFrame, RgbdTarget, copy_to_buffer, padded_row_bytes,
+    readback_buffer, texture,
 };
 use crate::{Gpu, RenderError, font};
 
@@ -408,6 +409,15 @@ pub struct OperatorView {
     /// flat (its samples on one plane and one colour gradient within 0.05 % of depth and
     /// 2/255 of colour: `FLAT_DEPTH` in cloud.wgsl): 1 (never), 2, 4 or 8 (the default).
     pub largest_flat_block: u32,
+    /// Whether the mesh is classified on the CPU (the default on a CPU adapter, where a
+    /// compute dispatch runs on the submitting thread, one workgroup after another, and
+    /// costs more than the loop in `cloud_mesh` does) rather than by `cs_classify`. Both
+    /// build the same mesh.
+    pub mesh_on_cpu: bool,
+    cpu_frame: RgbdFrame,
+    cpu_mesh: CloudMesh,
+    /// The grid (samples a side) of the last classified mesh.
+    classified_grid: (u32, u32),
 }
 
 /// Most pixels between the samples the surface is drawn from: at 3 the hole fraction
@@ -548,8 +558,18 @@ impl OperatorView {
     /// quads, not counted): 0 before the first render. Reads the index buffer back: for
     /// tests and benchmarks, not for a frame loop.
     pub fn mesh_triangles(&self) -> Result<u64, RenderError> {
+        Ok(self
+            .mesh_indices()?
+            .chunks_exact(3)
+            .filter(|t| t[0] != t[1] || t[1] != t[2])
+            .count() as u64)
+    }
+
+    /// The last classified mesh's index buffer (six per quad of the grid; see
+    /// `cs_classify` in cloud.wgsl), read back: for tests and benchmarks.
+    pub fn mesh_indices(&self) -> Result<Vec<u32>, RenderError> {
         let Some(cloud) = &self.cloud_binding else {
-            return Ok(0);
+            return Ok(Vec::new());
         };
         let size = cloud.mesh_indices.size();
         let readback = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
@@ -566,12 +586,10 @@ impl OperatorView {
             });
         encoder.copy_buffer_to_buffer(&cloud.mesh_indices, 0, &readback, 0, size);
         self.gpu.queue.submit([encoder.finish()]);
+        let (w, h) = self.classified_grid;
+        let used = (w.saturating_sub(1) * h.saturating_sub(1) * 6) as usize;
         self.gpu.read_buffer(&readback, |bytes| {
-            let indices: &[u32] = bytemuck::cast_slice(bytes);
-            indices
-                .chunks_exact(3)
-                .filter(|t| t[0] != t[1] || t[1] != t[2])
-                .count() as u64
+            bytemuck::cast_slice::<u8, u32>(bytes)[..used].to_vec()
         })
     }
 
@@ -753,6 +771,10 @@ impl OperatorView {
             },
             stride: 1,
             largest_flat_block: 8,
+            mesh_on_cpu: gpu.info.device_type == wgpu::DeviceType::Cpu,
+            cpu_frame: RgbdFrame::default(),
+            cpu_mesh: CloudMesh::default(),
+            classified_grid: (0, 0),
         }
     }
 
@@ -941,7 +963,8 @@ impl OperatorView {
                     size: u64::from(count) * 6 * 4,
                     usage: wgpu::BufferUsages::STORAGE
                         | wgpu::BufferUsages::INDEX
-                        | wgpu::BufferUsages::COPY_SRC,
+                        | wgpu::BufferUsages::COPY_SRC
+                        | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 })
             };
@@ -950,7 +973,9 @@ impl OperatorView {
             let mesh_vertices = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("cloud mesh vertices"),
                 size: u64::from(w * h) * MESH_VERTEX_BYTES,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::VERTEX,
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::VERTEX
+                    | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
             let indices_group = self
@@ -1025,6 +1050,41 @@ impl OperatorView {
         self.gpu
             .queue
             .write_buffer(&self.cloud_buffer, 0, bytemuck::bytes_of(&uniform));
+    }
+
+    /// The mesh of `source`'s frame built on the CPU and uploaded into the buffers
+    /// `cs_classify` would write.
+    fn classify_on_cpu(&mut self, source: &RgbdTarget) -> Result<(), RenderError> {
+        source.read_into(&mut self.cpu_frame)?;
+        let world_from_camera = source.world_from_camera.to_homogeneous().cast::<f32>();
+        classify(
+            &self.cpu_frame,
+            &source.intrinsics,
+            &world_from_camera,
+            self.stride,
+            self.largest_flat_block,
+            &mut self.cpu_mesh,
+        );
+        let Some(cloud) = &self.cloud_binding else {
+            return Err(RenderError::Invalid("no cloud source bound".into()));
+        };
+        let queue = &self.gpu.queue;
+        queue.write_buffer(
+            &cloud.mesh_indices,
+            0,
+            bytemuck::cast_slice(&self.cpu_mesh.mesh_indices),
+        );
+        queue.write_buffer(
+            &cloud.skirt_indices,
+            0,
+            bytemuck::cast_slice(&self.cpu_mesh.skirt_indices),
+        );
+        queue.write_buffer(
+            &cloud.mesh_vertices,
+            0,
+            bytemuck::cast_slice(&self.cpu_mesh.vertices),
+        );
+        Ok(())
     }
 
     fn layout_overlays(&mut self, overlays: &Overlays) {
@@ -1230,13 +1290,20 @@ impl OperatorView {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("operator view"),
             });
+        // Marked classified only once submitted (an error below drops the encoder).
+        let classified = Some((source.generation, self.stride, self.largest_flat_block));
+        let classify = style == CloudStyle::Surface
+            && self
+                .cloud_binding
+                .as_ref()
+                .is_some_and(|c| c.classified != classified);
+        if classify && self.mesh_on_cpu {
+            self.classify_on_cpu(source)?;
+        }
         let Some(cloud) = &self.cloud_binding else {
             return Err(RenderError::Invalid("no cloud source bound".into()));
         };
-        // Marked classified only once submitted (an error below drops the encoder).
-        let classified = Some((source.generation, self.stride, self.largest_flat_block));
-        let classify = style == CloudStyle::Surface && cloud.classified != classified;
-        if classify {
+        if classify && !self.mesh_on_cpu {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("cloud classify"),
                 timestamp_writes: None,
@@ -1323,6 +1390,7 @@ impl OperatorView {
         if classify && let Some(cloud) = self.cloud_binding.as_mut() {
             cloud.classified = classified;
             self.classifications += 1;
+            self.classified_grid = (gw, gh);
         }
         Ok(())
     }

@@ -279,3 +279,59 @@ fn flat_blocks_draw_the_full_meshs_picture_from_far_fewer_triangles() {
         100.0 * within_2
     );
 }
+
+/// On a CPU adapter the mesh is built on the CPU (a compute dispatch there runs on one
+/// thread, slower than the same loop in Rust); it is the mesh `cs_classify` builds.
+#[test]
+fn the_mesh_built_on_the_cpu_is_the_one_the_gpu_builds() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let (_, target) = common::head_rgbd(&gpu, &scene);
+    let (w, h) = (640, 360);
+    let out = OffscreenTarget::new(&gpu, w, h).unwrap();
+    let camera = beside_the_head(w, h);
+    for stride in [1, 2] {
+        let draw = |on_cpu: bool| {
+            let mut view = OperatorView::new(&gpu);
+            view.mesh_on_cpu = on_cpu;
+            view.stride = stride;
+            view.render(
+                &target,
+                &Overlays::none(),
+                CloudStyle::Surface,
+                &[out.eye(camera)],
+            )
+            .unwrap();
+            (out.read_rgba().unwrap(), view.mesh_indices().unwrap())
+        };
+        let (gpu_image, gpu_mesh) = draw(false);
+        let (cpu_image, cpu_mesh) = draw(true);
+        assert_eq!(
+            gpu_mesh.len(),
+            cpu_mesh.len(),
+            "stride {stride}: the index buffers' lengths"
+        );
+        let triangles = gpu_mesh.len() / 3;
+        let differing = gpu_mesh
+            .chunks_exact(3)
+            .zip(cpu_mesh.chunks_exact(3))
+            .filter(|(a, b)| a != b)
+            .count();
+        // Float rounding may differ between Rust and the shader compiler where a depth or
+        // colour difference sits exactly at a threshold: a few triangles at most.
+        assert!(
+            differing * 10_000 <= triangles,
+            "stride {stride}: {differing} of {triangles} triangles differ between the CPU's and \
+             the GPU's mesh"
+        );
+        let off = gpu_image
+            .chunks_exact(4)
+            .zip(cpu_image.chunks_exact(4))
+            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2))
+            .count();
+        assert!(
+            off * 10_000 <= gpu_image.len() / 4,
+            "stride {stride}: {off} pixels differ by more than 2 levels"
+        );
+    }
+}
