@@ -17,7 +17,7 @@ struct Cloud {
     // x: width, y: height (pixels), z: relative depth jump that cuts the mesh, w: the
     // grid stride (pixels between the samples drawn).
     size: vec4<f32>,
-    // x: the largest flat block drawn as two triangles, in quads a side (1: none; 2, 4
+    // x: the largest flat block drawn as one fan, in quads a side (1: none; 2, 4
     // or 8).
     merge: vec4<f32>,
 };
@@ -121,14 +121,17 @@ fn tile_at(l: vec2<i32>) -> vec4<f32> {
 }
 
 // A block of quads is flat when every quad's triangles exist and (1, r, g, b) / depth is
-// one affine function over its samples: it is then drawn as two triangles through its
-// corners. Each second difference may stray FLAT_DEPTH_STEP (relative to 1 / depth) and
-// FLAT_COLOUR_STEP (sRGB, times depth); over an 8 x 8 block that keeps every sample
-// within 32 steps, 0.05 % of its depth and 2/255 of its colour, of the two triangles.
-// On a software rasteriser the triangle count is most of the view's cost: a flat table
-// top then costs a few triangles, not thousands.
-const FLAT_DEPTH_STEP: f32 = 0.0005 / 32.0;
-const FLAT_COLOUR_STEP: f32 = 2.0 / 255.0 / 32.0;
+// one affine function over its samples. It is then drawn as a fan of 4 size triangles
+// from its centre sample to its border samples, where it had 2 size^2 (an 8 x 8 block:
+// 32 for 128); every border sample stays a vertex, so neighbours meet it without a
+// T-junction. Each second difference may stray FLAT_DEPTH_STEP (relative to 1 / depth)
+// and FLAT_COLOUR_STEP (sRGB, times depth); over an 8 x 8 block that keeps every sample
+// within 32 steps of the fan's plane: 0.0064 % of its depth (0.06 mm at 1 m) and half a
+// level of colour. That is one plane of one colour, within rounding: a colour gradient,
+// which an sRGB target would interpolate in linear space, does not merge. On a software
+// rasteriser the triangle count is most of the view's cost.
+const FLAT_DEPTH_STEP: f32 = 0.000064 / 32.0;
+const FLAT_COLOUR_STEP: f32 = 0.5 / 255.0 / 32.0;
 
 fn flat_slot(size: i32, block: vec2<i32>) -> u32 {
     if size == 2 {
@@ -187,6 +190,21 @@ fn check_difference(p: vec2<i32>, along: vec2<i32>) {
     }
 }
 
+// Border sample `m` (0 .. 4 size) of a block of `size` quads a side, from its top-left
+// corner: along the top, down the right side, back along the bottom, up the left side.
+fn fan_border(m: i32, size: i32) -> vec2<i32> {
+    if m < size {
+        return vec2<i32>(m, 0);
+    }
+    if m < 2 * size {
+        return vec2<i32>(size, m - size);
+    }
+    if m < 3 * size {
+        return vec2<i32>(3 * size - m, size);
+    }
+    return vec2<i32>(0, 4 * size - m);
+}
+
 fn mesh_index(g: vec2<i32>, n: i32) -> u32 {
     return u32(g.y * n + g.x);
 }
@@ -207,8 +225,7 @@ fn write_triangle(base: u32, la: vec2<i32>, lb: vec2<i32>, lc: vec2<i32>, ga: ve
 }
 
 // One invocation per grid sample: the two triangles of the quad whose top-left it is
-// (or, for the top-left quad of a flat block, the block's two; the block's other quads
-// then have none), and its skirt. Index layout: quad q's triangles at 6q (over the grid
+// (or, in a flat block, its share of the block's fan), and its skirt. Index layout: quad q's triangles at 6q (over the grid
 // minus its last row and column), sample i's skirt at 6i, referring to skirt vertices
 // 4i + corner. Flat blocks are aligned to the tile, so the result does not depend on
 // the order anything runs in.
@@ -283,23 +300,31 @@ fn cs_classify(
         } else if atomicLoad(&flat[flat_slot(2, l / 2)]) != 0u {
             size = 2;
         }
-        let top_left = (l / size) * size;
         if size == 1 {
             write_triangle(6u * q, l, l + x, l + y, g, g + x, g + y, n.x);
             write_triangle(6u * q + 3u, l + x, l + x + y, l + y, g + x, g + x + y, g + y, n.x);
-        } else if all(l == top_left) {
-            let b = g + x * size;
-            let c = g + y * size;
-            let d = b + y * size;
-            mesh_indices[6u * q] = mesh_index(g, n.x);
-            mesh_indices[6u * q + 1u] = mesh_index(b, n.x);
-            mesh_indices[6u * q + 2u] = mesh_index(c, n.x);
-            mesh_indices[6u * q + 3u] = mesh_index(b, n.x);
-            mesh_indices[6u * q + 4u] = mesh_index(d, n.x);
-            mesh_indices[6u * q + 5u] = mesh_index(c, n.x);
         } else {
-            for (var k = 0u; k < 6u; k++) {
-                mesh_indices[6u * q + k] = 0u;
+            // The block is a fan from its centre sample over its 4 size border samples,
+            // two triangles in each of its first 2 size quads (row-major), none in the
+            // rest. Every border sample is a vertex, so a finer neighbour's edge meets
+            // the block vertex to vertex: no T-junction, no crack.
+            let within = l - (l / size) * size;
+            let origin = g - within;
+            let k = within.y * size + within.x;
+            let centre = mesh_index(origin + vec2<i32>(size / 2), n.x);
+            for (var t = 0; t < 2; t++) {
+                let f = 2 * k + t;
+                let base = 6u * q + 3u * u32(t);
+                if f < 4 * size {
+                    mesh_indices[base] = centre;
+                    mesh_indices[base + 1u] = mesh_index(origin + fan_border(f, size), n.x);
+                    mesh_indices[base + 2u] =
+                        mesh_index(origin + fan_border((f + 1) % (4 * size), size), n.x);
+                } else {
+                    mesh_indices[base] = 0u;
+                    mesh_indices[base + 1u] = 0u;
+                    mesh_indices[base + 2u] = 0u;
+                }
             }
         }
     }

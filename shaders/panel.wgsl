@@ -34,9 +34,8 @@ fn vs_panel(@builtin(vertex_index) vi: u32, p: PanelIn) -> VertexOut {
 @fragment
 fn fs_panel(in: VertexOut) -> @location(0) vec4<f32> {
     // egui's colours are premultiplied; the pipeline blends them as such.
+    // Encoded channel by channel for a UNORM target, which then holds what the texture
+    // stores (egui premultiplies in gamma space).
     let c = textureSample(panel, panel_sampler, in.uv);
-    if c.a <= 0.0 {
-        return c;
-    }
-    return vec4<f32>(target_colour(c.rgb / c.a) * c.a, c.a);
+    return vec4<f32>(target_colour(c.rgb), c.a);
 }

@@ -11,15 +11,15 @@ use crate::operator::DEPTH_CUT_FRACTION;
 use crate::target::RgbdFrame;
 
 /// Mirrors `FLAT_DEPTH_STEP` and `FLAT_COLOUR_STEP` in cloud.wgsl.
-const FLAT_DEPTH_STEP: f32 = 0.0005 / 32.0;
-const FLAT_COLOUR_STEP: f32 = 2.0 / 255.0 / 32.0;
+const FLAT_DEPTH_STEP: f32 = 0.000064 / 32.0;
+const FLAT_COLOUR_STEP: f32 = 0.5 / 255.0 / 32.0;
 
 /// The classified mesh of one camera frame at one stride: the three buffers
 /// `cs_classify` writes, ready to upload.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct CloudMesh {
-    /// Six per quad of the grid (its two triangles, or a flat block's two in its top-left
-    /// quad; zeros where dropped).
+    /// Six per quad of the grid (its two triangles, or its share of a flat block's fan;
+    /// zeros where dropped).
     pub mesh_indices: Vec<u32>,
     /// Six per grid sample (its skirt's two triangles, or zeros).
     pub skirt_indices: Vec<u32>,
@@ -96,7 +96,7 @@ fn add(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]]
 }
 
-/// The checks a flat block is made of (`flat_block`'s conditions in cloud.wgsl), each
+/// The checks a flat block is made of (`quad_not_flat` and `check_difference` in cloud.wgsl), each
 /// made once: per quad, its triangles exist and the mixed second difference is small;
 /// per sample, the second differences along x and along y are small (or cannot be taken:
 /// a missing return fails the quads instead).
@@ -171,6 +171,17 @@ impl FlatChecks {
     }
 }
 
+/// Border sample `m` (0 .. 4 size) of a block of `size` quads a side, from its top-left
+/// corner (`fan_border` in cloud.wgsl).
+fn fan_border(m: usize, size: usize) -> (usize, usize) {
+    match m / size {
+        0 => (m, 0),
+        1 => (size, m - size),
+        2 => (3 * size - m, size),
+        _ => (0, 4 * size - m),
+    }
+}
+
 /// Classifies `frame` at `stride` with flat blocks up to `largest_flat_block` quads a
 /// side, into `out` (its buffers reused). `world_from_camera` places the vertices.
 pub(crate) fn classify(
@@ -232,13 +243,23 @@ pub(crate) fn classify(
                 };
                 t[..3].copy_from_slice(&tri((x, y), (x + 1, y), (x, y + 1)));
                 t[3..].copy_from_slice(&tri((x + 1, y), (x + 1, y + 1), (x, y + 1)));
-            } else if x % size == 0 && y % size == 0 {
-                let (b, c, d) = (
-                    index(x + size, y),
-                    index(x, y + size),
-                    index(x + size, y + size),
-                );
-                t.copy_from_slice(&[index(x, y), b, c, b, d, c]);
+            } else {
+                // The block's fan from its centre over its border samples, two
+                // triangles in each of its first 2 size quads (`cs_classify`'s layout).
+                let (ox, oy) = (x - x % size, y - y % size);
+                let k = (y - oy) * size + (x - ox);
+                let centre = index(ox + size / 2, oy + size / 2);
+                for (half, f) in [2 * k, 2 * k + 1].into_iter().enumerate() {
+                    if f < 4 * size {
+                        let (ax, ay) = fan_border(f, size);
+                        let (bx, by) = fan_border((f + 1) % (4 * size), size);
+                        t[3 * half..3 * half + 3].copy_from_slice(&[
+                            centre,
+                            index(ox + ax, oy + ay),
+                            index(ox + bx, oy + by),
+                        ]);
+                    }
+                }
             }
         }
     }

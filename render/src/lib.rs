@@ -31,9 +31,9 @@ pub use gpu::{Gpu, GpuConfig, block_on};
 pub use head_camera::PolicyCamera;
 pub use noise::SensorNoise;
 pub use operator::{
-    CLOUD_SPACINGS, CloudSpacing, CloudStyle, Eye, Hud, MAX_STRIDE, OffscreenTarget, OperatorView,
-    OverlayArrow, OverlayPanel, OverlayPoint, Overlays, PanelId, cloud_intrinsics,
-    read_colour_texture,
+    CLOUD_SPACINGS, ClassifiedMesh, CloudSpacing, CloudStyle, Eye, Hud, MAX_STRIDE,
+    OffscreenTarget, OperatorView, OverlayArrow, OverlayPanel, OverlayPoint, Overlays, PanelId,
+    cloud_intrinsics, encodes_in_shader, read_colour_texture,
 };
 pub use projection::{Frustum, ViewCamera};
 pub use scene_pass::SceneRenderer;

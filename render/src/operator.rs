@@ -326,6 +326,19 @@ struct TextQuad {
     glyph: i32,
 }
 
+/// The buffers a classification of the cloud writes (`cs_classify` in cloud.wgsl), as
+/// [`OperatorView::classified_mesh`] reads them back.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ClassifiedMesh {
+    /// Six per quad of the grid: its two triangles, its share of a flat block's fan, or
+    /// zeros (dropped).
+    pub mesh_indices: Vec<u32>,
+    /// Six per grid sample: its skirt's two triangles, or zeros.
+    pub skirt_indices: Vec<u32>,
+    /// Four words per grid sample: world x, y, z (f32 bits) and RGBA8 sRGB colour.
+    pub vertices: Vec<u32>,
+}
+
 /// Bytes of one mesh vertex `cs_classify` writes: world x, y, z (f32) and RGBA8 sRGB.
 const MESH_VERTEX_BYTES: u64 = 16;
 const MESH_VERTEX: [wgpu::VertexAttribute; 2] =
@@ -361,6 +374,8 @@ struct CloudBinding {
     /// camera frame three times; the desktop on lavapipe, at about 20 Hz, gets a new
     /// camera frame every time).
     classified: Option<(u64, u32, u32)>,
+    /// The grid (samples a side) the buffers were last classified for ((0, 0): not yet).
+    grid: (u32, u32),
 }
 
 /// Draws the operator's view. Holds its pipelines (one set per target format), Z
@@ -405,9 +420,9 @@ pub struct OperatorView {
     /// pixel; 2 draws a quarter of the triangles (a window instead renders the head
     /// camera coarser and draws it at 1: see [`CloudSpacing`]).
     pub stride: u32,
-    /// The largest block of quads a side that may be drawn as two triangles where it is
-    /// flat (its samples on one plane and one colour gradient within 0.05 % of depth and
-    /// 2/255 of colour: `FLAT_DEPTH` in cloud.wgsl): 1 (never), 2, 4 or 8 (the default).
+    /// The largest block of quads a side that may be drawn as one fan of triangles where it is
+    /// flat (`FLAT_DEPTH_STEP` and `FLAT_COLOUR_STEP` in cloud.wgsl: one plane of one
+    /// colour, within rounding): 1 (never), 2, 4 or 8 (the default).
     pub largest_flat_block: u32,
     /// Whether the mesh is classified on the CPU (the default on a CPU adapter, where a
     /// compute dispatch runs on the submitting thread, one workgroup after another, and
@@ -416,8 +431,6 @@ pub struct OperatorView {
     pub mesh_on_cpu: bool,
     cpu_frame: RgbdFrame,
     cpu_mesh: CloudMesh,
-    /// The grid (samples a side) of the last classified mesh.
-    classified_grid: (u32, u32),
 }
 
 /// Most pixels between the samples the surface is drawn from: at 3 the hole fraction
@@ -506,10 +519,20 @@ impl CloudSpacing {
     }
 }
 
-/// `linear` as a clear of a target of `format` must give it: unchanged for an sRGB
-/// target (which encodes it), sRGB-encoded for a UNORM one, as the shaders' colours are.
+/// Whether a target of `format` stores the values it is given as sRGB-encoded colour (an
+/// 8-bit UNORM window surface), so the shaders must encode: an sRGB format encodes in
+/// hardware, and a float one holds linear colour.
+pub fn encodes_in_shader(format: wgpu::TextureFormat) -> bool {
+    matches!(
+        format,
+        wgpu::TextureFormat::Rgba8Unorm | wgpu::TextureFormat::Bgra8Unorm
+    )
+}
+
+/// `linear` as a clear of a target of `format` must give it: sRGB-encoded where the
+/// shaders encode ([`encodes_in_shader`]), else unchanged.
 fn clear_colour(linear: wgpu::Color, format: wgpu::TextureFormat) -> wgpu::Color {
-    if format.is_srgb() {
+    if !encodes_in_shader(format) {
         return linear;
     }
     let encode = |c: f64| {
@@ -559,37 +582,50 @@ impl OperatorView {
     /// tests and benchmarks, not for a frame loop.
     pub fn mesh_triangles(&self) -> Result<u64, RenderError> {
         Ok(self
-            .mesh_indices()?
+            .classified_mesh()?
+            .mesh_indices
             .chunks_exact(3)
             .filter(|t| t[0] != t[1] || t[1] != t[2])
             .count() as u64)
     }
 
-    /// The last classified mesh's index buffer (six per quad of the grid; see
-    /// `cs_classify` in cloud.wgsl), read back: for tests and benchmarks.
-    pub fn mesh_indices(&self) -> Result<Vec<u32>, RenderError> {
+    /// The buffers of the last classified mesh, read back (empty before the first
+    /// render): for tests and benchmarks, not for a frame loop.
+    pub fn classified_mesh(&self) -> Result<ClassifiedMesh, RenderError> {
         let Some(cloud) = &self.cloud_binding else {
-            return Ok(Vec::new());
+            return Ok(ClassifiedMesh::default());
         };
-        let size = cloud.mesh_indices.size();
-        let readback = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("cloud mesh indices readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut encoder = self
-            .gpu
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("cloud mesh indices readback"),
+        let (w, h) = cloud.grid;
+        let read = |buffer: &wgpu::Buffer, words: u32| {
+            let size = u64::from(words) * 4;
+            if size == 0 {
+                return Ok(Vec::new());
+            }
+            let readback = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("cloud mesh readback"),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
             });
-        encoder.copy_buffer_to_buffer(&cloud.mesh_indices, 0, &readback, 0, size);
-        self.gpu.queue.submit([encoder.finish()]);
-        let (w, h) = self.classified_grid;
-        let used = (w.saturating_sub(1) * h.saturating_sub(1) * 6) as usize;
-        self.gpu.read_buffer(&readback, |bytes| {
-            bytemuck::cast_slice::<u8, u32>(bytes)[..used].to_vec()
+            let mut encoder =
+                self.gpu
+                    .device
+                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("cloud mesh readback"),
+                    });
+            encoder.copy_buffer_to_buffer(buffer, 0, &readback, 0, size);
+            self.gpu.queue.submit([encoder.finish()]);
+            self.gpu.read_buffer(&readback, |bytes| {
+                bytemuck::cast_slice::<u8, u32>(bytes).to_vec()
+            })
+        };
+        Ok(ClassifiedMesh {
+            mesh_indices: read(
+                &cloud.mesh_indices,
+                w.saturating_sub(1) * h.saturating_sub(1) * 6,
+            )?,
+            skirt_indices: read(&cloud.skirt_indices, w * h * 6)?,
+            vertices: read(&cloud.mesh_vertices, w * h * 4)?,
         })
     }
 
@@ -774,7 +810,6 @@ impl OperatorView {
             mesh_on_cpu: gpu.info.device_type == wgpu::DeviceType::Cpu,
             cpu_frame: RgbdFrame::default(),
             cpu_mesh: CloudMesh::default(),
-            classified_grid: (0, 0),
         }
     }
 
@@ -791,7 +826,8 @@ impl OperatorView {
         self.pipelines.entry(format).or_insert_with(|| {
             // A UNORM target stores what the shaders give it, so they encode to sRGB
             // themselves (see `target_colour` in view.wgsl).
-            let constants = [("ENCODE_SRGB", if format.is_srgb() { 0.0 } else { 1.0 })];
+            let encode = if encodes_in_shader(format) { 1.0 } else { 0.0 };
+            let constants = [("ENCODE_SRGB", encode)];
             let options = || wgpu::PipelineCompilationOptions {
                 constants: &constants,
                 ..Default::default()
@@ -975,6 +1011,7 @@ impl OperatorView {
                 size: u64::from(w * h) * MESH_VERTEX_BYTES,
                 usage: wgpu::BufferUsages::STORAGE
                     | wgpu::BufferUsages::VERTEX
+                    | wgpu::BufferUsages::COPY_SRC
                     | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
@@ -1031,6 +1068,7 @@ impl OperatorView {
                 mesh_vertices,
                 indices_group,
                 classified: None,
+                grid: (0, 0),
             });
         }
         let k = source.intrinsics;
@@ -1390,7 +1428,7 @@ impl OperatorView {
         if classify && let Some(cloud) = self.cloud_binding.as_mut() {
             cloud.classified = classified;
             self.classifications += 1;
-            self.classified_grid = (gw, gh);
+            cloud.grid = (gw, gh);
         }
         Ok(())
     }

@@ -236,7 +236,7 @@ fn a_unorm_surface_shows_the_colours_an_srgb_target_shows() {
     );
 }
 
-/// Flat blocks of the mesh (a table top, a wall) are drawn as two triangles each, which
+/// Flat blocks of the mesh (a table top, a wall) are drawn as fans of few triangles, which
 /// on a software rasteriser is most of the view's cost, and the picture stays the one
 /// the full mesh draws.
 #[test]
@@ -262,8 +262,8 @@ fn flat_blocks_draw_the_full_meshs_picture_from_far_fewer_triangles() {
     let (full, all) = draw(1);
     let (merged, fewer) = draw(8);
     assert!(
-        fewer * 4 < all,
-        "the flat blocks drawn as two triangles each: {fewer} triangles, the full mesh {all}"
+        fewer * 2 < all,
+        "the flat blocks drawn as fans: {fewer} triangles, the full mesh {all}"
     );
     let d: Vec<u8> = full
         .chunks_exact(4)
@@ -281,57 +281,136 @@ fn flat_blocks_draw_the_full_meshs_picture_from_far_fewer_triangles() {
 }
 
 /// On a CPU adapter the mesh is built on the CPU (a compute dispatch there runs on one
-/// thread, slower than the same loop in Rust); it is the mesh `cs_classify` builds.
+/// thread, slower than the same loop in Rust); it is the mesh `cs_classify` builds, at
+/// every stride and flat-block size, on frames that fill whole 8x8 tiles and on one
+/// that does not.
 #[test]
 fn the_mesh_built_on_the_cpu_is_the_one_the_gpu_builds() {
     let gpu = common::gpu();
     let scene = common::table_scene();
-    let (_, target) = common::head_rgbd(&gpu, &scene);
-    let (w, h) = (640, 360);
+    let (mut renderer, target) = common::head_rgbd(&gpu, &scene);
+    let mut odd = RgbdTarget::new(&gpu, scene.head_camera.intrinsics.scaled(250, 190)).unwrap();
+    renderer.render(&mut odd, &scene.head_camera.world_from_camera);
+    let (w, h) = (320, 180);
     let out = OffscreenTarget::new(&gpu, w, h).unwrap();
     let camera = beside_the_head(w, h);
-    for stride in [1, 2] {
-        let draw = |on_cpu: bool| {
+    for (source, name) in [(&target, "640x480"), (&odd, "250x190")] {
+        for (stride, largest) in [(1, 8), (2, 8), (1, 4), (1, 2), (1, 1)] {
+            let build = |on_cpu: bool| {
+                let mut view = OperatorView::new(&gpu);
+                view.mesh_on_cpu = on_cpu;
+                view.stride = stride;
+                view.largest_flat_block = largest;
+                view.render(
+                    source,
+                    &Overlays::none(),
+                    CloudStyle::Surface,
+                    &[out.eye(camera)],
+                )
+                .unwrap();
+                (
+                    view.classified_mesh().unwrap(),
+                    view.mesh_triangles().unwrap(),
+                )
+            };
+            let (on_gpu, triangles) = build(false);
+            let (on_cpu, _) = build(true);
+            let case = format!("{name} at stride {stride}, blocks up to {largest}");
+            assert!(
+                triangles > 1000,
+                "{case}: the mesh has {triangles} triangles"
+            );
+            assert!(
+                on_gpu.mesh_indices == on_cpu.mesh_indices,
+                "{case}: {} of {} mesh indices differ",
+                on_gpu
+                    .mesh_indices
+                    .iter()
+                    .zip(&on_cpu.mesh_indices)
+                    .filter(|(a, b)| a != b)
+                    .count(),
+                on_gpu.mesh_indices.len()
+            );
+            assert!(
+                on_gpu.skirt_indices == on_cpu.skirt_indices,
+                "{case}: the skirts differ"
+            );
+            // World points may round differently in their last bit (a fused multiply-add);
+            // colours and the return flags are exact.
+            let close = on_gpu
+                .vertices
+                .chunks_exact(4)
+                .zip(on_cpu.vertices.chunks_exact(4))
+                .all(|(a, b)| {
+                    a[3] == b[3]
+                        && (0..3)
+                            .all(|k| (f32::from_bits(a[k]) - f32::from_bits(b[k])).abs() <= 1e-5)
+                });
+            assert!(
+                close && on_gpu.vertices.len() == on_cpu.vertices.len(),
+                "{case}: the vertices differ"
+            );
+        }
+    }
+}
+
+/// Merged blocks meet unmerged neighbours at T-junctions (a vertex of the neighbour on
+/// the block's straight edge). They open no holes: from views around the head, the
+/// merged mesh leaves no more background showing than the full mesh does.
+#[test]
+fn merged_blocks_open_no_cracks_where_they_meet_finer_neighbours() {
+    let gpu = common::gpu();
+    let scene = common::table_scene();
+    let (_, target) = common::head_rgbd(&gpu, &scene);
+    let (w, h) = (1280, 720);
+    let out = OffscreenTarget::new(&gpu, w, h).unwrap();
+    let eyes = [
+        beside_the_head(w, h),
+        ViewCamera::look_at(
+            Point3::new(0.05, -0.3, 1.3),
+            Point3::new(0.8, 0.1, 0.72),
+            50f64.to_radians(),
+            f64::from(w) / f64::from(h),
+        ),
+        ViewCamera::look_at(
+            Point3::new(0.5, 0.0, 1.5),
+            Point3::new(0.85, 0.0, 0.72),
+            40f64.to_radians(),
+            f64::from(w) / f64::from(h),
+        ),
+    ];
+    for (k, camera) in eyes.iter().enumerate() {
+        // Background (alpha 0) pixels with the surface on both sides of them, across or
+        // up and down: a crack one pixel wide, or a pinhole.
+        let holes = |largest: u32| {
             let mut view = OperatorView::new(&gpu);
-            view.mesh_on_cpu = on_cpu;
-            view.stride = stride;
+            view.largest_flat_block = largest;
             view.render(
                 &target,
                 &Overlays::none(),
                 CloudStyle::Surface,
-                &[out.eye(camera)],
+                &[out.eye(*camera)],
             )
             .unwrap();
-            (out.read_rgba().unwrap(), view.mesh_indices().unwrap())
+            let rgba = out.read_rgba().unwrap();
+            let empty = |x: u32, y: u32| rgba[((y * w + x) * 4 + 3) as usize] == 0;
+            let mut n = 0;
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    if empty(x, y)
+                        && ((!empty(x - 1, y) && !empty(x + 1, y))
+                            || (!empty(x, y - 1) && !empty(x, y + 1)))
+                    {
+                        n += 1;
+                    }
+                }
+            }
+            n
         };
-        let (gpu_image, gpu_mesh) = draw(false);
-        let (cpu_image, cpu_mesh) = draw(true);
-        assert_eq!(
-            gpu_mesh.len(),
-            cpu_mesh.len(),
-            "stride {stride}: the index buffers' lengths"
-        );
-        let triangles = gpu_mesh.len() / 3;
-        let differing = gpu_mesh
-            .chunks_exact(3)
-            .zip(cpu_mesh.chunks_exact(3))
-            .filter(|(a, b)| a != b)
-            .count();
-        // Float rounding may differ between Rust and the shader compiler where a depth or
-        // colour difference sits exactly at a threshold: a few triangles at most.
+        let (full, merged) = (holes(1), holes(8));
         assert!(
-            differing * 10_000 <= triangles,
-            "stride {stride}: {differing} of {triangles} triangles differ between the CPU's and \
-             the GPU's mesh"
-        );
-        let off = gpu_image
-            .chunks_exact(4)
-            .zip(cpu_image.chunks_exact(4))
-            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2))
-            .count();
-        assert!(
-            off * 10_000 <= gpu_image.len() / 4,
-            "stride {stride}: {off} pixels differ by more than 2 levels"
+            merged <= full,
+            "view {k}: {merged} one-pixel cracks in the merged mesh, {full} in the full one"
         );
     }
 }

@@ -41,7 +41,7 @@ pub struct RenderBench {
     /// frames between two camera frames cost): the difference to `operator_720p_ms` is
     /// the classification.
     pub operator_720p_mesh_reused_ms: f64,
-    /// Triangles the 640x480 mesh draws, its flat blocks merged (two triangles each).
+    /// Triangles the 640x480 mesh draws, its flat blocks merged (a fan each).
     pub mesh_triangles: u64,
     /// Triangles the same mesh draws with no block merged.
     pub mesh_triangles_unmerged: u64,

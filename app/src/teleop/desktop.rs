@@ -273,19 +273,20 @@ impl Desktop {
             .create_surface(Arc::clone(&window))
             .context("a wgpu surface for the window")?;
         let caps = surface.get_capabilities(&gpu.adapter);
-        // A UNORM surface where there is one: the operator view and egui then encode
-        // their colours to sRGB in their shaders (the cloud per vertex, egui in its gamma
-        // mode, which it prefers), where an sRGB surface encodes every fragment of the
-        // window (4-7 ms a frame on lavapipe). Either kind draws the same colours.
-        let format = caps
+        // On a CPU adapter a UNORM surface where there is one: the operator view and
+        // egui then encode their colours to sRGB in their shaders (the cloud per vertex,
+        // egui in its gamma mode), where an sRGB surface encodes every fragment of the
+        // window (4-7 ms a frame on lavapipe). Opaque colours come out the same;
+        // translucent overlays blend in sRGB space there. A GPU encodes for free, so it
+        // keeps an sRGB surface and blends in linear space.
+        let cpu = gpu.info.device_type == vril_render::wgpu::DeviceType::Cpu;
+        let unorm = caps
             .formats
             .iter()
             .copied()
-            .find(|f| {
-                use vril_render::wgpu::TextureFormat as F;
-                matches!(f, F::Bgra8Unorm | F::Rgba8Unorm)
-            })
-            .or_else(|| caps.formats.iter().copied().find(|f| f.is_srgb()))
+            .find(|f| vril_render::encodes_in_shader(*f));
+        let srgb = caps.formats.iter().copied().find(|f| f.is_srgb());
+        let format = if cpu { unorm.or(srgb) } else { srgb.or(unorm) }
             .or_else(|| caps.formats.first().copied())
             .with_context(|| {
                 format!(
