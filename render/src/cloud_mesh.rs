@@ -196,7 +196,8 @@ pub(crate) fn classify(
     let grid = Grid::new(frame, stride);
     let n = grid.n;
     let index = |x: usize, y: usize| (y * n.0 + x) as u32;
-    let checks = FlatChecks::new(&grid);
+    // Only where a block may merge (with none allowed, the loop below checks nothing).
+    let checks = (largest_flat_block >= 2).then(|| FlatChecks::new(&grid));
 
     // Flat blocks, largest first; a quad takes the largest flat block holding it.
     let quads = (n.0.saturating_sub(1), n.1.saturating_sub(1));
@@ -213,7 +214,7 @@ pub(crate) fn classify(
                 if block_of[oy * quads.0 + ox] != 1 {
                     continue;
                 }
-                if checks.flat(n, ox, oy, size) {
+                if checks.as_ref().is_some_and(|c| c.flat(n, ox, oy, size)) {
                     for y in oy..oy + size {
                         for x in ox..ox + size {
                             block_of[y * quads.0 + x] = size as u8;

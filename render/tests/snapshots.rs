@@ -179,6 +179,14 @@ fn the_view_follows_a_new_camera_frame_and_a_new_stride_exactly_as_a_fresh_view_
     assert_eq!(view.classifications(), 4, "once for each stride change");
 }
 
+/// Per pixel of two RGBA images, the largest difference of a channel (0-255).
+fn differences(a: &[u8], b: &[u8]) -> Vec<u8> {
+    a.chunks_exact(4)
+        .zip(b.chunks_exact(4))
+        .map(|(p, q)| (0..4).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0))
+        .collect()
+}
+
 /// A window's UNORM surface (the desktop's choice: the shaders encode to sRGB there,
 /// which on lavapipe costs less than an sRGB surface's encoding of every fragment) shows
 /// the cloud and its opaque overlays in the colours an sRGB target shows. Translucent
@@ -199,14 +207,6 @@ fn a_unorm_surface_shows_the_colours_an_srgb_target_shows() {
             .unwrap();
         out.read_rgba().unwrap()
     };
-    // Per pixel, the largest difference of a channel (0-255).
-    let differences = |a: &[u8], b: &[u8]| -> Vec<u8> {
-        a.chunks_exact(4)
-            .zip(b.chunks_exact(4))
-            .map(|(p, q)| (0..4).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0))
-            .collect()
-    };
-
     // The cloud and the background alone: the same picture within rounding. Colours
     // interpolate in sRGB space between the samples, a change of a level or two.
     let d = differences(
@@ -265,11 +265,7 @@ fn flat_blocks_draw_the_full_meshs_picture_from_far_fewer_triangles() {
         fewer * 2 < all,
         "the flat blocks drawn as fans: {fewer} triangles, the full mesh {all}"
     );
-    let d: Vec<u8> = full
-        .chunks_exact(4)
-        .zip(merged.chunks_exact(4))
-        .map(|(p, q)| (0..4).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0))
-        .collect();
+    let d = differences(&full, &merged);
     let within_2 = d.iter().filter(|&&x| x <= 2).count() as f64 / d.len() as f64;
     let mean = d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64;
     assert!(

@@ -168,16 +168,19 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
         world_from_view: operator_pose,
         frustum: Frustum::symmetric(60f64.to_radians(), 1280.0 / 720.0),
     };
+    let draw_desktop = |view: &mut OperatorView| {
+        view.render(
+            &big,
+            &overlays,
+            CloudStyle::Surface,
+            &[desktop.eye(desktop_camera)],
+        )
+    };
     let operator_ms = |view: &mut OperatorView, stride: u32| {
         view.stride = stride;
         let ms = time_ms(frames, || {
             view.forget_mesh();
-            view.render(
-                &big,
-                &overlays,
-                CloudStyle::Surface,
-                &[desktop.eye(desktop_camera)],
-            )?;
+            draw_desktop(view)?;
             gpu.wait()
         });
         view.stride = 1;
@@ -186,23 +189,13 @@ pub fn render(frames: usize) -> Result<RenderBench, BenchRenderError> {
     let operator_720p_ms = operator_ms(&mut view, 1)?;
     let mesh_triangles = view.mesh_triangles()?;
     let operator_720p_mesh_reused_ms = time_ms(frames, || {
-        view.render(
-            &big,
-            &overlays,
-            CloudStyle::Surface,
-            &[desktop.eye(desktop_camera)],
-        )?;
+        draw_desktop(&mut view)?;
         gpu.wait()
     })?;
     let mesh_triangles_unmerged = {
         let mut unmerged = OperatorView::new(&gpu);
         unmerged.largest_flat_block = 1;
-        unmerged.render(
-            &big,
-            &overlays,
-            CloudStyle::Surface,
-            &[desktop.eye(desktop_camera)],
-        )?;
+        draw_desktop(&mut unmerged)?;
         unmerged.mesh_triangles()?
     };
     let operator_720p_stride2_ms = operator_ms(&mut view, 2)?;
