@@ -40,6 +40,24 @@ pub fn history_dropout(share: f64) -> anyhow::Result<f64> {
     Ok(share)
 }
 
+/// `--image-shift`, in pixels of `network`'s input frame: at most a quarter of its
+/// shorter side.
+pub fn image_shift(
+    px: usize,
+    network: &vril_learn::policy::NetworkConfig,
+) -> anyhow::Result<usize> {
+    let (w, h) = network.input_size();
+    if px > w.min(h) / 4 {
+        anyhow::bail!(
+            "--image-shift {px}: the {} network's input is {w}x{h}, so the shift may be at \
+             most {} pixels (a quarter of its shorter side)",
+            network.name,
+            w.min(h) / 4
+        );
+    }
+    Ok(px)
+}
+
 /// `--learned-temperature [one|per-point]` as `(learned, per point)`.
 pub fn learned_temperature(flag: Option<&str>) -> anyhow::Result<(bool, bool)> {
     match flag {

@@ -89,6 +89,9 @@ pub struct QuickstartConfig {
     /// Each dimension of the control loss in units of its spread
     /// (`TrainConfig::scaled_control_loss`).
     pub scaled_control_loss: bool,
+    /// Each training frame moves by up to this many input pixels on each axis
+    /// (`TrainConfig::image_shift_px`; 0: none).
+    pub image_shift_px: usize,
     /// How the learning rate changes over the run.
     pub schedule: vril_learn::train::Schedule,
     /// How the convolutions after the first RGB layer start (`None`: `small`'s, He's).
@@ -147,6 +150,7 @@ impl QuickstartConfig {
             history_noise_m: DEFAULT_HISTORY_NOISE_M,
             history_noise_past_only: false,
             history_dropout: 0.0,
+            image_shift_px: 0,
             scaled_control_loss: false,
             schedule: vril_learn::train::Schedule::Constant,
             conv_init: None,
@@ -445,6 +449,7 @@ fn stages(
     train.history_noise_past_only = config.history_noise_past_only;
     train.history_dropout = config.history_dropout;
     train.scaled_control_loss = config.scaled_control_loss;
+    train.image_shift_px = config.image_shift_px;
     train.schedule = config.schedule;
     if !config.aux_losses {
         train.loss.aux = 0.0;
@@ -589,6 +594,10 @@ pub struct QuickstartCli {
     /// The history noise spares the current points `p_t` (only `p_{t-4:t-1}`).
     #[arg(long)]
     pub history_noise_past_only: bool,
+    /// Each training sample's frame moves by up to this many pixels of the network's
+    /// input on each axis, the border repeating (0: none, the paper's).
+    #[arg(long, default_value_t = 0, value_name = "PIXELS")]
+    pub image_shift: usize,
     /// How the learning rate changes over the run: constant (the paper's) or cosine
     /// (half a cosine down to zero at the last step).
     #[arg(long, default_value = "constant")]
@@ -624,6 +633,7 @@ impl QuickstartCli {
             ema_decay,
             history_noise,
             history_noise_past_only,
+            image_shift,
             lr_schedule,
             conv_init,
             seed,
@@ -647,6 +657,10 @@ impl QuickstartCli {
         config.history_noise_m = history_noise;
         config.history_noise_past_only = history_noise_past_only;
         config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
+        config.image_shift_px = crate::cli::image_shift(
+            image_shift,
+            &vril_learn::policy::NetworkConfig::named(&config.network)?,
+        )?;
         if let Some(start) = conv_init {
             config.conv_init =
                 Some(crate::train_cli::network_config("small", None, Some(&start))?.conv_init);

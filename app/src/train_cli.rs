@@ -362,6 +362,10 @@ pub struct TrainCli {
     /// spread in the demonstrations (the paper's: m/s and rad/s as they are).
     #[arg(long)]
     pub scaled_control_loss: bool,
+    /// Each training sample's frame moves by up to this many pixels of the network's
+    /// input on each axis, the border repeating (0: none, the paper's).
+    #[arg(long, default_value_t = 0, value_name = "PIXELS")]
+    pub image_shift: usize,
     /// How the learning rate changes over the run: constant (the paper's) or cosine
     /// (half a cosine down to zero at the last step).
     #[arg(long, default_value = "constant")]
@@ -411,6 +415,7 @@ impl TrainCli {
             history_noise_past_only,
             history_dropout,
             scaled_control_loss,
+            image_shift,
             lr_schedule,
             first_layer,
             conv_init,
@@ -451,6 +456,7 @@ impl TrainCli {
         train_config.history_noise_past_only = history_noise_past_only;
         train_config.history_dropout = crate::cli::history_dropout(history_dropout)?;
         train_config.scaled_control_loss = scaled_control_loss;
+        train_config.image_shift_px = crate::cli::image_shift(image_shift, &train_config.network)?;
         train_config.schedule = vril_learn::train::Schedule::parse(&lr_schedule)?;
         train_config.validate_every = every;
         train_config.checkpoint_every = every;

@@ -103,6 +103,19 @@ pub struct TrainConfig {
     /// How the learning rate changes over the run.
     #[serde(default)]
     pub schedule: Schedule,
+    /// Each training sample's frame (colour and depth together) moves by a whole number
+    /// of pixels of the network's input, drawn uniformly in `[-k, k]` on each axis, the
+    /// border repeating into the uncovered strip (0: none; validation batches and the
+    /// policy at run time never move). The random shift of DrQ (Kostrikov et al. 2020)
+    /// and robomimic's crop randomiser: with a fixed camera, a network can fit the
+    /// demonstrations by reading a few exact pixels, and this makes it read the parts'
+    /// places relative to each other instead.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub image_shift_px: usize,
+}
+
+fn is_zero(k: &usize) -> bool {
+    *k == 0
 }
 
 /// How the learning rate changes over a training run.
@@ -173,6 +186,7 @@ impl TrainConfig {
             history_noise_m: 0.0,
             history_noise_past_only: false,
             history_dropout: 0.0,
+            image_shift_px: 0,
             scaled_control_loss: false,
             schedule: Schedule::Constant,
         }
@@ -198,6 +212,15 @@ impl TrainConfig {
         }
         if !EMA_DECAY_RANGE.contains(&self.ema_decay) {
             return bad("the weight average's decay must be in [0, 1)");
+        }
+        let (w, h) = self.network.input_size();
+        if self.image_shift_px > w.min(h) / 4 {
+            return bad(&format!(
+                "the image shift may be at most a quarter of the {w}x{h} input frame's \
+                 shorter side ({} pixels), got {}",
+                w.min(h) / 4,
+                self.image_shift_px
+            ));
         }
         if self.validate_every == 0 || self.checkpoint_every == 0 {
             return bad("validate and checkpoint intervals must be at least 1 step");
@@ -505,8 +528,9 @@ impl TrainingData {
             vec![(Vec::new(), Vec::new()); self.heads.len()];
         for &i in indices {
             let e = &self.examples[i];
+            let shift = perturb.as_mut().map_or((0, 0), Perturbation::image_shift);
             e.frame
-                .push_normalised(&self.normalizer, &mut rgb, &mut depth);
+                .push_normalised_shifted(&self.normalizer, shift, &mut rgb, &mut depth);
             let mut history = e.points.map(f64::from);
             if let Some(p) = perturb.as_mut() {
                 p.apply(&mut history);
@@ -577,9 +601,23 @@ pub struct Perturbation<'a> {
     pub noise_past_only: bool,
     /// The share of samples whose past ticks become `p_t` ([`TrainConfig::history_dropout`]).
     pub dropout: f64,
+    /// The frames move by up to this many pixels on each axis ([`TrainConfig::image_shift_px`]).
+    pub image_shift_px: usize,
 }
 
 impl Perturbation<'_> {
+    /// One sample's frame shift `(dx, dy)`, each uniform in `[-k, k]`: no draw when
+    /// the shift is off, so a run without it draws the history noise it drew before.
+    fn image_shift(&mut self) -> (isize, isize) {
+        if self.image_shift_px == 0 {
+            return (0, 0);
+        }
+        let k = self.image_shift_px as i64;
+        let dx = self.rng.random_range(-k..=k);
+        let dy = self.rng.random_range(-k..=k);
+        (dx as isize, dy as isize)
+    }
+
     /// Perturbs one history `p_{t-4:t}` (newest first): no draw is made for a part that
     /// is off, so a run without dropout draws the noise it drew before the dropout existed.
     fn apply(&mut self, history: &mut [f64; GRIPPER_HISTORY_LEN]) {
@@ -955,12 +993,15 @@ impl Trainer {
             self.config.batch,
         );
         let mut rng = noise_rng(self.config.seed, self.step);
-        let perturb = (self.config.history_noise_m > 0.0 || self.config.history_dropout > 0.0)
+        let perturb = (self.config.history_noise_m > 0.0
+            || self.config.history_dropout > 0.0
+            || self.config.image_shift_px > 0)
             .then_some(Perturbation {
                 rng: &mut rng,
                 noise_m: self.config.history_noise_m,
                 noise_past_only: self.config.history_noise_past_only,
                 dropout: self.config.history_dropout,
+                image_shift_px: self.config.image_shift_px,
             });
         let batch = self.data.batch_perturbed(&idx, &train_device, perturb);
         let (loss, report) = batch_loss(&self.network, &self.data.heads, &self.config.loss, batch);
@@ -1335,6 +1376,7 @@ mod tests {
             noise_m: 0.02,
             noise_past_only: past_only,
             dropout: 0.0,
+            image_shift_px: 0,
         }
     }
 
@@ -1387,6 +1429,7 @@ mod tests {
                     noise_m: 0.0,
                     noise_past_only: false,
                     dropout,
+                    image_shift_px: 0,
                 }),
             ))
         };
@@ -1419,6 +1462,114 @@ mod tests {
             (150..=250).contains(&stood),
             "{stood} of {rows} rows stood still"
         );
+    }
+
+    #[test]
+    fn the_image_shift_moves_colour_and_depth_together_and_repeats_the_border() {
+        // A 4x3 frame whose every colour byte and depth is its own.
+        let (w, h) = (4usize, 3usize);
+        let mut data = tiny_data();
+        for (k, e) in data.examples.iter_mut().enumerate() {
+            e.frame = InputFrame {
+                width: w,
+                height: h,
+                rgb: (0..3 * w * h).map(|i| (i + 50 * k) as u8).collect(),
+                depth: (0..w * h).map(|i| 1.0 + 0.01 * i as f32).collect(),
+            };
+        }
+        let device = Device::flex();
+        let frames = |batch: Batch| {
+            let rgb = batch
+                .inputs
+                .rgb
+                .into_data()
+                .as_slice::<f32>()
+                .unwrap()
+                .to_vec();
+            let depth = batch
+                .inputs
+                .depth
+                .into_data()
+                .as_slice::<f32>()
+                .unwrap()
+                .to_vec();
+            (rgb, depth)
+        };
+        let (clean_rgb, clean_depth) = frames(data.batch(&[0, 1], &device));
+        // The frame of row `r` moved by (dx, dy), clamped to the frame's edge.
+        let moved = |r: usize, dx: isize, dy: isize| {
+            let at = |x: usize, y: usize| {
+                let sx = (x as isize - dx).clamp(0, w as isize - 1) as usize;
+                let sy = (y as isize - dy).clamp(0, h as isize - 1) as usize;
+                sy * w + sx
+            };
+            let rgb: Vec<f32> = (0..3)
+                .flat_map(|c| (0..h).flat_map(move |y| (0..w).map(move |x| (c, x, y))))
+                .map(|(c, x, y)| clean_rgb[r * 3 * w * h + c * w * h + at(x, y)])
+                .collect();
+            let depth: Vec<f32> = (0..h)
+                .flat_map(|y| (0..w).map(move |x| (x, y)))
+                .map(|(x, y)| clean_depth[r * w * h + at(x, y)])
+                .collect();
+            (rgb, depth)
+        };
+        let mut rng = noise_rng(3, 9);
+        let mut seen = std::collections::BTreeSet::new();
+        for _ in 0..100 {
+            let (rgb, depth) = frames(data.batch_perturbed(
+                &[0, 1],
+                &device,
+                Some(Perturbation {
+                    rng: &mut rng,
+                    noise_m: 0.0,
+                    noise_past_only: false,
+                    dropout: 0.0,
+                    image_shift_px: 1,
+                }),
+            ));
+            for r in 0..2 {
+                let row = (
+                    rgb[r * 3 * w * h..(r + 1) * 3 * w * h].to_vec(),
+                    depth[r * w * h..(r + 1) * w * h].to_vec(),
+                );
+                // Each row is its frame moved by one shift within a pixel, colour and
+                // depth by the same one.
+                let shift = (-1..=1)
+                    .flat_map(|dx| (-1..=1).map(move |dy| (dx, dy)))
+                    .find(|&(dx, dy)| moved(r, dx, dy) == row);
+                let Some(shift) = shift else {
+                    panic!("row {r} is no shift of its frame: {row:?}");
+                };
+                seen.insert(shift);
+            }
+        }
+        // Every shift in [-1, 1] on both axes happens, the still one among them.
+        assert_eq!(seen.len(), 9, "{seen:?}");
+        // A moved frame's uncovered column repeats the border: moved right by one, the
+        // first two columns are the frame's first.
+        let (rgb, _) = moved(0, 1, 0);
+        assert_eq!(rgb[0], rgb[1]);
+        assert_eq!(rgb[0], clean_rgb[0]);
+        // Off, the batch is the clean one.
+        let off = frames(data.batch_perturbed(
+            &[0, 1],
+            &device,
+            Some(Perturbation {
+                rng: &mut noise_rng(3, 9),
+                noise_m: 0.0,
+                noise_past_only: false,
+                dropout: 0.0,
+                image_shift_px: 0,
+            }),
+        ));
+        assert_eq!(off, (clean_rgb.clone(), clean_depth.clone()));
+        // A shift of a quarter of the input's shorter side or more is refused, naming it.
+        let mut config = TrainConfig::new(NetworkConfig::small());
+        config.image_shift_px = 16;
+        let e = config.validate().unwrap_err().to_string();
+        assert!(e.contains("image shift") && e.contains("80x60"), "{e}");
+        config.image_shift_px = 15;
+        assert!(config.validate().is_ok());
     }
 
     #[test]

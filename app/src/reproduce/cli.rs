@@ -90,6 +90,10 @@ pub struct ReproduceArgs {
     /// spread in the demonstrations (the paper's: m/s and rad/s as they are).
     #[arg(long)]
     pub scaled_control_loss: bool,
+    /// Each training sample's frame moves by up to this many pixels of the network's
+    /// input on each axis, the border repeating (0: none, the paper's).
+    #[arg(long, default_value_t = 0, value_name = "PIXELS")]
+    pub image_shift: usize,
     /// How the learning rate changes over each run: constant (the paper's) or cosine.
     #[arg(long, default_value = "constant")]
     pub lr_schedule: String,
@@ -195,7 +199,7 @@ impl ReproduceCli {
                         "--steps, --select-every, --select-episodes, --episodes and --max-demos must be at least 1"
                     );
                 }
-                vril_learn::policy::NetworkConfig::named(&common.config)?;
+                let network = vril_learn::policy::NetworkConfig::named(&common.config)?;
                 let mut recipe = super::Recipe::new(&common.config, &common.device);
                 recipe.test_first_seed = common.seed * 100_000;
                 recipe.steps = common.steps;
@@ -206,6 +210,7 @@ impl ReproduceCli {
                 recipe.history_noise_past_only = common.history_noise_past_only;
                 recipe.history_dropout = crate::cli::history_dropout(common.history_dropout)?;
                 recipe.scaled_control_loss = common.scaled_control_loss;
+                recipe.image_shift_px = crate::cli::image_shift(common.image_shift, &network)?;
                 recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
                 recipe.gripper_input = common.gripper_input;
                 (recipe.learned_temperature, recipe.temperature_per_point) =

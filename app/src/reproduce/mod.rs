@@ -145,6 +145,9 @@ pub struct Recipe {
     /// Each dimension of the control loss in units of its spread.
     #[serde(default)]
     pub scaled_control_loss: bool,
+    /// Each training frame moves by up to this many input pixels on each axis.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub image_shift_px: usize,
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
@@ -182,6 +185,7 @@ impl Recipe {
             history_noise_past_only: q.history_noise_past_only,
             history_dropout: q.history_dropout,
             scaled_control_loss: q.scaled_control_loss,
+            image_shift_px: q.image_shift_px,
             gripper_input: q.gripper_input,
             learned_temperature: q.learned_temperature,
             temperature_per_point: q.temperature_per_point,
@@ -229,6 +233,9 @@ impl Recipe {
                 self.history_dropout.to_string(),
             ]);
         }
+        if self.image_shift_px > 0 {
+            a.extend(["--image-shift".to_owned(), self.image_shift_px.to_string()]);
+        }
         if self.learned_temperature {
             a.push("--learned-temperature".to_owned());
             if self.temperature_per_point {
@@ -246,6 +253,10 @@ impl Recipe {
             ..self.clone()
         }
     }
+}
+
+fn is_zero(k: &usize) -> bool {
+    *k == 0
 }
 
 /// One row to run: which task, how many demonstrations, auxiliary losses on or off.
@@ -369,6 +380,7 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.history_noise_past_only = recipe.history_noise_past_only;
     config.history_dropout = recipe.history_dropout;
     config.scaled_control_loss = recipe.scaled_control_loss;
+    config.image_shift_px = recipe.image_shift_px;
     config.gripper_input = recipe.gripper_input;
     config.learned_temperature = recipe.learned_temperature;
     config.temperature_per_point = recipe.temperature_per_point;

@@ -190,13 +190,48 @@ impl InputFrame {
     /// Appends the normalised colour (`x / 255 - 0.5`) to `rgb` and depth to `depth`.
     pub fn push_normalised(&self, n: &Normalizer, rgb: &mut Vec<f32>, depth: &mut Vec<f32>) {
         rgb.extend(self.rgb.iter().map(|&c| f32::from(c) / 255.0 - 0.5));
-        depth.extend(self.depth.iter().map(|&d| {
-            if d > 0.0 {
-                (d - n.depth_mean) / n.depth_std
-            } else {
-                0.0
+        depth.extend(self.depth.iter().map(|&d| normalised_depth(n, d)));
+    }
+
+    /// [`Self::push_normalised`] of the frame moved by `(dx, dy)` pixels (right and
+    /// down): the pixel at `(x, y)` is the frame's at `(x - dx, y - dy)`, clamped to the
+    /// frame, so the border rows and columns repeat into the uncovered strip (the
+    /// replicate-padded random shift of DrQ and robomimic's crop randomiser). Colour and
+    /// depth move together.
+    pub fn push_normalised_shifted(
+        &self,
+        n: &Normalizer,
+        (dx, dy): (isize, isize),
+        rgb: &mut Vec<f32>,
+        depth: &mut Vec<f32>,
+    ) {
+        if (dx, dy) == (0, 0) {
+            return self.push_normalised(n, rgb, depth);
+        }
+        let (w, h) = (self.width, self.height);
+        let source = |x: usize, y: usize| {
+            let sx = (x as isize - dx).clamp(0, w as isize - 1) as usize;
+            let sy = (y as isize - dy).clamp(0, h as isize - 1) as usize;
+            sy * w + sx
+        };
+        for c in 0..3 {
+            let plane = &self.rgb[c * w * h..(c + 1) * w * h];
+            for y in 0..h {
+                rgb.extend((0..w).map(|x| f32::from(plane[source(x, y)]) / 255.0 - 0.5));
             }
-        }));
+        }
+        for y in 0..h {
+            depth.extend((0..w).map(|x| normalised_depth(n, self.depth[source(x, y)])));
+        }
+    }
+}
+
+/// A depth (m) as the network reads it: standardised, 0 where nothing was measured.
+fn normalised_depth(n: &Normalizer, d: f32) -> f32 {
+    if d > 0.0 {
+        (d - n.depth_mean) / n.depth_std
+    } else {
+        0.0
     }
 }
 
