@@ -192,6 +192,20 @@ fn typical_failures_are_detected_when_provoked() {
             Box::new(|_| {}),
         ),
         (
+            TaskName::GraspPlaceX2,
+            "failed to grasp the first fruit",
+            Box::new(|_| {}),
+        ),
+        (
+            TaskName::GraspPlaceX2,
+            // Carried 10 cm from its start, but 10 cm short of its point.
+            "a fruit rolled away",
+            Box::new(|ep| {
+                let o = ep.pose_of("orange").unwrap().translation;
+                place(ep, "orange", o.x, o.y + 0.10, o.z, 0.0);
+            }),
+        ),
+        (
             TaskName::GraspDropPush,
             "toppled the bowl",
             Box::new(|ep| {

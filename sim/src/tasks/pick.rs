@@ -48,6 +48,7 @@ const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
         "failed to grasp the second fruit",
         "a fruit rolled away",
         "paused between the placements",
+        "failed to grasp the first fruit",
     ],
     train_states: Some(1),
     test_states: None,
@@ -534,10 +535,15 @@ fn evaluate_grasp_place_x2(ep: &mut Episode) -> Result<Outcome, SimError> {
         detail.push(format!("{role} {:.1} cm from its point", d * 100.0));
         if d > X2_PLACED_M {
             ok = false;
-            if role == "apple" && planar_distance(&p, &start) < 0.03 {
+            // A fruit still where it started was never carried: that is no roll.
+            if planar_distance(&p, &start) < 0.03 {
                 failures.push(Failure {
-                    name: "failed to grasp the second fruit",
-                    detail: "apple never moved".into(),
+                    name: if role == "apple" {
+                        "failed to grasp the second fruit"
+                    } else {
+                        "failed to grasp the first fruit"
+                    },
+                    detail: format!("{role} never moved"),
                 });
             } else {
                 failures.push(Failure {
