@@ -63,6 +63,11 @@ pub struct ReproduceArgs {
     /// Another set of test states: the evaluation's seeds start at SEED x 100000.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Seeds each row's network, its batches, the history noise and the validation
+    /// split (the demonstrations and the test states keep theirs): another training
+    /// run of the same recipe on the same data.
+    #[arg(long, default_value_t = 0)]
+    pub train_seed: u64,
     /// Training steps (the recipe's; change it for every row or for none).
     #[arg(long, default_value_t = super::TABLE_STEPS)]
     pub steps: u64,
@@ -203,6 +208,7 @@ impl ReproduceCli {
                 let mut recipe = super::Recipe::new(&common.config, &common.device);
                 recipe.test_first_seed = common.seed * 100_000;
                 recipe.steps = common.steps;
+                recipe.train_seed = common.train_seed;
                 recipe.select_every = common.select_every;
                 recipe.select_episodes = common.select_episodes;
                 recipe.eval_episodes = common.episodes;

@@ -198,9 +198,8 @@ impl Recipe {
 }
 
 impl Recipe {
-    /// The `vril reproduce` flags that give this recipe (the history noise and the
-    /// training seed have no flag: they are the quickstart's), for the jobs of a Slurm
-    /// reproduction.
+    /// The `vril reproduce` flags that give this recipe (the history noise has no flag:
+    /// it is the quickstart's), for the jobs of a Slurm reproduction.
     pub fn cli_args(&self) -> Vec<String> {
         let mut a: Vec<String> = [
             ("--config", self.network.clone()),
@@ -211,6 +210,7 @@ impl Recipe {
             ("--episodes", self.eval_episodes.to_string()),
             ("--seed", (self.test_first_seed / 100_000).to_string()),
             ("--lr-schedule", self.schedule.name().to_owned()),
+            ("--train-seed", self.train_seed.to_string()),
         ]
         .into_iter()
         .flat_map(|(k, v)| [k.to_owned(), v])
