@@ -46,13 +46,13 @@ pub fn image_shift(
     px: usize,
     network: &vril_learn::policy::NetworkConfig,
 ) -> anyhow::Result<usize> {
-    let (w, h) = network.input_size();
-    if px > w.min(h) / 4 {
+    if px > network.max_image_shift_px() {
+        let (w, h) = network.input_size();
         anyhow::bail!(
             "--image-shift {px}: the {} network's input is {w}x{h}, so the shift may be at \
              most {} pixels (a quarter of its shorter side)",
             network.name,
-            w.min(h) / 4
+            network.max_image_shift_px()
         );
     }
     Ok(px)

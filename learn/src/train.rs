@@ -213,12 +213,12 @@ impl TrainConfig {
         if !EMA_DECAY_RANGE.contains(&self.ema_decay) {
             return bad("the weight average's decay must be in [0, 1)");
         }
-        let (w, h) = self.network.input_size();
-        if self.image_shift_px > w.min(h) / 4 {
+        if self.image_shift_px > self.network.max_image_shift_px() {
+            let (w, h) = self.network.input_size();
             return bad(&format!(
                 "the image shift may be at most a quarter of the {w}x{h} input frame's \
                  shorter side ({} pixels), got {}",
-                w.min(h) / 4,
+                self.network.max_image_shift_px(),
                 self.image_shift_px
             ));
         }
@@ -1478,23 +1478,8 @@ mod tests {
             };
         }
         let device = Device::flex();
-        let frames = |batch: Batch| {
-            let rgb = batch
-                .inputs
-                .rgb
-                .into_data()
-                .as_slice::<f32>()
-                .unwrap()
-                .to_vec();
-            let depth = batch
-                .inputs
-                .depth
-                .into_data()
-                .as_slice::<f32>()
-                .unwrap()
-                .to_vec();
-            (rgb, depth)
-        };
+        let floats = |t: Tensor<4>| t.into_data().as_slice::<f32>().unwrap().to_vec();
+        let frames = |batch: Batch| (floats(batch.inputs.rgb), floats(batch.inputs.depth));
         let (clean_rgb, clean_depth) = frames(data.batch(&[0, 1], &device));
         // The frame of row `r` moved by (dx, dy), clamped to the frame's edge.
         let moved = |r: usize, dx: isize, dy: isize| {

@@ -190,6 +190,14 @@ impl NetworkConfig {
         )
     }
 
+    /// The most pixels a training frame may move on each axis
+    /// ([`crate::train::TrainConfig::image_shift_px`]): a quarter of the input frame's
+    /// shorter side.
+    pub fn max_image_shift_px(&self) -> usize {
+        let (w, h) = self.input_size();
+        w.min(h) / 4
+    }
+
     /// Checks that the layers fit the frame.
     pub fn validate(&self) -> Result<(), LearnError> {
         let bad = |m: &str| {
