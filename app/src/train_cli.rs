@@ -83,6 +83,8 @@ pub struct TrainSummary {
     pub seconds: f64,
     /// Optimiser steps a second in this run.
     pub steps_per_s: f64,
+    /// Where it trained: the weights depend on the CPU's vector level (`simd`).
+    pub machine: crate::machine::Machine,
 }
 
 impl TrainSummary {
@@ -90,7 +92,7 @@ impl TrainSummary {
     pub fn report(&self) -> String {
         let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.4}"));
         format!(
-            "trained {} ({} config) for {} steps{} on {} episodes ({} samples), validated on {} episodes ({} samples)\nvalidation loss {} -> {} in {:.1} min ({:.2} steps/s); model {}\n",
+            "trained {} ({} config) for {} steps{} on {} episodes ({} samples), validated on {} episodes ({} samples)\nvalidation loss {} -> {} in {:.1} min ({:.2} steps/s); model {}\nmachine: {}\n",
             self.task,
             self.config,
             self.steps,
@@ -107,7 +109,8 @@ impl TrainSummary {
             f(self.validation_loss),
             self.seconds / 60.0,
             self.steps_per_s,
-            self.model
+            self.model,
+            self.machine.line()
         )
     }
 }
@@ -313,6 +316,7 @@ pub fn train_with(
             } else {
                 0.0
             },
+            machine: crate::machine::Machine::detect(),
         },
         policy,
     ))

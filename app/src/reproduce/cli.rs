@@ -102,6 +102,10 @@ pub struct ReproduceArgs {
     /// How the learning rate changes over each run: constant (the paper's) or cosine.
     #[arg(long, default_value = "constant")]
     pub lr_schedule: String,
+    /// Each row's policy is an exponential moving average of its trained weights with
+    /// this decay per step (0: the trained weights themselves, the paper's).
+    #[arg(long, default_value_t = 0.0)]
+    pub ema_decay: f64,
     /// The control head also reads whether the gripper is closed.
     #[arg(long)]
     pub gripper_input: bool,
@@ -148,6 +152,45 @@ pub struct ReproduceArgs {
     pub json: bool,
 }
 
+impl ReproduceArgs {
+    /// The recipe these flags give, each flag checked against its range (naming it).
+    pub fn recipe(&self) -> anyhow::Result<super::Recipe> {
+        if !(0..=10_000).contains(&self.seed) {
+            anyhow::bail!("--seed must be between 0 and 10000, got {}", self.seed);
+        }
+        if !(1..=10_000_000).contains(&self.steps)
+            || self.select_every == 0
+            || !(1..=100_000).contains(&self.select_episodes)
+            || !(1..=100_000).contains(&self.episodes)
+            || self.max_demos == Some(0)
+        {
+            anyhow::bail!(
+                "--steps, --select-every, --select-episodes, --episodes and --max-demos must be at least 1"
+            );
+        }
+        let network = vril_learn::policy::NetworkConfig::named(&self.config)?;
+        let mut recipe = super::Recipe::new(&self.config, &self.device);
+        recipe.test_first_seed = self.seed * 100_000;
+        recipe.steps = self.steps;
+        recipe.train_seed = self.train_seed;
+        recipe.select_every = self.select_every;
+        recipe.select_episodes = self.select_episodes;
+        recipe.eval_episodes = self.episodes;
+        recipe.max_demos = self.max_demos;
+        recipe.history_noise_past_only = self.history_noise_past_only;
+        recipe.history_dropout = crate::cli::history_dropout(self.history_dropout)?;
+        recipe.scaled_control_loss = self.scaled_control_loss;
+        recipe.image_shift_px = crate::cli::image_shift(self.image_shift, &network)?;
+        crate::cli::check_average_and_noise(self.ema_decay, recipe.history_noise_m)?;
+        recipe.ema_decay = self.ema_decay;
+        recipe.schedule = vril_learn::train::Schedule::parse(&self.lr_schedule)?;
+        recipe.gripper_input = self.gripper_input;
+        (recipe.learned_temperature, recipe.temperature_per_point) =
+            crate::cli::learned_temperature(self.learned_temperature.as_deref())?;
+        Ok(recipe)
+    }
+}
+
 /// The paper's result tables in simulation, one recipe for every task: each row is
 /// the quickstart's pipeline (scripted demonstrations, training, snapshot choice,
 /// test evaluation). Every stage resumes; finished rows are not run again.
@@ -191,36 +234,7 @@ impl ReproduceCli {
                         return Ok(());
                     }
                 };
-                if !(0..=10_000).contains(&common.seed) {
-                    anyhow::bail!("--seed must be between 0 and 10000, got {}", common.seed);
-                }
-                if !(1..=10_000_000).contains(&common.steps)
-                    || common.select_every == 0
-                    || !(1..=100_000).contains(&common.select_episodes)
-                    || !(1..=100_000).contains(&common.episodes)
-                    || common.max_demos == Some(0)
-                {
-                    anyhow::bail!(
-                        "--steps, --select-every, --select-episodes, --episodes and --max-demos must be at least 1"
-                    );
-                }
-                let network = vril_learn::policy::NetworkConfig::named(&common.config)?;
-                let mut recipe = super::Recipe::new(&common.config, &common.device);
-                recipe.test_first_seed = common.seed * 100_000;
-                recipe.steps = common.steps;
-                recipe.train_seed = common.train_seed;
-                recipe.select_every = common.select_every;
-                recipe.select_episodes = common.select_episodes;
-                recipe.eval_episodes = common.episodes;
-                recipe.max_demos = common.max_demos;
-                recipe.history_noise_past_only = common.history_noise_past_only;
-                recipe.history_dropout = crate::cli::history_dropout(common.history_dropout)?;
-                recipe.scaled_control_loss = common.scaled_control_loss;
-                recipe.image_shift_px = crate::cli::image_shift(common.image_shift, &network)?;
-                recipe.schedule = vril_learn::train::Schedule::parse(&common.lr_schedule)?;
-                recipe.gripper_input = common.gripper_input;
-                (recipe.learned_temperature, recipe.temperature_per_point) =
-                    crate::cli::learned_temperature(common.learned_temperature.as_deref())?;
+                let recipe = common.recipe()?;
                 if common.slurm {
                     for (flag, n) in [
                         ("--demo-shards", common.demo_shards),
@@ -284,5 +298,77 @@ impl ReproduceCli {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(subcommand)]
+        what: super::ReproduceCommand,
+    }
+
+    /// What a Slurm job runs is the recipe as flags (`Recipe::cli_args`): read back, they
+    /// must give the recipe they came from, or the jobs train another recipe.
+    #[test]
+    fn a_recipe_passed_on_as_flags_reads_back_as_the_same_recipe() {
+        let mut r = crate::reproduce::Recipe::new("small", "flex");
+        r.steps = 1234;
+        r.select_every = 100;
+        r.select_episodes = 7;
+        r.eval_episodes = 60;
+        r.test_first_seed = 300_000;
+        r.train_seed = 2;
+        r.max_demos = Some(9);
+        r.history_noise_past_only = true;
+        r.history_dropout = 0.25;
+        r.scaled_control_loss = true;
+        r.image_shift_px = 2;
+        r.ema_decay = 0.999;
+        r.schedule = vril_learn::train::Schedule::Cosine;
+        r.gripper_input = true;
+        r.learned_temperature = true;
+        r.temperature_per_point = true;
+        // Every field, so that a new one cannot be left out of this test (or of the flags)
+        // without the compiler saying so; the history noise is the quickstart's, no flag.
+        let crate::reproduce::Recipe {
+            network: _,
+            device: _,
+            steps: _,
+            select_every: _,
+            select_episodes: _,
+            eval_episodes: _,
+            history_noise_m: _,
+            history_noise_past_only: _,
+            history_dropout: _,
+            scaled_control_loss: _,
+            image_shift_px: _,
+            ema_decay: _,
+            gripper_input: _,
+            learned_temperature: _,
+            temperature_per_point: _,
+            schedule: _,
+            train_seed: _,
+            test_first_seed: _,
+            max_demos: _,
+        } = &r;
+        let args = ["vril", "table3"]
+            .into_iter()
+            .map(String::from)
+            .chain(r.cli_args());
+        let parsed = Cli::try_parse_from(args).expect("the recipe's flags parse");
+        let super::ReproduceCommand::Table3 { common } = parsed.what else {
+            panic!("parsed as another command");
+        };
+        assert_eq!(common.recipe().expect("a valid recipe"), r);
+        let parsed = Cli::try_parse_from(["vril", "table3", "--ema-decay", "1.5"]).expect("parses");
+        let super::ReproduceCommand::Table3 { common } = parsed.what else {
+            panic!("parsed as another command");
+        };
+        let err = common.recipe().expect_err("a decay out of range");
+        assert_eq!(err.to_string(), "--ema-decay must be in [0, 1), got 1.5");
     }
 }

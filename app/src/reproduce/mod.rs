@@ -148,6 +148,10 @@ pub struct Recipe {
     /// Each training frame moves by up to this many input pixels on each axis.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub image_shift_px: usize,
+    /// The policy is an exponential moving average of the trained weights with this
+    /// decay per step (0: the trained weights themselves).
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub ema_decay: f64,
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
@@ -186,6 +190,7 @@ impl Recipe {
             history_dropout: q.history_dropout,
             scaled_control_loss: q.scaled_control_loss,
             image_shift_px: q.image_shift_px,
+            ema_decay: q.ema_decay,
             gripper_input: q.gripper_input,
             learned_temperature: q.learned_temperature,
             temperature_per_point: q.temperature_per_point,
@@ -236,6 +241,9 @@ impl Recipe {
         if self.image_shift_px > 0 {
             a.extend(["--image-shift".to_owned(), self.image_shift_px.to_string()]);
         }
+        if self.ema_decay > 0.0 {
+            a.extend(["--ema-decay".to_owned(), self.ema_decay.to_string()]);
+        }
         if self.learned_temperature {
             a.push("--learned-temperature".to_owned());
             if self.temperature_per_point {
@@ -257,6 +265,11 @@ impl Recipe {
 
 fn is_zero(k: &usize) -> bool {
     *k == 0
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if takes a reference
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// One row to run: which task, how many demonstrations, auxiliary losses on or off.
@@ -381,6 +394,7 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.history_dropout = recipe.history_dropout;
     config.scaled_control_loss = recipe.scaled_control_loss;
     config.image_shift_px = recipe.image_shift_px;
+    config.ema_decay = recipe.ema_decay;
     config.gripper_input = recipe.gripper_input;
     config.learned_temperature = recipe.learned_temperature;
     config.temperature_per_point = recipe.temperature_per_point;
