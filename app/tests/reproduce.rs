@@ -26,10 +26,15 @@ const SMALL: [&str; 10] = [
 ];
 
 fn table1(out: &Path, task: &str) -> serde_json::Value {
+    table1_with(out, task, &[])
+}
+
+fn table1_with(out: &Path, task: &str, extra: &[&str]) -> serde_json::Value {
     let o = vril()
         .args(["reproduce", "table1", "--task", task, "--json", "--out"])
         .arg(out)
         .args(SMALL)
+        .args(extra)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -196,6 +201,76 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
     assert_eq!(replaced["grasping"], remeasured);
     assert_eq!(replaced["reaching"], all["reaching"]);
     for d in [a, b, joined, only_a, rejoined, again] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+/// Another training run of a row (`--train-seed`) lives beside the first and pools with
+/// it: the table's row sums their test episodes and keeps each run's own row, a written
+/// table joins back to the same rows, and `--replace` replaces a key's every run.
+#[test]
+fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
+    let out = common::temp_dir("reproduce", "seeds");
+    let zero = table1(&out, "reaching");
+    let both = table1_with(&out, "reaching", &["--train-seed", "1"]);
+    assert!(out.join("table1/reaching/row.json").exists());
+    assert!(out.join("table1/reaching-seed1/row.json").exists());
+    let row = &both["reaching"];
+    let runs = row["replicates"].as_array().expect("the runs it pools");
+    assert_eq!(runs.len(), 2, "{row}");
+    assert_eq!(runs[0], zero["reaching"], "the first run's row is kept as it was");
+    assert_eq!(runs[1]["recipe"]["train_seed"], 1);
+    let k = |r: &serde_json::Value| r["successes"].as_u64().unwrap();
+    assert_eq!(k(row), k(&runs[0]) + k(&runs[1]));
+    assert_eq!(row["episodes"], 4);
+    let rate = row["success_rate"].as_f64().unwrap();
+    assert!((rate - k(row) as f64 / 4.0).abs() < 1e-12, "{row}");
+    assert_eq!(read_json(&out.join("table1.json")), both);
+    let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    assert!(
+        md.contains(&format!("| {}/4 ({}+{}) |", k(row), k(&runs[0]), k(&runs[1])))
+            && md.contains("reaching (training seed 1): `"),
+        "{md}"
+    );
+
+    // A written table holds the runs, so it joins back to the same pooled row; the
+    // same run found twice is refused.
+    let joined = common::temp_dir("reproduce", "seeds-joined");
+    let o = vril()
+        .args(["reproduce", "report", "--out"])
+        .arg(&joined)
+        .arg(out.join("table1.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read_json(&joined.join("table1.json")), both);
+    let err = failure(
+        vril()
+            .args(["reproduce", "report", "--out"])
+            .arg(&joined)
+            .arg(out.join("table1.json"))
+            .arg(&out),
+    );
+    assert!(err.contains("reaching") && err.contains("remove one"), "{err}");
+    // --replace: the newer rows of a key take the place of every run of that key.
+    let again = common::temp_dir("reproduce", "seeds-again");
+    std::fs::create_dir_all(&again).unwrap();
+    std::fs::write(
+        again.join("table1.json"),
+        serde_json::to_vec(&serde_json::json!({ "reaching": zero["reaching"] })).unwrap(),
+    )
+    .unwrap();
+    let o = vril()
+        .args(["reproduce", "report", "--out"])
+        .arg(&joined)
+        .arg(out.join("table1.json"))
+        .arg("--replace")
+        .arg(again.join("table1.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read_json(&joined.join("table1.json"))["reaching"], zero["reaching"]);
+    for d in [out, joined, again] {
         std::fs::remove_dir_all(d).unwrap();
     }
 }

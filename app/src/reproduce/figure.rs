@@ -90,6 +90,10 @@ pub fn draw(t: &TableReport) -> (u32, u32, Vec<u8>) {
     c.text(28, 38, "vril (95% Wilson)", INK);
     c.rect(260, 36, 262, 52, PAPER);
     c.text(272, 38, "paper", INK);
+    if t.rows.iter().any(|r| !r.replicates.is_empty()) {
+        c.rect(360, 42, 364, 46, VRIL);
+        c.text(372, 38, "each training run", INK);
+    }
     // Grid and axis labels.
     let plot_bottom = TOP + n * ROW_H;
     for k in 0..=10 {
@@ -127,6 +131,11 @@ pub fn draw(t: &TableReport) -> (u32, u32, Vec<u8>) {
         c.rect(hi - 1, y - 6, hi, y + 6, VRIL);
         let x = x_of(r.success_rate);
         c.rect(x - 5, y - 5, x + 5, y + 5, VRIL);
+        // A pooled row: each training run's own rate, a small square above the bar.
+        for run in &r.replicates {
+            let xr = x_of(run.success_rate);
+            c.rect(xr - 2, y - 12, xr + 2, y - 8, VRIL);
+        }
         let p = x_of(r.paper_rate);
         c.rect(p - 1, y - 11, p + 1, y + 11, PAPER);
         c.text(

@@ -344,9 +344,19 @@ pub fn plans(table: Table, tasks: &[TaskName]) -> Vec<Plan> {
     }
 }
 
-/// Where a row and its work live: `out/<table>/<key>/`.
-pub fn row_dir(out: &Path, plan: &Plan) -> PathBuf {
-    out.join(plan.table.as_str()).join(&plan.key)
+/// The name of a row's run: its key, with `-seedS` for a training seed S other than 0
+/// (another training run of the same row, which `vril reproduce report` pools with it).
+pub fn run_name(plan: &Plan, recipe: &Recipe) -> String {
+    if recipe.train_seed == 0 {
+        plan.key.clone()
+    } else {
+        format!("{}-seed{}", plan.key, recipe.train_seed)
+    }
+}
+
+/// Where a row and its work live: `out/<table>/<run name>/` ([`run_name`]).
+pub fn row_dir(out: &Path, plan: &Plan, recipe: &Recipe) -> PathBuf {
+    out.join(plan.table.as_str()).join(run_name(plan, recipe))
 }
 
 /// The demonstrations a row records: the paper's number, or `--max-demos` when less.
@@ -381,7 +391,7 @@ pub fn commit() -> String {
 
 /// The quickstart's configuration that runs `plan`'s row with `recipe` under `out`.
 pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> QuickstartConfig {
-    let dir = row_dir(out, plan);
+    let dir = row_dir(out, plan, recipe);
     let mut config = QuickstartConfig::new(dir, jobs);
     config.task = plan.task;
     config.demos = row_demos(plan, recipe);
@@ -416,7 +426,7 @@ pub fn run_row(
     command: &str,
     progress: bool,
 ) -> anyhow::Result<Row> {
-    let dir = row_dir(out, plan);
+    let dir = row_dir(out, plan, recipe);
     let saved = dir.join(ROW_FILE);
     if saved.exists() {
         let row = report::read_row(&saved)?;
@@ -496,6 +506,7 @@ fn row_of(plan: &Plan, recipe: &Recipe, s: &QuickstartSummary, command: &str, di
         commit: commit(),
         command: command.to_owned(),
         dir: dir.display().to_string(),
+        replicates: Vec::new(),
     }
 }
 
@@ -542,7 +553,7 @@ pub fn choose_rows(
     progress: bool,
 ) -> anyhow::Result<()> {
     for plan in chosen_plans(table, which)? {
-        if row_dir(out, &plan).join(ROW_FILE).exists() {
+        if row_dir(out, &plan, recipe).join(ROW_FILE).exists() {
             continue;
         }
         crate::quickstart::choose_policy(&row_config(out, &plan, recipe, jobs), progress)

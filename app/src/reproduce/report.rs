@@ -69,6 +69,12 @@ pub struct Row {
     pub command: String,
     /// The row's directory (dataset, training, chosen model, test report).
     pub dir: String,
+    /// When this row pools several training runs (`--train-seed`), each run's own row,
+    /// by training seed; the pooled row's counts (successes, episodes, the rate, its
+    /// interval, failures, mean length) are their sums, and its other fields the first
+    /// run's. Empty for a row of one run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub replicates: Vec<Row>,
 }
 
 impl Row {
@@ -89,6 +95,36 @@ impl Row {
         }
     }
 
+    /// The training runs this row holds: itself, or the runs it pools.
+    pub fn runs(&self) -> &[Row] {
+        if self.replicates.is_empty() {
+            std::slice::from_ref(self)
+        } else {
+            &self.replicates
+        }
+    }
+
+    /// Each run's test successes, when the row pools several: ` (16+25+30)`.
+    fn per_run_successes(&self) -> String {
+        if self.replicates.is_empty() {
+            return String::new();
+        }
+        let k: Vec<String> = self.runs().iter().map(|r| r.successes.to_string()).collect();
+        format!(" ({})", k.join("+"))
+    }
+
+    /// The chosen step of each run.
+    fn chosen_steps(&self) -> String {
+        let steps: Vec<String> = self.runs().iter().map(|r| r.chosen_step.to_string()).collect();
+        steps.join(", ")
+    }
+
+    /// The mean training minutes of its runs.
+    fn training_minutes(&self) -> f64 {
+        let runs = self.runs();
+        runs.iter().map(|r| r.stage_minutes[1]).sum::<f64>() / runs.len() as f64
+    }
+
     fn failures(&self) -> String {
         let mut parts: Vec<String> = self
             .failure_modes
@@ -104,6 +140,34 @@ impl Row {
             parts.join(", ")
         }
     }
+}
+
+/// One row pooled from the runs of one key with different training seeds (sorted by
+/// seed; at least one): the counts summed, the rest the first run's.
+fn pool(mut runs: Vec<Row>) -> Row {
+    runs.sort_by_key(|r| r.recipe.train_seed);
+    if runs.len() == 1 {
+        return runs.remove(0);
+    }
+    let mut row = runs[0].clone();
+    row.successes = runs.iter().map(|r| r.successes).sum();
+    row.episodes = runs.iter().map(|r| r.episodes).sum();
+    row.success_rate = row.successes as f64 / row.episodes.max(1) as f64;
+    row.wilson_95 = vril_sim::verdicts::wilson_95(row.successes, row.episodes);
+    row.unexplained_failures = runs.iter().map(|r| r.unexplained_failures).sum();
+    row.failure_modes = BTreeMap::new();
+    for r in &runs {
+        for (mode, n) in &r.failure_modes {
+            *row.failure_modes.entry(mode.clone()).or_default() += n;
+        }
+    }
+    row.test_mean_length_ticks = runs
+        .iter()
+        .map(|r| r.test_mean_length_ticks * r.episodes as f64)
+        .sum::<f64>()
+        / row.episodes.max(1) as f64;
+    row.replicates = runs;
+    row
 }
 
 /// Reads a finished row.
@@ -147,27 +211,41 @@ fn is_table_file(path: &Path, table: Table) -> bool {
         .is_some_and(|n| *n == *format!("{}.json", table.as_str()))
 }
 
-/// Every row of `table` found under `dirs`, by key, with where each was found. A key
-/// found twice is an error: which one to keep is a person's choice.
-fn gather(table: Table, dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<String, (PathBuf, Row)>> {
-    let mut found: BTreeMap<String, (PathBuf, Row)> = BTreeMap::new();
+/// Every run of `table` found under `dirs`, by key and training seed, with where each
+/// was found (a written table's pooled row gives its runs). A key found twice with one
+/// training seed is an error: which one to keep is a person's choice.
+fn gather(
+    table: Table,
+    dirs: &[PathBuf],
+) -> anyhow::Result<BTreeMap<(String, u64), (PathBuf, Row)>> {
+    let mut found: BTreeMap<(String, u64), (PathBuf, Row)> = BTreeMap::new();
     let mut add = |path: PathBuf, row: Row| -> anyhow::Result<()> {
-        if let Some((other, _)) = found.get(&row.key) {
+        let id = (row.key.clone(), row.recipe.train_seed);
+        if let Some((other, _)) = found.get(&id) {
             anyhow::bail!(
-                "{} is in {} and in {}: remove one, or give the newer with --replace",
+                "{}{} is in {} and in {}: remove one, or give the newer with --replace",
                 row.key,
+                if id.1 == 0 {
+                    String::new()
+                } else {
+                    format!(" (training seed {})", id.1)
+                },
                 other.display(),
                 path.display()
             );
         }
-        found.insert(row.key.clone(), (path, row));
+        found.insert(id, (path, row));
         Ok(())
     };
     for dir in dirs {
         if dir.is_file() {
             if is_table_file(dir, table) {
                 for row in read_table(dir)? {
-                    add(dir.clone(), row)?;
+                    for run in row.runs() {
+                        let mut run = run.clone();
+                        run.replicates.clear();
+                        add(dir.clone(), run)?;
+                    }
                 }
             }
             continue;
@@ -197,23 +275,31 @@ fn gather(table: Table, dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<String, (Pa
 
 /// The rows of `table` found under `dirs`: each a `vril reproduce --out` directory, a
 /// table's directory in it, or a table written by `vril reproduce report`
-/// (`tableN.json`, read for table N only). A key found twice is an error: which one to
+/// (`tableN.json`, read for table N only). Runs of one key with different training
+/// seeds pool into one row; a key found twice with one seed is an error: which one to
 /// keep is a person's choice.
 pub fn collect(table: Table, dirs: &[PathBuf]) -> anyhow::Result<TableReport> {
     collect_replacing(table, dirs, &[])
 }
 
-/// [`collect`], with the rows found under `newer` (rows measured again) in place of the
-/// rows of the same key under `dirs`.
+/// [`collect`], with the rows found under `newer` (rows measured again, each with
+/// every training seed it has there) in place of the rows of the same key under `dirs`.
 pub fn collect_replacing(
     table: Table,
     dirs: &[PathBuf],
     newer: &[PathBuf],
 ) -> anyhow::Result<TableReport> {
     let mut found = gather(table, dirs)?;
-    found.extend(gather(table, newer)?);
-    // One recipe: a table does not mix rows learnt another way.
-    let mut recipes = found.values().map(|(p, r)| (p, r.recipe.learning()));
+    let newer = gather(table, newer)?;
+    found.retain(|(key, _), _| !newer.keys().any(|(k, _)| k == key));
+    found.extend(newer);
+    // One recipe: a table does not mix rows learnt another way (a training seed is
+    // another run of the same recipe).
+    let same = |r: &Row| Recipe {
+        train_seed: 0,
+        ..r.recipe.learning()
+    };
+    let mut recipes = found.values().map(|(p, r)| (p, same(r)));
     if let Some((first_path, first)) = recipes.next()
         && let Some((path, _)) = recipes.find(|(_, r)| *r != first)
     {
@@ -223,19 +309,23 @@ pub fn collect_replacing(
             path.display()
         );
     }
+    let mut by_key: BTreeMap<String, Vec<(PathBuf, Row)>> = BTreeMap::new();
+    for ((key, _), run) in found {
+        by_key.entry(key).or_default().push(run);
+    }
     let mut rows = Vec::new();
     let mut missing = Vec::new();
     for plan in super::plans(table, &[]) {
-        match found.remove(&plan.key) {
-            Some((_, row)) => rows.push(row),
+        match by_key.remove(&plan.key) {
+            Some(runs) => rows.push(pool(runs.into_iter().map(|(_, r)| r).collect())),
             None => missing.push(plan.key),
         }
     }
     // Rows of keys the paper's table lacks (a bad edit) are refused, not dropped.
-    if let Some((key, (path, _))) = found.into_iter().next() {
+    if let Some((key, runs)) = by_key.into_iter().next() {
         anyhow::bail!(
             "{} holds a row {key} that {} has no place for",
-            path.display(),
+            runs.first().map_or_else(String::new, |(p, _)| p.display().to_string()),
             table.as_str()
         );
     }
@@ -284,7 +374,7 @@ impl TableReport {
                 s,
                 "{:<28} {:>7} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>6} {:>9.1}  {}",
                 r.label(),
-                format!("{}/{}", r.successes, r.episodes),
+                format!("{}/{}{}", r.successes, r.episodes, r.per_run_successes()),
                 pct(r.success_rate),
                 format!(
                     "{:.1}-{:.1} %",
@@ -303,8 +393,8 @@ impl TableReport {
                     r.demo_mean_length_ticks,
                     r.paper_length_ticks.map_or("-".into(), |m| m.to_string())
                 ),
-                r.chosen_step,
-                r.stage_minutes[1],
+                r.chosen_steps(),
+                r.training_minutes(),
                 r.failures()
             );
         }
@@ -322,10 +412,11 @@ impl TableReport {
         for r in &self.rows {
             let _ = writeln!(
                 s,
-                "| {} | {}/{} | {} ({:.1}-{:.1} %) | {} | {} ({}) | {:.1} ({}) | {:.0} ({}) | {} of {} | {:.1} | {} |",
+                "| {} | {}/{}{} | {} ({:.1}-{:.1} %) | {} | {} ({}) | {:.1} ({}) | {:.0} ({}) | {} of {} | {:.1} | {} |",
                 r.label(),
                 r.successes,
                 r.episodes,
+                r.per_run_successes(),
                 pct(r.success_rate),
                 100.0 * r.wilson_95[0],
                 100.0 * r.wilson_95[1],
@@ -336,21 +427,31 @@ impl TableReport {
                 r.paper_minutes.map_or("-".into(), |m| format!("{m:.1}")),
                 r.demo_mean_length_ticks,
                 r.paper_length_ticks.map_or("-".into(), |m| m.to_string()),
-                r.chosen_step,
+                r.chosen_steps(),
                 r.recipe.steps,
-                r.stage_minutes[1],
+                r.training_minutes(),
                 r.failures()
             );
         }
         if !self.missing.is_empty() {
             let _ = writeln!(s, "\nNot measured yet: {}.", self.missing.join(", "));
         }
+        if self.rows.iter().any(|r| !r.replicates.is_empty()) {
+            s += "\nA row with several training runs (`--train-seed`) gives their test \
+                  successes summed, each run's in brackets, and each run's chosen step; its \
+                  training minutes are their mean.\n";
+        }
         s += "\nEach row came from:\n\n";
-        for r in &self.rows {
+        for r in self.rows.iter().flat_map(Row::runs) {
             let _ = writeln!(
                 s,
-                "- {}: `{}` at commit {} on {} ({} network, {} steps, device {}, test seeds from {})",
+                "- {}{}: `{}` at commit {} on {} ({} network, {} steps, device {}, test seeds from {})",
                 r.key,
+                if r.recipe.train_seed == 0 {
+                    String::new()
+                } else {
+                    format!(" (training seed {})", r.recipe.train_seed)
+                },
                 r.command,
                 r.commit,
                 r.machine.line(),

@@ -159,23 +159,24 @@ pub fn jobs(
     let mut finished = Vec::new();
     let mut rows = Vec::new();
     for plan in plans {
-        let row = row_dir(out, plan);
+        let row = row_dir(out, plan, recipe);
+        let name = super::run_name(plan, recipe);
         if row.join(ROW_FILE).exists() {
-            finished.push(plan.key.clone());
+            finished.push(name);
             continue;
         }
         // One stage's job: its name, script path and log follow the stage and the row.
         let job = |stage: &str, log: PathBuf, array: Option<u64>, body: String, after| Job {
-            name: format!("{stage}-{}", plan.key),
+            name: format!("{stage}-{name}"),
             script: header(
-                &format!("{stage}-{}", plan.key),
+                &format!("{stage}-{name}"),
                 &log,
                 array,
                 matches!(stage, "choose" | "eval"),
                 opts,
             ) + &body,
             after,
-            path: scripts.join(format!("{}-{stage}.sh", plan.key)),
+            path: scripts.join(format!("{name}-{stage}.sh")),
             log,
         };
         let demos = row_demos(plan, recipe);
