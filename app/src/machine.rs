@@ -178,7 +178,8 @@ mod tests {
 
     #[test]
     fn a_machine_written_before_the_cpu_fields_reads_and_writes_back_unchanged() {
-        let old = r#"{"cpu":"AMD EPYC","cores":2,"memory_gib":23.5,"os":"linux 6.18.44","gpu":null}"#;
+        let old =
+            r#"{"cpu":"AMD EPYC","cores":2,"memory_gib":23.5,"os":"linux 6.18.44","gpu":null}"#;
         let m: Machine = serde_json::from_str(old).expect("an old report's machine");
         assert_eq!((m.cpu_id.as_deref(), m.simd.as_deref()), (None, None));
         assert_eq!(serde_json::to_string(&m).expect("serialises"), old);

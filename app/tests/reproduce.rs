@@ -218,7 +218,10 @@ fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
     let row = &both["reaching"];
     let runs = row["replicates"].as_array().expect("the runs it pools");
     assert_eq!(runs.len(), 2, "{row}");
-    assert_eq!(runs[0], zero["reaching"], "the first run's row is kept as it was");
+    assert_eq!(
+        runs[0], zero["reaching"],
+        "the first run's row is kept as it was"
+    );
     assert_eq!(runs[1]["recipe"]["train_seed"], 1);
     let k = |r: &serde_json::Value| r["successes"].as_u64().unwrap();
     assert_eq!(k(row), k(&runs[0]) + k(&runs[1]));
@@ -228,8 +231,12 @@ fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
     assert_eq!(read_json(&out.join("table1.json")), both);
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
     assert!(
-        md.contains(&format!("| {}/4 ({}+{}) |", k(row), k(&runs[0]), k(&runs[1])))
-            && md.contains("reaching (training seed 1): `"),
+        md.contains(&format!(
+            "| {}/4 ({}+{}) |",
+            k(row),
+            k(&runs[0]),
+            k(&runs[1])
+        )) && md.contains("reaching (training seed 1): `"),
         "{md}"
     );
 
@@ -251,7 +258,10 @@ fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
             .arg(out.join("table1.json"))
             .arg(&out),
     );
-    assert!(err.contains("reaching") && err.contains("remove one"), "{err}");
+    assert!(
+        err.contains("reaching") && err.contains("remove one"),
+        "{err}"
+    );
     // --replace: the newer rows of a key take the place of every run of that key.
     let again = common::temp_dir("reproduce", "seeds-again");
     std::fs::create_dir_all(&again).unwrap();
@@ -269,7 +279,10 @@ fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(read_json(&joined.join("table1.json"))["reaching"], zero["reaching"]);
+    assert_eq!(
+        read_json(&joined.join("table1.json"))["reaching"],
+        zero["reaching"]
+    );
     for d in [out, joined, again] {
         std::fs::remove_dir_all(d).unwrap();
     }

@@ -109,13 +109,21 @@ impl Row {
         if self.replicates.is_empty() {
             return String::new();
         }
-        let k: Vec<String> = self.runs().iter().map(|r| r.successes.to_string()).collect();
+        let k: Vec<String> = self
+            .runs()
+            .iter()
+            .map(|r| r.successes.to_string())
+            .collect();
         format!(" ({})", k.join("+"))
     }
 
     /// The chosen step of each run.
     fn chosen_steps(&self) -> String {
-        let steps: Vec<String> = self.runs().iter().map(|r| r.chosen_step.to_string()).collect();
+        let steps: Vec<String> = self
+            .runs()
+            .iter()
+            .map(|r| r.chosen_step.to_string())
+            .collect();
         steps.join(", ")
     }
 
@@ -325,7 +333,8 @@ pub fn collect_replacing(
     if let Some((key, runs)) = by_key.into_iter().next() {
         anyhow::bail!(
             "{} holds a row {key} that {} has no place for",
-            runs.first().map_or_else(String::new, |(p, _)| p.display().to_string()),
+            runs.first()
+                .map_or_else(String::new, |(p, _)| p.display().to_string()),
             table.as_str()
         );
     }
