@@ -470,6 +470,19 @@ fn pushing_with_the_gripper_opened_on_the_way_fails() {
 }
 
 #[test]
+fn grasp_and_place_holding_the_apple_over_the_plate_fails() {
+    let mut closed_once = false;
+    let names = tampered_failures(TaskName::GraspAndPlace, 1, move |ep, op| {
+        let mut c = op.next(ep)?;
+        // Once the gripper has closed on the apple, it never opens again.
+        closed_once |= c.closed;
+        c.closed |= closed_once;
+        Some(c)
+    });
+    assert_eq!(names, ["did not release the apple"]);
+}
+
+#[test]
 fn grasp_place_x2_with_a_pause_between_the_placements_fails() {
     let mut paused = 0;
     let names = tampered_failures(TaskName::GraspPlaceX2, 1, move |ep, op| {

@@ -32,6 +32,7 @@ const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
     typical_failures: &[
         "failed to grasp the apple",
         "apple outside the plate",
+        "did not release the apple",
         "collided with the plate",
     ],
     train_states: None,
@@ -385,6 +386,15 @@ fn evaluate_grasp_and_place(ep: &mut Episode) -> Result<Outcome, SimError> {
         failures.push(Failure {
             name: "apple outside the plate",
             detail: format!("apple {:.1} cm from the plate centre", off * 100.0),
+        });
+    } else if !open {
+        // Over the plate, and held there until the time ran out.
+        failures.push(Failure {
+            name: "did not release the apple",
+            detail: format!(
+                "apple {:.1} cm from the plate centre, still in the closed gripper",
+                off * 100.0
+            ),
         });
     }
     if shifted > 0.03 {
