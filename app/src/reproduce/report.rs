@@ -364,9 +364,17 @@ impl TableReport {
     /// The readable table.
     pub fn text(&self) -> String {
         let mut s = format!("{}\n", self.table.title());
+        // A pooled row's k/n and chosen steps are longer: the columns widen to them.
+        let kn = |r: &Row| format!("{}/{}{}", r.successes, r.episodes, r.per_run_successes());
+        let kn_w = self.rows.iter().map(|r| kn(r).len()).fold(7, usize::max);
+        let step_w = self
+            .rows
+            .iter()
+            .map(|r| r.chosen_steps().len())
+            .fold(6, usize::max);
         let _ = writeln!(
             s,
-            "{:<28} {:>7} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>6} {:>9}  failures",
+            "{:<28} {:>kn_w$} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>step_w$} {:>9}  failures",
             "row",
             "k/n",
             "success",
@@ -381,9 +389,9 @@ impl TableReport {
         for r in &self.rows {
             let _ = writeln!(
                 s,
-                "{:<28} {:>7} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>6} {:>9.1}  {}",
+                "{:<28} {:>kn_w$} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>step_w$} {:>9.1}  {}",
                 r.label(),
-                format!("{}/{}{}", r.successes, r.episodes, r.per_run_successes()),
+                kn(r),
                 pct(r.success_rate),
                 format!(
                     "{:.1}-{:.1} %",
