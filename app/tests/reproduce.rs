@@ -41,6 +41,19 @@ fn table1_with(out: &Path, task: &str, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).expect("stdout is JSON")
 }
 
+/// `vril reproduce report --out OUT INPUTS... [--replace NEWER]`, which must succeed.
+fn report(out: &Path, inputs: &[std::path::PathBuf], replace: Option<&Path>) {
+    let mut c = vril();
+    c.args(["reproduce", "report", "--out"])
+        .arg(out)
+        .args(inputs);
+    if let Some(newer) = replace {
+        c.arg("--replace").arg(newer);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
@@ -141,22 +154,9 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
     // A written table joins like a run directory: the rows of a run whose directory is
     // gone (another machine's, a lost disk's) still count, and still only once.
     let only_a = common::temp_dir("reproduce", "only-a");
-    let o = vril()
-        .args(["reproduce", "report", "--out"])
-        .arg(&only_a)
-        .arg(&a)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    report(&only_a, std::slice::from_ref(&a), None);
     let rejoined = common::temp_dir("reproduce", "rejoined");
-    let o = vril()
-        .args(["reproduce", "report", "--out"])
-        .arg(&rejoined)
-        .arg(only_a.join("table1.json"))
-        .arg(&b)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    report(&rejoined, &[only_a.join("table1.json"), b.clone()], None);
     assert_eq!(read_json(&rejoined.join("table1.json")), all);
     let err = failure(
         vril()
@@ -188,15 +188,11 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
             .arg(again.join("table1.json")),
     );
     assert!(err.contains("--replace"), "{err}");
-    let o = vril()
-        .args(["reproduce", "report", "--out"])
-        .arg(&rejoined)
-        .arg(joined.join("table1.json"))
-        .arg("--replace")
-        .arg(again.join("table1.json"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    report(
+        &rejoined,
+        &[joined.join("table1.json")],
+        Some(again.join("table1.json").as_path()),
+    );
     let replaced = read_json(&rejoined.join("table1.json"));
     assert_eq!(replaced["grasping"], remeasured);
     assert_eq!(replaced["reaching"], all["reaching"]);
@@ -243,13 +239,7 @@ fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
     // A written table holds the runs, so it joins back to the same pooled row; the
     // same run found twice is refused.
     let joined = common::temp_dir("reproduce", "seeds-joined");
-    let o = vril()
-        .args(["reproduce", "report", "--out"])
-        .arg(&joined)
-        .arg(out.join("table1.json"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    report(&joined, &[out.join("table1.json")], None);
     assert_eq!(read_json(&joined.join("table1.json")), both);
     let err = failure(
         vril()
@@ -270,15 +260,11 @@ fn training_seeds_of_a_row_pool_into_one_row_that_keeps_each_run() {
         serde_json::to_vec(&serde_json::json!({ "reaching": zero["reaching"] })).unwrap(),
     )
     .unwrap();
-    let o = vril()
-        .args(["reproduce", "report", "--out"])
-        .arg(&joined)
-        .arg(out.join("table1.json"))
-        .arg("--replace")
-        .arg(again.join("table1.json"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    report(
+        &joined,
+        &[out.join("table1.json")],
+        Some(again.join("table1.json").as_path()),
+    );
     assert_eq!(
         read_json(&joined.join("table1.json"))["reaching"],
         zero["reaching"]

@@ -104,17 +104,19 @@ impl Row {
         }
     }
 
-    /// Each run's test successes, when the row pools several: ` (16+25+30)`.
-    fn per_run_successes(&self) -> String {
-        if self.replicates.is_empty() {
-            return String::new();
+    /// Its test successes of its episodes, with each run's when it pools several:
+    /// `53/150 (16+13+24)`.
+    fn k_of_n(&self) -> String {
+        let mut s = format!("{}/{}", self.successes, self.episodes);
+        if !self.replicates.is_empty() {
+            let k: Vec<String> = self
+                .runs()
+                .iter()
+                .map(|r| r.successes.to_string())
+                .collect();
+            s += &format!(" ({})", k.join("+"));
         }
-        let k: Vec<String> = self
-            .runs()
-            .iter()
-            .map(|r| r.successes.to_string())
-            .collect();
-        format!(" ({})", k.join("+"))
+        s
     }
 
     /// The chosen step of each run.
@@ -365,8 +367,11 @@ impl TableReport {
     pub fn text(&self) -> String {
         let mut s = format!("{}\n", self.table.title());
         // A pooled row's k/n and chosen steps are longer: the columns widen to them.
-        let kn = |r: &Row| format!("{}/{}{}", r.successes, r.episodes, r.per_run_successes());
-        let kn_w = self.rows.iter().map(|r| kn(r).len()).fold(7, usize::max);
+        let kn_w = self
+            .rows
+            .iter()
+            .map(|r| r.k_of_n().len())
+            .fold(7, usize::max);
         let step_w = self
             .rows
             .iter()
@@ -391,7 +396,7 @@ impl TableReport {
                 s,
                 "{:<28} {:>kn_w$} {:>8} {:>15} {:>7} {:>11} {:>13} {:>11} {:>step_w$} {:>9.1}  {}",
                 r.label(),
-                kn(r),
+                r.k_of_n(),
                 pct(r.success_rate),
                 format!(
                     "{:.1}-{:.1} %",
@@ -429,11 +434,9 @@ impl TableReport {
         for r in &self.rows {
             let _ = writeln!(
                 s,
-                "| {} | {}/{}{} | {} ({:.1}-{:.1} %) | {} | {} ({}) | {:.1} ({}) | {:.0} ({}) | {} of {} | {:.1} | {} |",
+                "| {} | {} | {} ({:.1}-{:.1} %) | {} | {} ({}) | {:.1} ({}) | {:.0} ({}) | {} of {} | {:.1} | {} |",
                 r.label(),
-                r.successes,
-                r.episodes,
-                r.per_run_successes(),
+                r.k_of_n(),
                 pct(r.success_rate),
                 100.0 * r.wilson_95[0],
                 100.0 * r.wilson_95[1],
