@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use vril_learn::dataset::{Dataset, OpenReport};
 use vril_learn::episode::EpisodeOutcome;
 use vril_render::{Gpu, GpuConfig};
-use vril_sim::operator::ScriptedOperator;
+use vril_sim::operator::{DisturbanceScope, ScriptedOperator};
 use vril_sim::tasks::{Split, TaskName};
 
 use crate::episodes::{Driver, EpisodeSetup, Shard, in_parallel, run_episode};
@@ -44,6 +44,12 @@ pub struct DemoConfig {
     pub keep_failures: bool,
     /// Also record the Carmine's full 640x480 frames at 30 Hz (`/camera_hd/...`).
     pub hd_camera: bool,
+    /// The scripted hand is disturbed off its path by this much (m, standard deviation
+    /// per axis; 0: not at all), and each tick records the control it meant, which
+    /// leads back ([`ScriptedOperator::disturbed`]).
+    pub disturbance_m: f64,
+    /// Which moves the disturbance acts on.
+    pub disturbance_scope: DisturbanceScope,
     /// Stream every tick to Rerun while recording.
     #[serde(skip)]
     pub rerun: Option<rerun::RecordingStream>,
@@ -70,6 +76,8 @@ impl DemoConfig {
             episodes: self.episodes,
             noise: self.noise,
             hd_camera: self.hd_camera,
+            disturbance_m: self.disturbance_m,
+            disturbance_scope: self.disturbance_scope,
             shard: self.shard,
         }
     }
@@ -137,7 +145,13 @@ pub fn record_one(
     seed: u64,
     dir: &Path,
 ) -> anyhow::Result<(PathBuf, EpisodeOutcome)> {
-    let op = ScriptedOperator::new(config.task, config.split, seed);
+    let op = ScriptedOperator::disturbed(
+        config.task,
+        config.split,
+        seed,
+        config.disturbance_m,
+        config.disturbance_scope,
+    )?;
     let run = run_episode(
         gpu,
         &config.setup(),
@@ -154,7 +168,7 @@ pub const SHARD_FILE: &str = "shard.json";
 
 /// What one shard of a sharded `vril demo` was asked for, kept in its directory
 /// ([`SHARD_FILE`]) so that [`merge`] knows which seeds each shard tried.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ShardPlan {
     /// The task.
     pub task: String,
@@ -168,6 +182,12 @@ pub struct ShardPlan {
     pub noise: bool,
     /// The full-resolution camera recorded too.
     pub hd_camera: bool,
+    /// The scripted hand's disturbance (m; absent in plans written before it: none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub disturbance_m: f64,
+    /// Which moves it acts on (absent in plans written before it: every move).
+    #[serde(default, skip_serializing_if = "is_everywhere")]
+    pub disturbance_scope: DisturbanceScope,
     /// This shard.
     pub shard: Shard,
 }
@@ -185,6 +205,16 @@ impl ShardPlan {
     pub fn wanted(&self) -> u64 {
         self.episodes.div_ceil(self.shard.count)
     }
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if takes a reference
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if takes a reference
+fn is_everywhere(s: &DisturbanceScope) -> bool {
+    *s == DisturbanceScope::Everywhere
 }
 
 /// Records that `config.out` is `config`'s shard, or checks that it already is.
@@ -560,6 +590,15 @@ pub struct DemoCli {
     /// Also record the full 640x480 head camera at 30 Hz (the paper's Carmine rate).
     #[arg(long)]
     pub hd_camera: bool,
+    /// Disturb the scripted hand off its path by this much (m, standard deviation per
+    /// axis, drifting over about 0.5 s) and record the control it meant, which leads
+    /// back: demonstrations of recovering from a policy's kind of error (DART).
+    #[arg(long, default_value_t = 0.0)]
+    pub disturbance: f64,
+    /// Which moves the disturbance acts on: everywhere, or free-space (not on a grasp's
+    /// last centimetres, a slide or an insertion, where it dies out).
+    #[arg(long, default_value = "everywhere")]
+    pub disturbance_scope: String,
     /// Stream to Rerun while recording: spawn, save:OUT.rrd, connect:HOST:PORT or web (serves
     /// the web viewer on loopback and prints its URL).
     #[arg(long)]
@@ -583,6 +622,8 @@ impl DemoCli {
             no_noise,
             keep_failures,
             hd_camera,
+            disturbance,
+            disturbance_scope,
             rerun,
             json,
         } = self;
@@ -601,6 +642,8 @@ impl DemoCli {
             noise: !no_noise,
             keep_failures,
             hd_camera,
+            disturbance_m: disturbance,
+            disturbance_scope: DisturbanceScope::parse(&disturbance_scope)?,
             rerun: rerun
                 .as_ref()
                 .map(|r| crate::rerun_sink::open(r, "vril demo"))

@@ -184,7 +184,20 @@ pub fn run_episode(
     let (operator, about) = match &driver {
         Driver::Scripted(op) => (
             Operator::Scripted,
-            serde_json::json!({ "style": format!("{:?}", op.style()) }),
+            if op.disturbance_m() > 0.0 {
+                let mut about = serde_json::json!({
+                    "style": format!("{:?}", op.style()),
+                    "disturbance_m": op.disturbance_m(),
+                });
+                // Named where it is not every move, so the files of the first disturbed
+                // demonstrations (every move) read the same.
+                if op.disturbance_scope() != vril_sim::operator::DisturbanceScope::Everywhere {
+                    about["disturbance_scope"] = op.disturbance_scope().name().into();
+                }
+                about
+            } else {
+                serde_json::json!({ "style": format!("{:?}", op.style()) })
+            },
         ),
         Driver::Policy { about, .. } => (Operator::Policy, about.clone()),
     };
@@ -196,9 +209,13 @@ pub fn run_episode(
         let observation = ep.observe(&mut camera)?;
         let before = ep.world.robot().target(Arm::Right);
         let was_closed = ep.world.robot().gripper_closed(Arm::Right);
+        let mut intended = None;
         let command = match &mut driver {
             Driver::Scripted(op) => match op.next(&ep) {
-                Some(c) => c,
+                Some(c) => {
+                    intended = op.intended();
+                    c
+                }
                 None => break,
             },
             Driver::Policy { policy, .. } => {
@@ -216,6 +233,7 @@ pub fn run_episode(
         };
         let input = TickInput {
             command,
+            intended,
             observation: Some(&observation),
             operator,
         };
@@ -251,6 +269,11 @@ pub fn run_episode(
 pub struct TickInput<'a> {
     /// The gripper's target and state, before the governor.
     pub command: Command,
+    /// Where the driver meant the target to go when the command was disturbed on
+    /// purpose (a disturbed scripted demonstration,
+    /// [`vril_sim::operator::ScriptedOperator::disturbed`]): the recorded control leads
+    /// there from the target before the tick, not to the commanded target.
+    pub intended: Option<nalgebra::Isometry3<f64>>,
     /// What the head camera saw at the tick's start: recorded with the command (needed
     /// when the tick is recorded).
     pub observation: Option<&'a Observation>,
@@ -351,10 +374,14 @@ pub fn advance(
                 r.recording
                     .write_hd_frame(ns, frame, [k.fx, k.fy, k.cx, k.cy])?;
             }
-            Some(
-                r.recording
-                    .tick(ep, o, &before, input.command.closed, input.operator)?,
-            )
+            Some(r.recording.tick(
+                ep,
+                o,
+                &before,
+                input.intended.as_ref(),
+                input.command.closed,
+                input.operator,
+            )?)
         }
         _ => None,
     };
@@ -409,6 +436,7 @@ mod tests {
                 target: bad,
                 closed: false,
             },
+            intended: None,
             observation: None,
             operator: Operator::Person,
         };

@@ -115,6 +115,12 @@ pub struct QuickstartConfig {
     /// With it, one temperature per feature point (see
     /// `NetworkConfig::temperature_per_point`).
     pub temperature_per_point: bool,
+    /// The scripted hand is disturbed off its path by this much (m) while recording, and
+    /// the demonstrations record the controls that lead back (`DemoConfig::disturbance_m`;
+    /// 0: undisturbed).
+    pub demo_disturbance_m: f64,
+    /// Which moves the disturbance acts on.
+    pub demo_disturbance_scope: vril_sim::operator::DisturbanceScope,
 }
 
 /// The quickstart's noise on the gripper-point history (see
@@ -161,6 +167,8 @@ impl QuickstartConfig {
             gripper_input: false,
             learned_temperature: false,
             temperature_per_point: false,
+            demo_disturbance_m: 0.0,
+            demo_disturbance_scope: vril_sim::operator::DisturbanceScope::Everywhere,
         }
     }
 }
@@ -427,6 +435,8 @@ fn stages(
         noise: true,
         keep_failures: false,
         hd_camera: false,
+        disturbance_m: config.demo_disturbance_m,
+        disturbance_scope: config.demo_disturbance_scope,
         rerun: None,
     };
     let demos = crate::demo::demo(&demo, progress).context("recording the demonstrations")?;

@@ -176,13 +176,16 @@ impl Recording {
     }
 
     /// Records the tick `ep` just ran: `observation` was taken before its command,
-    /// `before` is the target before it, `closed` the gripper command, `source` who was
-    /// in control. Returns the tick's control `u_t`.
+    /// `before` is the target before it, `intended` where the driver meant it to go when
+    /// its command was disturbed on purpose, `closed` the gripper command, `source` who
+    /// was in control. Returns the tick's control `u_t`: from `before` to the target the
+    /// tick reached, or to `intended` when given.
     pub fn tick(
         &mut self,
         ep: &Episode,
         observation: &Observation,
         before: &Isometry3<f64>,
+        intended: Option<&Isometry3<f64>>,
         closed: bool,
         source: Operator,
     ) -> anyhow::Result<Control> {
@@ -207,7 +210,7 @@ impl Recording {
         self.closed.push(observation.gripper_closed());
         let record = TickRecord {
             observation,
-            control: compute_control(before, &after, closed),
+            control: compute_control(before, intended.unwrap_or(&after), closed),
             base_from_target: after,
             frames: vec![
                 ("base", "right_tool", robot.tool_pose(Arm::Right)),

@@ -350,3 +350,42 @@ fn the_inferred_object_position_decodes_in_python_as_vril_wrote_it() {
         .expect("pushing has the label");
     assert_same_floats(first, &[p.x, p.y, p.z]);
 }
+
+/// `vril demo --disturbance`: the recorded hand strays from the undisturbed
+/// demonstration's path, and each tick's recorded control leads from where the hand's
+/// target was back onto that path (the control the demonstrator meant), so a policy
+/// learns the way back; the header says how much the hand was disturbed.
+#[test]
+fn a_disturbed_demonstration_records_the_way_back_to_the_undisturbed_path() {
+    let plain_dir = temp_dir("undisturbed");
+    let disturbed_dir = temp_dir("disturbed");
+    demo(&plain_dir, 1, 1);
+    let summary = demo_of("reaching", &disturbed_dir, 1, 1, &["--disturbance", "0.01"]);
+    assert_eq!(summary["episodes"], 1);
+    let read = |dir: &Path| vril_learn::episode::read_episode(&mcaps(dir)[0]).unwrap();
+    let (plain, disturbed) = (read(&plain_dir), read(&disturbed_dir));
+    assert_eq!(
+        plain.header.config["driver"]["disturbance_m"],
+        serde_json::Value::Null
+    );
+    assert_eq!(disturbed.header.config["driver"]["disturbance_m"], 0.01);
+    let mut strayed: f64 = 0.0;
+    // The reach is in free space for its first 15 ticks: nothing the disturbed hand did
+    // changed the scene, so the undisturbed targets are the path it meant.
+    for t in 1..15 {
+        let before = disturbed.samples[t - 1].base_from_target;
+        let (back, _) = vril_sim::integrate_control(&before, &disturbed.samples[t].control);
+        let meant = plain.samples[t].base_from_target;
+        let miss = (back.translation.vector - meant.translation.vector).norm();
+        assert!(
+            miss < 1e-9,
+            "tick {t}: the control leads {miss} m off the path"
+        );
+        let at = disturbed.samples[t].base_from_target;
+        strayed = strayed.max((at.translation.vector - meant.translation.vector).norm());
+    }
+    assert!(
+        strayed > 0.005,
+        "the hand never strayed from its path ({strayed} m)"
+    );
+}

@@ -24,6 +24,8 @@ fn worst_error(task: TaskName, role: &str, seed: u64) -> (f64, usize) {
         noise: true,
         keep_failures: false,
         hd_camera: false,
+        disturbance_m: 0.0,
+        disturbance_scope: vril_sim::operator::DisturbanceScope::Everywhere,
         rerun: None,
     };
     let gpu = Gpu::new(&GpuConfig::for_tests()).unwrap();

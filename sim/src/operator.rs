@@ -85,7 +85,71 @@ pub struct ScriptedOperator {
     /// The final hold is queued: the next empty queue ends the demonstration.
     finished: bool,
     noise: Vector3<f64>,
+    /// Standard deviation (m) of the disturbance added to every commanded target (0:
+    /// none; see [`ScriptedOperator::disturbed`]).
+    #[serde(default)]
+    disturbance_m: f64,
+    /// The disturbance's current offset.
+    #[serde(default)]
+    disturbance: Vector3<f64>,
+    /// The disturbance's own random stream, so that a disturbed demonstration keeps the
+    /// style, pauses and path noise of the undisturbed one of its seed.
+    #[serde(default)]
+    disturbance_rng: Option<Pcg64Mcg>,
+    /// The target the last command meant, before the disturbance.
+    #[serde(default)]
+    intended: Option<Isometry3<f64>>,
+    /// Which moves the disturbance acts on.
+    #[serde(default)]
+    disturbance_scope: DisturbanceScope,
 }
+
+/// Which moves of a demonstration its disturbance acts on
+/// ([`ScriptedOperator::disturbed`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DisturbanceScope {
+    /// Every move, the fine ones too.
+    #[default]
+    Everywhere,
+    /// The free-space moves only, those with path noise ([`Segment::noisy`]): on a fine
+    /// move (a grasp's last centimetres, a slide under a nail's head, an insertion) and
+    /// a hold, the drift dies out, halving each tick, so the hand closes, slides and
+    /// inserts where the undisturbed demonstration's did.
+    FreeSpace,
+}
+
+impl DisturbanceScope {
+    /// The names [`DisturbanceScope::parse`] accepts.
+    pub const NAMES: [&'static str; 2] = ["everywhere", "free-space"];
+
+    /// The scope called `name`.
+    pub fn parse(name: &str) -> Result<Self, SimError> {
+        match name {
+            "everywhere" => Ok(Self::Everywhere),
+            "free-space" => Ok(Self::FreeSpace),
+            other => Err(SimError::Config(format!(
+                "unknown disturbance scope {other:?} (one of: {})",
+                Self::NAMES.join(", ")
+            ))),
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Everywhere => "everywhere",
+            Self::FreeSpace => "free-space",
+        }
+    }
+}
+
+/// The most a demonstration's disturbance may be (m): [`ScriptedOperator::disturbed`]
+/// checks its standard deviation against it.
+pub const MAX_DISTURBANCE_M: f64 = 0.05;
+/// Correlation time (s) of the disturbance: it drifts over a few ticks, as a policy's
+/// error does, rather than jittering tick by tick.
+const DISTURBANCE_TIME_S: f64 = 0.5;
 
 impl ScriptedOperator {
     /// The scripted operator for `task`, its style drawn from `(task, split, seed)`.
@@ -103,7 +167,59 @@ impl ScriptedOperator {
             closed: None,
             finished: false,
             noise: Vector3::zeros(),
+            disturbance_m: 0.0,
+            disturbance: Vector3::zeros(),
+            disturbance_rng: None,
+            intended: None,
+            disturbance_scope: DisturbanceScope::Everywhere,
         }
+    }
+
+    /// The scripted operator of `(task, split, seed)` whose commanded targets are moved
+    /// off its path by a disturbance of `sigma_m` (an Ornstein-Uhlenbeck drift, standard
+    /// deviation `sigma_m` on each axis, correlation time 0.5 s), while
+    /// [`ScriptedOperator::intended`] says where it meant to go. The operator plans as
+    /// before, from its own path, so each tick's intended target leads back from where
+    /// the disturbance put the hand: a demonstration recorded with the intended targets
+    /// as its controls shows how to recover from the errors a policy makes, which an
+    /// undisturbed one never visits (DART, Laskey et al. 2017). Style, pauses and path
+    /// noise are the undisturbed demonstration's: the disturbance draws from its own
+    /// random stream. `scope` says which moves it acts on.
+    pub fn disturbed(
+        task: TaskName,
+        split: Split,
+        seed: u64,
+        sigma_m: f64,
+        scope: DisturbanceScope,
+    ) -> Result<Self, SimError> {
+        if !(0.0..=MAX_DISTURBANCE_M).contains(&sigma_m) {
+            return Err(SimError::Config(format!(
+                "a demonstration's disturbance must be between 0 and {MAX_DISTURBANCE_M} m, \
+                 got {sigma_m}"
+            )));
+        }
+        Ok(Self {
+            disturbance_m: sigma_m,
+            disturbance_scope: scope,
+            disturbance_rng: (sigma_m > 0.0).then(|| episode_rng(task, split, seed, 2)),
+            ..Self::new(task, split, seed)
+        })
+    }
+
+    /// The target the last command meant when it was disturbed (`None` when it was
+    /// not): the control a demonstration records for the tick.
+    pub fn intended(&self) -> Option<Isometry3<f64>> {
+        self.intended
+    }
+
+    /// The disturbance's standard deviation (m; 0 when undisturbed).
+    pub fn disturbance_m(&self) -> f64 {
+        self.disturbance_m
+    }
+
+    /// Which moves the disturbance acts on.
+    pub fn disturbance_scope(&self) -> DisturbanceScope {
+        self.disturbance_scope
     }
 
     /// This demonstration's style.
@@ -186,6 +302,7 @@ impl PrivilegedOperator for ScriptedOperator {
             on_path.rotation,
         );
         let closed = seg.closed;
+        let free_space = seg.noisy;
         self.closed = Some(closed);
         if *k >= seg.ticks {
             self.last = Some(seg.to);
@@ -193,6 +310,26 @@ impl PrivilegedOperator for ScriptedOperator {
         } else {
             self.last = Some(on_path);
         }
+        let target = match self.disturbance_rng.as_mut() {
+            Some(rng) => {
+                let a: f64 = (-0.1 / DISTURBANCE_TIME_S).exp();
+                let dies_out = self.disturbance_scope == DisturbanceScope::FreeSpace && !free_space;
+                for i in 0..3 {
+                    self.disturbance[i] = if dies_out {
+                        0.5 * self.disturbance[i]
+                    } else {
+                        a * self.disturbance[i]
+                            + self.disturbance_m * (1.0 - a * a).sqrt() * gaussian(rng)
+                    };
+                }
+                self.intended = Some(target);
+                Isometry3::from_parts(
+                    Translation3::from(target.translation.vector + self.disturbance),
+                    target.rotation,
+                )
+            }
+            None => target,
+        };
         Some(Command { target, closed })
     }
 }

@@ -4,7 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a failed unwrap is a failed test
 
 use nalgebra::Vector3;
-use vril_sim::operator::{HoldStill, PrivilegedOperator, ScriptedOperator, demonstrate, run};
+use vril_sim::operator::{
+    DisturbanceScope, HoldStill, PrivilegedOperator, ScriptedOperator, demonstrate, run,
+};
 use vril_sim::tasks::{Episode, Split, TaskName};
 
 fn success_rate(task: TaskName, split: Split, episodes: u64) -> (f64, f64) {
@@ -506,4 +508,109 @@ fn grasp_place_x2_with_a_pause_between_the_placements_fails() {
         names.contains(&"paused between the placements"),
         "{names:?}"
     );
+}
+
+/// A train-split episode of `seed` and its scripted operator, disturbed by `sigma`.
+fn disturbed(
+    task: TaskName,
+    seed: u64,
+    sigma: f64,
+    scope: DisturbanceScope,
+) -> (Episode, ScriptedOperator) {
+    let ep = Episode::new(task, Split::Train, seed).unwrap();
+    let op = ScriptedOperator::disturbed(task, Split::Train, seed, sigma, scope).unwrap();
+    (ep, op)
+}
+
+/// A disturbed demonstration (DART) means the undisturbed one's path: until the hand
+/// touches anything, each tick's intended target is the undisturbed operator's command
+/// of the same seed, while the commanded target strays from it by about the
+/// disturbance, never by much more.
+#[test]
+fn a_disturbed_scripted_hand_means_the_undisturbed_path_and_strays_from_it_by_the_disturbance() {
+    let (task, seed, sigma) = (TaskName::Reaching, 3, 0.01);
+    let mut plain_ep = Episode::new(task, Split::Train, seed).unwrap();
+    let mut plain = ScriptedOperator::new(task, Split::Train, seed);
+    let (mut ep, mut op) = disturbed(task, seed, sigma, DisturbanceScope::Everywhere);
+    assert_eq!(op.style(), plain.style());
+    let (mut worst, mut squares, mut ticks) = (0.0f64, 0.0, 0u32);
+    // The hand is in free space for the first 15 ticks (1.5 s) of a reach.
+    for _ in 0..15 {
+        let c = plain.next(&plain_ep).unwrap();
+        let d = op.next(&ep).unwrap();
+        let meant = op
+            .intended()
+            .expect("a disturbed command says what it meant");
+        assert!(
+            (meant.translation.vector - c.target.translation.vector).norm() < 1e-12
+                && meant.rotation.angle_to(&c.target.rotation) < 1e-12,
+            "the intended target left the undisturbed path"
+        );
+        assert_eq!(d.closed, c.closed);
+        assert!(d.target.rotation.angle_to(&meant.rotation) < 1e-12);
+        let off = (d.target.translation.vector - meant.translation.vector).norm();
+        worst = worst.max(off);
+        squares += off * off;
+        ticks += 1;
+        plain_ep.command(&c.target, c.closed).unwrap();
+        ep.command(&d.target, d.closed).unwrap();
+    }
+    let rms = (squares / f64::from(ticks)).sqrt();
+    assert!(rms > 0.002, "the hand was hardly disturbed: {rms} m rms");
+    assert!(
+        worst < 6.0 * sigma,
+        "the hand strayed {worst} m from its path"
+    );
+    assert!(
+        plain.intended().is_none(),
+        "an undisturbed command means itself"
+    );
+    for bad in [f64::NAN, -0.01, 0.5] {
+        let err = ScriptedOperator::disturbed(
+            task,
+            Split::Train,
+            seed,
+            bad,
+            DisturbanceScope::Everywhere,
+        )
+        .expect_err("a disturbance out of range");
+        assert!(err.to_string().contains("disturbance"), "{err}");
+    }
+}
+
+/// A disturbance kept to free space dies out on the fine moves: the hand that drifted
+/// on the way closes on the hammer where the undisturbed demonstration closes.
+#[test]
+fn a_disturbance_kept_to_free_space_has_died_out_when_the_gripper_closes() {
+    let (task, sigma) = (TaskName::Grasping, 0.01);
+    for seed in [0, 3] {
+        let (mut ep, mut op) = disturbed(task, seed, sigma, DisturbanceScope::FreeSpace);
+        let mut strayed: f64 = 0.0;
+        loop {
+            let c = op
+                .next(&ep)
+                .expect("the demonstration closes before it ends");
+            let meant = op.intended().unwrap();
+            let off = (c.target.translation.vector - meant.translation.vector).norm();
+            if c.closed {
+                assert!(
+                    off < 0.1 * sigma,
+                    "seed {seed}: closed {off} m off the path"
+                );
+                break;
+            }
+            strayed = strayed.max(off);
+            ep.command(&c.target, c.closed).unwrap();
+        }
+        assert!(
+            strayed > 0.5 * sigma,
+            "seed {seed}: never strayed ({strayed} m)"
+        );
+    }
+    assert_eq!(
+        DisturbanceScope::parse("free-space").unwrap(),
+        DisturbanceScope::FreeSpace
+    );
+    let err = DisturbanceScope::parse("fine").unwrap_err().to_string();
+    assert!(err.contains("everywhere, free-space"), "{err}");
 }

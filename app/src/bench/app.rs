@@ -139,6 +139,8 @@ pub fn app(
             noise: true,
             keep_failures: false,
             hd_camera: false,
+            disturbance_m: 0.0,
+            disturbance_scope: vril_sim::operator::DisturbanceScope::Everywhere,
             rerun: None,
         },
         false,

@@ -51,6 +51,8 @@ pub fn record(task: TaskName, episodes: u64) -> anyhow::Result<RecordBench> {
         noise: true,
         keep_failures: true,
         hd_camera: false,
+        disturbance_m: 0.0,
+        disturbance_scope: vril_sim::operator::DisturbanceScope::Everywhere,
         rerun: None,
     };
     let gpu = Gpu::new(&GpuConfig::default())?;

@@ -106,6 +106,19 @@ pub struct ReproduceArgs {
     /// this decay per step (0: the trained weights themselves, the paper's).
     #[arg(long, default_value_t = 0.0)]
     pub ema_decay: f64,
+    /// Each row's scripted demonstrations are disturbed off their path by this much
+    /// (m, standard deviation per axis, drifting over about 0.5 s) and record the
+    /// controls that lead back (0: undisturbed; DART, Laskey et al. 2017).
+    #[arg(long, default_value_t = 0.0, value_name = "METRES")]
+    pub demo_disturbance: f64,
+    /// Which moves the disturbance acts on: everywhere, or free-space (it dies out on
+    /// a grasp's last centimetres, a slide or an insertion, and on holds).
+    #[arg(
+        long,
+        default_value = "everywhere",
+        value_name = "EVERYWHERE|FREE-SPACE"
+    )]
+    pub demo_disturbance_scope: String,
     /// The control head also reads whether the gripper is closed.
     #[arg(long)]
     pub gripper_input: bool,
@@ -183,6 +196,16 @@ impl ReproduceArgs {
         recipe.image_shift_px = crate::cli::image_shift(self.image_shift, &network)?;
         crate::cli::check_average_and_noise(self.ema_decay, recipe.history_noise_m)?;
         recipe.ema_decay = self.ema_decay;
+        if !(0.0..=vril_sim::operator::MAX_DISTURBANCE_M).contains(&self.demo_disturbance) {
+            anyhow::bail!(
+                "--demo-disturbance must be between 0 and {} m, got {}",
+                vril_sim::operator::MAX_DISTURBANCE_M,
+                self.demo_disturbance
+            );
+        }
+        recipe.demo_disturbance_m = self.demo_disturbance;
+        recipe.demo_disturbance_scope =
+            vril_sim::operator::DisturbanceScope::parse(&self.demo_disturbance_scope)?;
         recipe.schedule = vril_learn::train::Schedule::parse(&self.lr_schedule)?;
         recipe.gripper_input = self.gripper_input;
         (recipe.learned_temperature, recipe.temperature_per_point) =
@@ -328,6 +351,8 @@ mod tests {
         r.scaled_control_loss = true;
         r.image_shift_px = 2;
         r.ema_decay = 0.999;
+        r.demo_disturbance_m = 0.01;
+        r.demo_disturbance_scope = vril_sim::operator::DisturbanceScope::FreeSpace;
         r.schedule = vril_learn::train::Schedule::Cosine;
         r.gripper_input = true;
         r.learned_temperature = true;
@@ -347,6 +372,8 @@ mod tests {
             scaled_control_loss: _,
             image_shift_px: _,
             ema_decay: _,
+            demo_disturbance_m: _,
+            demo_disturbance_scope: _,
             gripper_input: _,
             learned_temperature: _,
             temperature_per_point: _,

@@ -152,6 +152,14 @@ pub struct Recipe {
     /// decay per step (0: the trained weights themselves).
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub ema_decay: f64,
+    /// The scripted demonstrations are disturbed off their path by this much (m) and
+    /// record the controls that lead back (0: undisturbed, the tables' so far).
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub demo_disturbance_m: f64,
+    /// Which moves the disturbance acts on (absent in rows written before it: every
+    /// move).
+    #[serde(default, skip_serializing_if = "is_everywhere")]
+    pub demo_disturbance_scope: vril_sim::operator::DisturbanceScope,
     /// The control head reads whether the gripper is closed.
     #[serde(default)]
     pub gripper_input: bool,
@@ -191,6 +199,8 @@ impl Recipe {
             scaled_control_loss: q.scaled_control_loss,
             image_shift_px: q.image_shift_px,
             ema_decay: q.ema_decay,
+            demo_disturbance_m: q.demo_disturbance_m,
+            demo_disturbance_scope: q.demo_disturbance_scope,
             gripper_input: q.gripper_input,
             learned_temperature: q.learned_temperature,
             temperature_per_point: q.temperature_per_point,
@@ -244,6 +254,18 @@ impl Recipe {
         if self.ema_decay > 0.0 {
             a.extend(["--ema-decay".to_owned(), self.ema_decay.to_string()]);
         }
+        if self.demo_disturbance_m > 0.0 {
+            a.extend([
+                "--demo-disturbance".to_owned(),
+                self.demo_disturbance_m.to_string(),
+            ]);
+        }
+        if self.demo_disturbance_scope != vril_sim::operator::DisturbanceScope::Everywhere {
+            a.extend([
+                "--demo-disturbance-scope".to_owned(),
+                self.demo_disturbance_scope.name().to_owned(),
+            ]);
+        }
         if self.learned_temperature {
             a.push("--learned-temperature".to_owned());
             if self.temperature_per_point {
@@ -270,6 +292,11 @@ fn is_zero(k: &usize) -> bool {
 #[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if takes a reference
 fn is_zero_f64(x: &f64) -> bool {
     *x == 0.0
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if takes a reference
+fn is_everywhere(s: &vril_sim::operator::DisturbanceScope) -> bool {
+    *s == vril_sim::operator::DisturbanceScope::Everywhere
 }
 
 /// One row to run: which task, how many demonstrations, auxiliary losses on or off.
@@ -405,6 +432,8 @@ pub fn row_config(out: &Path, plan: &Plan, recipe: &Recipe, jobs: usize) -> Quic
     config.scaled_control_loss = recipe.scaled_control_loss;
     config.image_shift_px = recipe.image_shift_px;
     config.ema_decay = recipe.ema_decay;
+    config.demo_disturbance_m = recipe.demo_disturbance_m;
+    config.demo_disturbance_scope = recipe.demo_disturbance_scope;
     config.gripper_input = recipe.gripper_input;
     config.learned_temperature = recipe.learned_temperature;
     config.temperature_per_point = recipe.temperature_per_point;

@@ -766,6 +766,7 @@ impl Physics {
         let realtime = self.config.realtime;
         let input = TickInput {
             command: Command { target, closed },
+            intended: None,
             observation: observation.as_ref(),
             operator: source,
         };
