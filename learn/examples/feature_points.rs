@@ -10,7 +10,13 @@
 //! how each follows the place, and how much of the demonstrated one the feature points
 //! explain.
 //!
-//! `feature_points MODEL_DIR DATASET_DIR...` (prints one JSON object).
+//! With `--score DATASET_DIR...` after them, the fits are made on the first datasets and
+//! scored on these (say the train split's demonstrations, then scripted ones from the test
+//! split's states): does what the vision knows, and what the model does, carry over to
+//! states no demonstration started from?
+//!
+//! `feature_points MODEL_DIR DATASET_DIR... [--score DATASET_DIR...]` (prints one JSON
+//! object).
 use burn::tensor::Device;
 use nalgebra::{DMatrix, DVector};
 use vril_learn::policy::{Network, PolicyMeta, load_weights};
@@ -34,64 +40,76 @@ fn correlation(a: &[f64], b: &[f64]) -> f64 {
 
 /// R^2 on the odd rows of a ridge least-squares fit of `y` from `x` on the even rows.
 fn held_out_r2(x: &[Vec<f64>], y: &[f64]) -> f64 {
-    let k = x[0].len() + 1;
     let rows = |odd: bool| -> Vec<usize> { (0..y.len()).filter(|i| (i % 2 == 1) == odd).collect() };
-    let design = |idx: &[usize]| {
-        DMatrix::from_fn(
-            idx.len(),
-            k,
-            |r, c| {
-                if c == 0 { 1.0 } else { x[idx[r]][c - 1] }
-            },
+    let pick = |idx: &[usize]| -> (Vec<Vec<f64>>, Vec<f64>) {
+        (
+            idx.iter().map(|&i| x[i].clone()).collect(),
+            idx.iter().map(|&i| y[i]).collect(),
         )
     };
-    let (fit, score) = (rows(false), rows(true));
-    let a = design(&fit);
-    let b = DVector::from_iterator(fit.len(), fit.iter().map(|&i| y[i]));
+    let ((fx, fy), (sx, sy)) = (pick(&rows(false)), pick(&rows(true)));
+    fit_scored_r2(&fx, &fy, &sx, &sy)
+}
+
+/// R^2 on `(score_x, score_y)` of a ridge least-squares fit of `fit_y` from `fit_x`.
+fn fit_scored_r2(fit_x: &[Vec<f64>], fit_y: &[f64], score_x: &[Vec<f64>], score_y: &[f64]) -> f64 {
+    let k = fit_x[0].len() + 1;
+    let design = |x: &[Vec<f64>]| {
+        DMatrix::from_fn(x.len(), k, |r, c| if c == 0 { 1.0 } else { x[r][c - 1] })
+    };
+    let a = design(fit_x);
+    let b = DVector::from_column_slice(fit_y);
     let gram = a.transpose() * &a + DMatrix::identity(k, k) * 1e-6;
     let Some(w) = gram.cholesky().map(|c| c.solve(&(a.transpose() * b))) else {
         return f64::NAN;
     };
-    let pred = design(&score) * w;
-    let mean = score.iter().map(|&i| y[i]).sum::<f64>() / score.len() as f64;
+    let pred = design(score_x) * w;
+    let mean = score_y.iter().sum::<f64>() / score_y.len() as f64;
     let (mut res, mut tot) = (0.0, 0.0);
-    for (r, &i) in score.iter().enumerate() {
-        res += (y[i] - pred[r]).powi(2);
-        tot += (y[i] - mean).powi(2);
+    for (r, y) in score_y.iter().enumerate() {
+        res += (y - pred[r]).powi(2);
+        tot += (y - mean).powi(2);
     }
     1.0 - res / tot
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<std::path::PathBuf> = std::env::args_os().skip(1).map(Into::into).collect();
-    let [model, data @ ..] = args.as_slice() else {
-        return Err("usage: feature_points MODEL_DIR DATASET_DIR...".into());
+/// What the model gives on one set of episodes.
+#[derive(Default)]
+struct Collected {
+    /// The feature points on each episode's first frame.
+    feats: Vec<Vec<f64>>,
+    /// Where each episode first closes the gripper (x, y, normalised).
+    place: Vec<[f64; 2]>,
+    /// The first tick's linear velocity (x, y), demonstrated and as the model gives it.
+    shown: Vec<[f64; 2]>,
+    given: Vec<[f64; 2]>,
+    /// The same at later ticks, where the history has the motion too.
+    shown_at: Vec<Vec<[f64; 2]>>,
+    given_at: Vec<Vec<[f64; 2]>>,
+    /// Every sample's (omega, v), demonstrated and given.
+    all_shown: Vec<Vec<f64>>,
+    all_given: Vec<Vec<f64>>,
+}
+
+const TICKS: [usize; 4] = [0, 2, 5, 10];
+
+fn collect(
+    network: &Network,
+    set: &TrainingData,
+    device: &Device,
+) -> Result<Collected, Box<dyn std::error::Error>> {
+    let mut c = Collected {
+        shown_at: vec![Vec::new(); TICKS.len()],
+        given_at: vec![Vec::new(); TICKS.len()],
+        all_shown: vec![Vec::new(); 6],
+        all_given: vec![Vec::new(); 6],
+        ..Collected::default()
     };
-    if data.is_empty() {
-        return Err("usage: feature_points MODEL_DIR DATASET_DIR...".into());
-    }
-    let device = Device::flex();
-    let meta = PolicyMeta::read(model)?;
-    let network = load_weights(
-        Network::new(&meta.network, &meta.heads, 0, &device),
-        &model.join("weights.bpk"),
-    )?;
-    let mut set = TrainingData::load(data, &meta.network, 0.0, 0)?;
-    set.normalizer = meta.normalizer.clone();
-    let (mut feats, mut place) = (Vec::new(), Vec::new());
-    // The first tick's linear velocity (x, y), demonstrated and as the model gives it.
-    let (mut shown, mut given) = (Vec::new(), Vec::new());
-    // The same at later ticks, where the history has the motion too.
-    const TICKS: [usize; 4] = [0, 2, 5, 10];
-    // Every sample's (omega, v), demonstrated and given.
-    let (mut all_shown, mut all_given) = (vec![Vec::new(); 6], vec![Vec::new(); 6]);
-    let (mut shown_at, mut given_at) =
-        (vec![Vec::new(); TICKS.len()], vec![Vec::new(); TICKS.len()]);
     let mut start = 0;
     for source in &set.sources {
         let range: Vec<usize> = (start..start + source.samples).collect();
         start += source.samples;
-        let batch = set.batch(&range, &device);
+        let batch = set.batch(&range, device);
         let control = batch.control.into_data().as_slice::<f32>()?.to_vec();
         let points = batch
             .inputs
@@ -108,30 +126,130 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // is affine per axis and leaves the correlations as they are).
         let row = &points[t * width..t * width + 9];
         let mean = |axis: usize| f64::from(row[axis] + row[3 + axis] + row[6 + axis]) / 3.0;
-        place.push([mean(0), mean(1)]);
+        c.place.push([mean(0), mean(1)]);
         let out = network.forward(batch.inputs.clone());
         let u = out.control.into_data().as_slice::<f32>()?.to_vec();
         for (k, &tick) in TICKS.iter().enumerate() {
             let t = tick.min(range.len() - 1);
-            shown_at[k].push([f64::from(control[t * 7 + 3]), f64::from(control[t * 7 + 4])]);
-            given_at[k].push([f64::from(u[t * 7 + 3]), f64::from(u[t * 7 + 4])]);
+            c.shown_at[k].push([f64::from(control[t * 7 + 3]), f64::from(control[t * 7 + 4])]);
+            c.given_at[k].push([f64::from(u[t * 7 + 3]), f64::from(u[t * 7 + 4])]);
         }
         for t in 0..range.len() {
             for d in 0..6 {
-                all_shown[d].push(f64::from(control[t * 7 + d]));
-                all_given[d].push(f64::from(u[t * 7 + d]));
+                c.all_shown[d].push(f64::from(control[t * 7 + d]));
+                c.all_given[d].push(f64::from(u[t * 7 + d]));
             }
         }
-        shown.push([f64::from(control[3]), f64::from(control[4])]);
-        given.push([f64::from(u[3]), f64::from(u[4])]);
+        c.shown.push([f64::from(control[3]), f64::from(control[4])]);
+        c.given.push([f64::from(u[3]), f64::from(u[4])]);
         let f = out
             .features
             .narrow(0, 0, 1)
             .into_data()
             .as_slice::<f32>()?
             .to_vec();
-        feats.push(f.into_iter().map(f64::from).collect::<Vec<f64>>());
+        c.feats
+            .push(f.into_iter().map(f64::from).collect::<Vec<f64>>());
     }
+    Ok(c)
+}
+
+/// The fits of the fitted episodes scored on `dirs`' episodes (null without `--score`).
+#[allow(clippy::too_many_arguments)]
+fn scored_section(
+    network: &Network,
+    dirs: &[std::path::PathBuf],
+    meta: &PolicyMeta,
+    device: &Device,
+    feats: &[Vec<f64>],
+    px: &[f64],
+    py: &[f64],
+    shown: &[[f64; 2]],
+) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+    if dirs.is_empty() {
+        return Ok(serde_json::Value::Null);
+    }
+    let c = collect(network, &load(dirs, meta)?, device)?;
+    if c.feats.len() < 2 {
+        return Err(format!("only {} scored episodes close the gripper", c.feats.len()).into());
+    }
+    let axis = |v: &[[f64; 2]], a: usize| v.iter().map(|p| p[a]).collect::<Vec<f64>>();
+    let (sx, sy) = (
+        c.place.iter().map(|p| p[0]).collect::<Vec<f64>>(),
+        c.place.iter().map(|p| p[1]).collect::<Vec<f64>>(),
+    );
+    let mean_abs = |a: &[f64], b: &[f64]| {
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len() as f64
+    };
+    Ok(serde_json::json!({
+        "datasets": dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>(),
+        "episodes": c.feats.len(),
+        "r2_place_x_fit_on_first": fit_scored_r2(feats, px, &c.feats, &sx),
+        "r2_place_y_fit_on_first": fit_scored_r2(feats, py, &c.feats, &sy),
+        "r2_shown_vx_fit_on_first": fit_scored_r2(feats, &axis(shown, 0), &c.feats, &axis(&c.shown, 0)),
+        "r2_shown_vy_fit_on_first": fit_scored_r2(feats, &axis(shown, 1), &c.feats, &axis(&c.shown, 1)),
+        "first_velocity": {
+            "r_shown_vx_place_x": correlation(&axis(&c.shown, 0), &sx),
+            "r_shown_vy_place_y": correlation(&axis(&c.shown, 1), &sy),
+            "r_given_vx_place_x": correlation(&axis(&c.given, 0), &sx),
+            "r_given_vy_place_y": correlation(&axis(&c.given, 1), &sy),
+            "r_given_shown_vx": correlation(&axis(&c.given, 0), &axis(&c.shown, 0)),
+            "r_given_shown_vy": correlation(&axis(&c.given, 1), &axis(&c.shown, 1)),
+            "mean_abs_given_minus_shown_vx_vy": [
+                mean_abs(&axis(&c.given, 0), &axis(&c.shown, 0)),
+                mean_abs(&axis(&c.given, 1), &axis(&c.shown, 1)),
+            ],
+        },
+        "given_against_shown_by_tick": TICKS.iter().enumerate().map(|(k, t)| serde_json::json!({
+            "tick": t,
+            "r_vx": correlation(&axis(&c.given_at[k], 0), &axis(&c.shown_at[k], 0)),
+            "r_vy": correlation(&axis(&c.given_at[k], 1), &axis(&c.shown_at[k], 1)),
+        })).collect::<Vec<_>>(),
+        "all_samples_r_given_shown_omega_v": (0..6)
+            .map(|d| correlation(&c.all_given[d], &c.all_shown[d]))
+            .collect::<Vec<_>>(),
+    }))
+}
+
+fn load(
+    dirs: &[std::path::PathBuf],
+    meta: &PolicyMeta,
+) -> Result<TrainingData, Box<dyn std::error::Error>> {
+    let mut set = TrainingData::load(dirs, &meta.network, 0.0, 0)?;
+    set.normalizer = meta.normalizer.clone();
+    Ok(set)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<std::path::PathBuf> = std::env::args_os().skip(1).map(Into::into).collect();
+    const USAGE: &str = "usage: feature_points MODEL_DIR DATASET_DIR... [--score DATASET_DIR...]";
+    let [model, rest @ ..] = args.as_slice() else {
+        return Err(USAGE.into());
+    };
+    let split = rest.iter().position(|a| a.as_os_str() == "--score");
+    let (data, scored) = match split {
+        Some(i) => (&rest[..i], &rest[i + 1..]),
+        None => (rest, &rest[..0]),
+    };
+    if data.is_empty() || (split.is_some() && scored.is_empty()) {
+        return Err(USAGE.into());
+    }
+    let device = Device::flex();
+    let meta = PolicyMeta::read(model)?;
+    let network = load_weights(
+        Network::new(&meta.network, &meta.heads, 0, &device),
+        &model.join("weights.bpk"),
+    )?;
+    let Collected {
+        feats,
+        place,
+        shown,
+        given,
+        shown_at,
+        given_at,
+        all_shown,
+        all_given,
+    } = collect(&network, &load(data, &meta)?, &device)?;
     if feats.len() < 4 {
         return Err(format!("only {} episodes close the gripper", feats.len()).into());
     }
@@ -189,6 +307,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|d| all_shown[d].iter().map(|a| a.abs()).sum::<f64>() / all_shown[d].len() as f64)
             .collect::<Vec<_>>(),
         "points": per_point,
+        "scored": scored_section(&network, scored, &meta, &device, &feats, &px, &py, &shown)?,
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
