@@ -101,40 +101,6 @@ fn nail_is_demonstrated() {
     scripted_operator_succeeds(TaskName::Nail);
 }
 
-/// The hammer's heading (rad about the world's z) at a gripper target.
-fn heading(target: &nalgebra::Isometry3<f64>) -> f64 {
-    let d = target.rotation * Vector3::z();
-    d.y.atan2(d.x)
-}
-
-#[test]
-fn nail_demonstrations_line_the_hammer_up_along_many_headings() {
-    // From each of the three starts the demonstrator turns the hammer by its own amount
-    // before it slides in, so the demonstrations show headings between the starts' (the
-    // test split's midpoints have such headings) and not three alone.
-    let mut turns = Vec::new();
-    for seed in 0..24 {
-        let (ep, demo) =
-            vril_sim::operator::demonstrate(TaskName::Nail, Split::Train, seed).unwrap();
-        assert!(demo.outcome.success, "seed {seed}: {}", demo.outcome.detail);
-        let end = demo.commands.last().unwrap().target;
-        let turn = heading(&end) - heading(&ep.state.start);
-        assert!(
-            turn.abs() <= vril_sim::tasks::NAIL_LINE_UP_TURN_RAD + 1e-9,
-            "seed {seed}: turned the hammer {turn:.3} rad"
-        );
-        turns.push(turn);
-    }
-    let mean = turns.iter().sum::<f64>() / turns.len() as f64;
-    let sd = (turns.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / turns.len() as f64).sqrt();
-    // Uniform over +-0.3 rad has a standard deviation of 0.17.
-    assert!(sd > 0.1, "the turns spread by {sd:.3} rad only: {turns:?}");
-    assert!(
-        mean.abs() < 0.1,
-        "the turns lean one way: mean {mean:.3} rad"
-    );
-}
-
 #[test]
 fn cube_is_demonstrated() {
     scripted_operator_succeeds(TaskName::Cube);

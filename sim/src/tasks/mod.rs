@@ -17,7 +17,6 @@ pub use cloth::{
     SIDE as CLOTH_SIDE, SPEC as CLOTH_SPEC,
 };
 mod nail;
-pub use nail::LINE_UP_TURN_RAD as NAIL_LINE_UP_TURN_RAD;
 mod pick;
 mod props;
 mod push;

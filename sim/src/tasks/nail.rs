@@ -164,29 +164,17 @@ fn put_hammer_in_hand(ep: &mut Episode) -> Result<(), SimError> {
     Ok(())
 }
 
-/// The most the demonstrator turns the hammer while it brings it to the nail (rad,
-/// either way; each demonstration draws its own turn, uniformly). A person lining a
-/// tool up turns it a little, differently each time, and slides in along wherever it
-/// then points; without the turn every demonstration from a start keeps that start's
-/// heading, so the demonstrations hold three headings and no others. 0.3 rad is about
-/// half the gap between neighbouring starts' headings (0.35, 0.9 and 1.25 rad).
-pub const LINE_UP_TURN_RAD: f64 = 0.3;
-
 fn plan(
     ep: &Episode,
     stage: usize,
     from: &Isometry3<f64>,
     style: &Style,
-    rng: &mut Pcg64Mcg,
+    _rng: &mut Pcg64Mcg,
 ) -> Option<Vec<Segment>> {
     let bt = board_top(&ep.world);
     let dir = from.rotation * Vector3::z();
-    let mut yaw = dir.y.atan2(dir.x);
-    if stage == 0 {
-        yaw += rng.random_range(-LINE_UP_TURN_RAD..=LINE_UP_TURN_RAD);
-    }
-    // The hammer's heading: where it points once lined up (the slide keeps it).
-    let dir = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let dir = Vector3::new(dir.x, dir.y, 0.0).normalize();
+    let yaw = dir.y.atan2(dir.x);
     let nail = Vector3::new(NAIL[0], NAIL[1], 0.0);
     // The slot's top 4 mm under the nail head.
     let z = bt + SHANK_OUT - 0.004 + SLOT_TOP_BELOW;
