@@ -108,15 +108,16 @@ pub struct ReproduceArgs {
     pub ema_decay: f64,
     /// Each row's scripted demonstrations are disturbed off their path by this much
     /// (m, standard deviation per axis, drifting over about 0.5 s) and record the
-    /// controls that lead back (0: undisturbed; DART, Laskey et al. 2017).
-    #[arg(long, default_value_t = 0.0, value_name = "METRES")]
+    /// controls that lead back (DART, Laskey et al. 2017; 0: undisturbed, the tables'
+    /// recipe before it).
+    #[arg(long, default_value_t = super::TABLE_DEMO_DISTURBANCE_M, value_name = "METRES")]
     pub demo_disturbance: f64,
-    /// Which moves the disturbance acts on: everywhere, or free-space (it dies out on
-    /// a grasp's last centimetres, a slide or an insertion, and on holds).
+    /// Which moves the disturbance acts on: free-space (the tables': it dies out on a
+    /// grasp's last centimetres, a slide or an insertion, and on holds) or everywhere.
     #[arg(
         long,
-        default_value = "everywhere",
-        value_name = "EVERYWHERE|FREE-SPACE"
+        default_value = super::TABLE_DEMO_DISTURBANCE_SCOPE.name(),
+        value_name = "FREE-SPACE|EVERYWHERE"
     )]
     pub demo_disturbance_scope: String,
     /// The control head also reads whether the gripper is closed.
@@ -397,5 +398,40 @@ mod tests {
         };
         let err = common.recipe().expect_err("a decay out of range");
         assert_eq!(err.to_string(), "--ema-decay must be in [0, 1), got 1.5");
+    }
+
+    fn table1_recipe(flags: &[&str]) -> crate::reproduce::Recipe {
+        let args = ["vril", "table1"].iter().chain(flags);
+        let parsed = Cli::try_parse_from(args).expect("the flags parse");
+        let super::ReproduceCommand::Table1 { common, .. } = parsed.what else {
+            panic!("parsed as another command");
+        };
+        common.recipe().expect("a valid recipe")
+    }
+
+    /// The tables' demonstrations are disturbed in free space unless a flag says
+    /// otherwise, and an undisturbed recipe handed on as flags stays undisturbed.
+    #[test]
+    fn the_tables_disturb_their_demonstrations_in_free_space_unless_told_not_to() {
+        let r = table1_recipe(&[]);
+        assert_eq!(
+            r.demo_disturbance_m,
+            crate::reproduce::TABLE_DEMO_DISTURBANCE_M
+        );
+        assert_eq!(r.demo_disturbance_m, 0.01);
+        assert_eq!(
+            r.demo_disturbance_scope,
+            vril_sim::operator::DisturbanceScope::FreeSpace
+        );
+        let mut undisturbed = r.clone();
+        undisturbed.demo_disturbance_m = 0.0;
+        undisturbed.demo_disturbance_scope = vril_sim::operator::DisturbanceScope::Everywhere;
+        let flags = undisturbed.cli_args();
+        let flags: Vec<&str> = flags.iter().map(String::as_str).collect();
+        assert_eq!(table1_recipe(&flags), undisturbed);
+        assert_eq!(
+            table1_recipe(&["--demo-disturbance", "0"]).demo_disturbance_m,
+            0.0
+        );
     }
 }

@@ -119,6 +119,22 @@ pub const TABLE_STEPS: u64 = 6000;
 /// seven of them at [`TABLE_STEPS`].
 pub const TABLE_SELECT_EVERY: u64 = 500;
 
+/// The tables' disturbance of the scripted demonstrations (m, standard deviation per
+/// axis; `vril reproduce --demo-disturbance`), kept to free space
+/// ([`TABLE_DEMO_DISTURBANCE_SCOPE`]). Measured on every row of Table I
+/// (`results/experiments/dart-0.01-free-space/`) against the rows without it: it took
+/// grasp-and-place from 16 + 13 to 40 + 29 of 100 over two training seeds on one
+/// machine, grasp-place-x2 from 1 of 50 to 29 + 10 of 100, grasp-drop-push from 0 to 6
+/// of 50, kept reaching (50/50), grasping (44 against 43 on one machine), pushing (38
+/// against 35), cloth (14 against 13), cube and plane (1 and 0, as before), and cost
+/// nail (8 of 50 against 12 and 16 on the same machine).
+pub const TABLE_DEMO_DISTURBANCE_M: f64 = 0.01;
+/// Which moves the tables' disturbance acts on: free space only. On every move it cost
+/// the precise contacts (nail 0/50, cloth 7/50, grasping 36/50;
+/// `results/experiments/dart-0.01/`).
+pub const TABLE_DEMO_DISTURBANCE_SCOPE: vril_sim::operator::DisturbanceScope =
+    vril_sim::operator::DisturbanceScope::FreeSpace;
+
 /// The one recipe: everything about learning that is the same for every row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Recipe {
@@ -254,18 +270,14 @@ impl Recipe {
         if self.ema_decay > 0.0 {
             a.extend(["--ema-decay".to_owned(), self.ema_decay.to_string()]);
         }
-        if self.demo_disturbance_m > 0.0 {
-            a.extend([
-                "--demo-disturbance".to_owned(),
-                self.demo_disturbance_m.to_string(),
-            ]);
-        }
-        if self.demo_disturbance_scope != vril_sim::operator::DisturbanceScope::Everywhere {
-            a.extend([
-                "--demo-disturbance-scope".to_owned(),
-                self.demo_disturbance_scope.name().to_owned(),
-            ]);
-        }
+        // Always named: the flags' defaults are the tables' disturbance, and a recipe
+        // without one must say so.
+        a.extend([
+            "--demo-disturbance".to_owned(),
+            self.demo_disturbance_m.to_string(),
+            "--demo-disturbance-scope".to_owned(),
+            self.demo_disturbance_scope.name().to_owned(),
+        ]);
         if self.learned_temperature {
             a.push("--learned-temperature".to_owned());
             if self.temperature_per_point {

@@ -205,6 +205,13 @@ pub fn jobs(
             .map(str::to_owned)
             .to_vec();
             words.push(demos.to_string());
+            // The recipe's demonstrations: disturbed as the row's own run would record them.
+            words.extend([
+                "--disturbance".to_owned(),
+                recipe.demo_disturbance_m.to_string(),
+                "--disturbance-scope".to_owned(),
+                recipe.demo_disturbance_scope.name().to_owned(),
+            ]);
             words.extend(["--jobs", "1", "--shard", "slurm", "--out"].map(str::to_owned));
             let out_dir = row.join("demo-shards").display().to_string();
             let body = format!(
@@ -437,7 +444,9 @@ mod tests {
                 vril_sim::tasks::TaskName::Cloth,
             ],
         );
-        let recipe = Recipe::new("small", "flex");
+        let mut recipe = Recipe::new("small", "flex");
+        recipe.demo_disturbance_m = 0.01;
+        recipe.demo_disturbance_scope = vril_sim::operator::DisturbanceScope::FreeSpace;
         let opts = SlurmOptions {
             partition: Some("debug".into()),
             gres: Some("gpu:1".into()),
@@ -472,6 +481,11 @@ mod tests {
         assert!(demo.contains("#SBATCH --array=0-3"), "{demo}");
         assert!(demo.contains("--episodes 200"), "{demo}");
         assert!(demo.contains("--shard slurm"), "{demo}");
+        // The demonstrations the row's recipe records: disturbed, in free space.
+        assert!(
+            demo.contains("--disturbance 0.01 --disturbance-scope free-space"),
+            "{demo}"
+        );
         assert!(demo.contains("#SBATCH --partition=debug"), "{demo}");
         assert!(demo.contains("#SBATCH --chdir='/work/x y'"), "{demo}");
         assert!(demo.contains("slurm-demo-%a.log"), "{demo}");
