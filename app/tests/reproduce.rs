@@ -90,6 +90,12 @@ fn table1_rows_run_resume_and_join_into_the_tables_files() {
         "{md}"
     );
     assert!(md.contains("Not measured yet: reaching, pushing"), "{md}");
+    // The tables' demonstrations are disturbed, and the row's line says so.
+    assert_eq!(row["recipe"]["demo_disturbance_m"], 0.01);
+    assert!(
+        md.contains("demonstrations disturbed by 1.0 cm in free space"),
+        "{md}"
+    );
     let (w, h, _) = vril_render::image::read_png_rgba(&a.join("table1.png")).unwrap();
     assert!(w > 600 && h > 100, "{w}x{h}");
 

@@ -287,6 +287,23 @@ impl Recipe {
         a
     }
 
+    /// How its demonstrations were recorded, in words ("demonstrations undisturbed",
+    /// "demonstrations disturbed by 1.0 cm in free space").
+    pub fn demonstrations(&self) -> String {
+        if self.demo_disturbance_m > 0.0 {
+            format!(
+                "demonstrations disturbed by {:.1} cm {}",
+                100.0 * self.demo_disturbance_m,
+                match self.demo_disturbance_scope {
+                    vril_sim::operator::DisturbanceScope::FreeSpace => "in free space",
+                    vril_sim::operator::DisturbanceScope::Everywhere => "on every move",
+                }
+            )
+        } else {
+            "demonstrations undisturbed".to_owned()
+        }
+    }
+
     /// The recipe with what may differ between the rows of one table (the device they
     /// ran on) taken out.
     pub fn learning(&self) -> Self {

@@ -465,7 +465,7 @@ impl TableReport {
         for r in self.rows.iter().flat_map(Row::runs) {
             let _ = writeln!(
                 s,
-                "- {}{}: `{}` at commit {} on {} ({} network, {} steps, device {}, test seeds from {})",
+                "- {}{}: `{}` at commit {} on {} ({} network, {} steps, {}, device {}, test seeds from {})",
                 r.key,
                 if r.recipe.train_seed == 0 {
                     String::new()
@@ -477,6 +477,7 @@ impl TableReport {
                 r.machine.line(),
                 r.recipe.network,
                 r.recipe.steps,
+                r.recipe.demonstrations(),
                 r.recipe.device,
                 r.recipe.test_first_seed
             );
