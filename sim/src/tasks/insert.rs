@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
-    planar_distance, x_yaw,
+    placed_by_hand, planar_distance, x_yaw,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -151,6 +151,8 @@ fn build_cube(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<Tas
         Split::Train => drawn,
         Split::Test => super::test_state_index(world, states.len()),
     }];
+    let cube = placed_by_hand(rng, split, cube);
+    let block = placed_by_hand(rng, split, block);
     let top = world.table_height();
     let block_id = world.add_box(
         "block",
@@ -738,8 +740,8 @@ fn build_plane(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<Ta
         let i = super::test_state_index(world, 4);
         (pk, wk) = ((i & 1) * 2, i >> 1);
     }
-    let mut plane = corner(PLANE_AT, pk);
-    let mut wheels = corner(WHEELS_AT, wk);
+    let mut plane = placed_by_hand(rng, split, corner(PLANE_AT, pk));
+    let mut wheels = placed_by_hand(rng, split, corner(WHEELS_AT, wk));
     if split == Split::Test {
         // Midpoints of two neighbouring corners.
         let p2 = corner(PLANE_AT, pk ^ 1);

@@ -7,7 +7,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Region, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
-    planar_distance, point_region, sample_region, table_marker, tilt_deg,
+    placed_by_hand, planar_distance, point_region, sample_region, table_marker, tilt_deg,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -435,28 +435,18 @@ fn build_grasp_place_x2(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
-    // Positions are fixed; the test split adds a local variation of up to 1.5 cm.
-    let jitter = |rng: &mut Pcg64Mcg| {
-        if split == Split::Test {
-            rng.random_range(-0.015..0.015)
-        } else {
-            0.0
-        }
+    // Positions are fixed: placed by hand at their marks (train), with a local
+    // variation of up to 1.5 cm (test).
+    let mut place = |mark: [f64; 2]| match split {
+        Split::Train => placed_by_hand(rng, split, mark),
+        Split::Test => [
+            mark[0] + rng.random_range(-0.015..0.015),
+            mark[1] + rng.random_range(-0.015..0.015),
+        ],
     };
-    let orange = fruit(
-        world,
-        "orange",
-        X2_ORANGE[0] + jitter(rng),
-        X2_ORANGE[1] + jitter(rng),
-        ORANGE,
-    )?;
-    let apple = fruit(
-        world,
-        "apple",
-        X2_APPLE[0] + jitter(rng),
-        X2_APPLE[1] + jitter(rng),
-        RED,
-    )?;
+    let (o, a) = (place(X2_ORANGE), place(X2_APPLE));
+    let orange = fruit(world, "orange", o[0], o[1], ORANGE)?;
+    let apple = fruit(world, "apple", a[0], a[1], RED)?;
     let top = world.table_height();
     world.set_markers(vec![
         table_marker(
