@@ -883,10 +883,12 @@ pub(crate) fn test_state_index(world: &World, n: usize) -> usize {
 }
 
 /// How far from its mark a person puts an object by hand (m, uniform in x and in y):
-/// where the appendix fixes an object's training position or names a few (cube's two
-/// places and three block places, plane's and its wheels' corners, grasp-place-x2's
-/// fruits), the train split draws it this far around the mark, as the paper's people
-/// placed their objects by hand at markers and never twice on one point. Test states
+/// where the appendix fixes the training position of an object that every demonstration
+/// moves, or names a few (cube's two places and three block places, plane's and its
+/// wheels' corners, grasp-place-x2's fruits), the train split draws it this far around
+/// the mark, as the paper's people put those objects back by hand at markers between
+/// demonstrations and never twice on one point. What no demonstration moves stays put
+/// (the plate, the cup, the nail in its board). Test states
 /// stay the appendix's: cube's and plane's midpoints exact, x2's fruits with their local
 /// variation. Only the training data gain: before, every demonstration of a mark began
 /// from one exact state, and the cube and nail policies solved the states they were
