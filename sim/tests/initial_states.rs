@@ -153,6 +153,22 @@ fn free_form_objects_cover_the_appendix_regions() {
 }
 
 #[test]
+fn what_a_task_says_is_placed_by_hand_lies_around_its_marks_in_train() {
+    let mut told = 0;
+    for task in TaskName::ALL {
+        for role in task.info().placed_by_hand {
+            let m = marks(&positions(task, Split::Train, role));
+            assert_placed_by_hand(&format!("{task} {role}"), &m);
+            told += 1;
+        }
+    }
+    assert_eq!(
+        told, 6,
+        "cube, plane and grasp-place-x2 place two objects each by hand"
+    );
+}
+
+#[test]
 fn test_states_of_free_form_objects_lie_within_the_training_regime() {
     for (task, role) in [
         (TaskName::Reaching, "bottle"),

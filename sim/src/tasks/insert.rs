@@ -31,6 +31,7 @@ const CUBE_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 110,
     table_i_length: 37,
     uses_left_arm: true,
+    placed_by_hand: &["cube", "block"],
 };
 
 /// The cube's two training positions (x, y), 14 cm apart.
@@ -516,6 +517,7 @@ const PLANE_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 120,
     table_i_length: 47,
     uses_left_arm: true,
+    placed_by_hand: &["plane", "wheels"],
 };
 
 /// Plane centre positions: the corners of a 5 x 8 cm rectangle.

@@ -180,6 +180,9 @@ pub struct TaskInfo {
     pub table_i_length: u32,
     /// Whether the left arm takes part (else it is parked).
     pub uses_left_arm: bool,
+    /// The roles a person puts back at their marks between demonstrations: in the train
+    /// split each lies within [`HAND_PLACEMENT_M`] of its mark (x and y), not on it.
+    pub placed_by_hand: &'static [&'static str],
 }
 
 /// A typical failure that happened.

@@ -24,6 +24,7 @@ const GRASPING_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 100,
     table_i_length: 37,
     uses_left_arm: false,
+    placed_by_hand: &[],
 };
 
 const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
@@ -40,6 +41,7 @@ const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 160,
     table_i_length: 68,
     uses_left_arm: false,
+    placed_by_hand: &[],
 };
 
 const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
@@ -56,6 +58,7 @@ const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 220,
     table_i_length: 116,
     uses_left_arm: false,
+    placed_by_hand: &["orange", "apple"],
 };
 
 const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
@@ -72,6 +75,7 @@ const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 220,
     table_i_length: 87,
     uses_left_arm: false,
+    placed_by_hand: &[],
 };
 
 const RED: [f32; 4] = [0.85, 0.1, 0.1, 1.0];
