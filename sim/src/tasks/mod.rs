@@ -891,11 +891,11 @@ pub(crate) fn test_state_index(world: &World, n: usize) -> usize {
 /// wheels' corners, grasp-place-x2's fruits), the train split draws it this far around
 /// the mark, as the paper's people put those objects back by hand at markers between
 /// demonstrations and never twice on one point. What no demonstration moves stays put
-/// (the plate, the cup, the nail in its board). Test states
-/// stay the appendix's: cube's and plane's midpoints exact, x2's fruits with their local
-/// variation. Only the training data gain: before, every demonstration of a mark began
-/// from one exact state, and the cube and nail policies solved the states they were
-/// shown (28 of 48 and 48 of 48) but not the test's states between them (1 and 0 of 50).
+/// (the plate, the cup, the nail in its board), and the robot's own start poses are
+/// exact. Test states stay the appendix's: cube's and plane's midpoints exact, x2's
+/// fruits with their local variation. Before, every demonstration of a mark began from
+/// one exact state, and the cube policy solved the states it was shown (28 of 48) but
+/// not the test's states between them (1 of 50; 7 of 50 placed by hand, README).
 pub const HAND_PLACEMENT_M: f64 = 0.01;
 
 /// `mark` as a person's hand puts an object there: within [`HAND_PLACEMENT_M`] of it in
