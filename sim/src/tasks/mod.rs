@@ -895,7 +895,8 @@ pub(crate) fn test_state_index(world: &World, n: usize) -> usize {
 /// exact. Test states stay the appendix's: cube's and plane's midpoints exact, x2's
 /// fruits with their local variation. Before, every demonstration of a mark began from
 /// one exact state, and the cube policy solved the states it was shown (28 of 48) but
-/// not the test's states between them (1 of 50; 7 of 50 placed by hand, README).
+/// not the test's states between them (1 of 50; placed by hand 8 of 100 over two
+/// training runs, README).
 pub const HAND_PLACEMENT_M: f64 = 0.01;
 
 /// `mark` as a person's hand puts an object there: within [`HAND_PLACEMENT_M`] of it in
