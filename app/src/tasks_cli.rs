@@ -19,7 +19,7 @@ pub fn listing() -> String {
                     )
                 };
                 s += &format!(
-                    "{:<16} {}\n{:<16} train: {}; test: {}; limit {} ticks; Table I length {}{}{}\n{:<16} success: {}\n{:<16} failures detected: {}\n",
+                    "{:<16} {}\n{:<16} train: {}; test: {}; limit {} ticks; Table I length {}{}\n{:<16} success: {}\n{:<16} failures detected: {}\n",
                     t.as_str(),
                     i.description,
                     "",
@@ -31,15 +31,6 @@ pub fn listing() -> String {
                         "; uses the left arm"
                     } else {
                         ""
-                    },
-                    if i.placed_by_hand.is_empty() {
-                        String::new()
-                    } else {
-                        format!(
-                            "; in train the {} lie within {:.0} cm of their marks, placed by hand",
-                            i.placed_by_hand.join(" and "),
-                            vril_sim::tasks::HAND_PLACEMENT_M * 100.0
-                        )
                     },
                     "",
                     i.success_rule,

@@ -444,7 +444,6 @@ fn task_info<'py>(py: Python<'py>, task: &str) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("typical_failures", info.typical_failures.to_vec())?;
     d.set_item("train_states", info.train_states)?;
     d.set_item("test_states", info.test_states)?;
-    d.set_item("placed_by_hand", info.placed_by_hand.to_vec())?;
     d.set_item("time_limit_ticks", info.time_limit_ticks)?;
     Ok(d)
 }

@@ -60,51 +60,20 @@ fn span(points: &[[f64; 2]]) -> [f64; 2] {
     [hi[0] - lo[0], hi[1] - lo[1]]
 }
 
-/// How far a person's hand may put an object from its mark (see
-/// `vril_sim::tasks::HAND_PLACEMENT_M`), each of x and y.
-const HAND_M: f64 = vril_sim::tasks::HAND_PLACEMENT_M;
-
-/// The marks that points placed by hand were put at: points within two placements of
-/// each other (each coordinate) are one mark, given as the middle of their range, with
-/// how many points it got and their span.
-fn marks(points: &[[f64; 2]]) -> Vec<([f64; 2], usize, [f64; 2])> {
-    let mut groups: Vec<Vec<[f64; 2]>> = Vec::new();
+/// Distinct points, to the millimetre.
+fn distinct(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut seen = BTreeSet::new();
+    let mut out = Vec::new();
     for p in points {
-        let near = |q: &[f64; 2]| (0..2).all(|i| (p[i] - q[i]).abs() <= 2.0 * HAND_M + 1e-9);
-        match groups.iter_mut().find(|g| g.iter().all(near)) {
-            Some(g) => g.push(*p),
-            None => groups.push(vec![*p]),
-        }
-    }
-    groups
-        .iter()
-        .map(|g| {
-            let lo = |i: usize| g.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
-            let hi = |i: usize| g.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
-            (
-                [(lo(0) + hi(0)) / 2.0, (lo(1) + hi(1)) / 2.0],
-                g.len(),
-                span(g),
-            )
-        })
-        .collect()
-}
-
-/// Points placed by hand at the marks: around each, within the placement and visibly
-/// varied (not one point).
-fn assert_placed_by_hand(what: &str, marks: &[([f64; 2], usize, [f64; 2])]) {
-    for (at, n, s) in marks {
-        assert!(
-            s[0] <= 2.0 * HAND_M + 1e-9 && s[1] <= 2.0 * HAND_M + 1e-9,
-            "{what}: placements around {at:?} span {s:?} m"
+        let key = (
+            (p[0] * 1000.0).round() as i64,
+            (p[1] * 1000.0).round() as i64,
         );
-        if *n >= 5 {
-            assert!(
-                s[0] >= HAND_M && s[1] >= HAND_M,
-                "{what}: {n} placements around {at:?} span only {s:?} m: not placed by hand"
-            );
+        if seen.insert(key) {
+            out.push(*p);
         }
     }
+    out
 }
 
 /// A uniform region of the paper's size `[a, b]` (either orientation) is covered: the
@@ -134,38 +103,17 @@ fn free_form_objects_cover_the_appendix_regions() {
     assert_region(TaskName::Pushing, "block", [40.0, 20.0]);
     assert_region(TaskName::GraspDropPush, "apple", [20.0, 30.0]);
     assert_region(TaskName::GraspDropPush, "bowl", [20.0, 20.0]);
-    // Fixed objects do not move between initial states; the robot's own (the nail
-    // stands in its board, the cup and plate are fixtures).
+    // Fixed objects do not move between initial states.
     for (task, role) in [
         (TaskName::GraspDropPush, "cup"),
         (TaskName::GraspAndPlace, "plate"),
         (TaskName::Nail, "nail"),
+        (TaskName::GraspPlaceX2, "orange"),
+        (TaskName::GraspPlaceX2, "apple"),
     ] {
         let s = span(&positions(task, Split::Train, role));
         assert!(s[0] < 1e-9 && s[1] < 1e-9, "{task} {role} moves: {s:?}");
     }
-    // Fixed objects a person puts on the table: one mark each, placed by hand.
-    for role in ["orange", "apple"] {
-        let m = marks(&positions(TaskName::GraspPlaceX2, Split::Train, role));
-        assert_eq!(m.len(), 1, "grasp-place-x2 {role}: marks {m:?}");
-        assert_placed_by_hand(&format!("grasp-place-x2 {role}"), &m);
-    }
-}
-
-#[test]
-fn what_a_task_says_is_placed_by_hand_lies_around_its_marks_in_train() {
-    let mut told = 0;
-    for task in TaskName::ALL {
-        for role in task.info().placed_by_hand {
-            let m = marks(&positions(task, Split::Train, role));
-            assert_placed_by_hand(&format!("{task} {role}"), &m);
-            told += 1;
-        }
-    }
-    assert_eq!(
-        told, 6,
-        "cube, plane and grasp-place-x2 place two objects each by hand"
-    );
 }
 
 #[test]
@@ -236,32 +184,25 @@ fn gripper_starts_are_the_appendix_poses() {
 
 #[test]
 fn cube_plane_and_cloth_places_have_the_appendix_geometry() {
-    // Each mark's middle is found from the placements around it, to within a few mm.
-    const MARK_M: f64 = 0.004;
-    // Cube: two places 14 cm apart; the block at the corners of a 12 cm triangle; each
-    // put there by hand.
-    let cube = marks(&positions(TaskName::Cube, Split::Train, "cube"));
-    assert_eq!(cube.len(), 2, "cube places {cube:?}");
-    assert_placed_by_hand("cube", &cube);
-    assert!((dist(cube[0].0, cube[1].0) - 0.14).abs() < MARK_M);
-    let block = marks(&positions(TaskName::Cube, Split::Train, "block"));
-    assert_eq!(block.len(), 3, "block places {block:?}");
-    assert_placed_by_hand("cube's block", &block);
+    // Cube: two places 14 cm apart; the block at the corners of a 12 cm triangle.
+    let cube = distinct(&positions(TaskName::Cube, Split::Train, "cube"));
+    assert_eq!(cube.len(), 2);
+    assert!((dist(cube[0], cube[1]) - 0.14).abs() < 1e-6);
+    let block = distinct(&positions(TaskName::Cube, Split::Train, "block"));
+    assert_eq!(block.len(), 3);
     for i in 0..3 {
-        let d = dist(block[i].0, block[(i + 1) % 3].0);
-        assert!((d - 0.12).abs() < MARK_M, "triangle side {d:.3}");
+        let d = dist(block[i], block[(i + 1) % 3]);
+        assert!((d - 0.12).abs() < 0.002, "triangle side {d:.3}");
     }
     // Plane: the corners of a 5 x 8 cm rectangle; wheels: of a 7 x 9 cm one.
     for (role, paper) in [("plane", [5.0, 8.0]), ("wheels", [7.0, 9.0])] {
-        let m = marks(&positions(TaskName::Plane, Split::Train, role));
-        assert_eq!(m.len(), 4, "{role} places {m:?}");
-        assert_placed_by_hand(role, &m);
-        let s = span(&m.iter().map(|(at, _, _)| *at).collect::<Vec<_>>());
+        let p = distinct(&positions(TaskName::Plane, Split::Train, role));
+        assert_eq!(p.len(), 4, "{role} places {p:?}");
+        let s = span(&p);
         let mut got = [s[0] * 100.0, s[1] * 100.0];
         got.sort_by(f64::total_cmp);
         assert!(
-            (got[0] - paper[0]).abs() < MARK_M * 100.0
-                && (got[1] - paper[1]).abs() < MARK_M * 100.0,
+            (got[0] - paper[0]).abs() < 0.05 && (got[1] - paper[1]).abs() < 0.05,
             "{role} corners span {got:?} cm"
         );
     }
@@ -333,32 +274,13 @@ fn every_task_produces_the_number_of_states_it_declares() {
             let keys: BTreeSet<Vec<i64>> = (0..SEEDS)
                 .map(|seed| state_key(task, split, seed))
                 .collect();
-            // Train states of objects placed by hand: the keys within two placements
-            // of each other (every position, in mm) are one marked state.
-            let marked = |keys: &BTreeSet<Vec<i64>>| {
-                let tol = (2.0 * HAND_M * 1000.0).round() as i64 + 1;
-                let mut states: Vec<&Vec<i64>> = Vec::new();
-                for k in keys {
-                    let same = |s: &&Vec<i64>| {
-                        s.len() == k.len()
-                            && s.iter().zip(k.iter()).all(|(a, b)| (a - b).abs() <= tol)
-                    };
-                    if !states.iter().any(same) {
-                        states.push(k);
-                    }
-                }
-                states.len()
-            };
-            let counted = match split {
-                Split::Train => marked(&keys),
-                Split::Test => keys.len(),
-            };
             match declared {
                 Some(n) => assert_eq!(
-                    counted,
+                    keys.len(),
                     n,
-                    "{task} {}: {n} states declared, {counted} drawn in {SEEDS} seeds",
+                    "{task} {}: {n} states declared, {} drawn in {SEEDS} seeds",
                     split.as_str(),
+                    keys.len()
                 ),
                 None => assert!(
                     keys.len() as u64 >= SEEDS - 1,

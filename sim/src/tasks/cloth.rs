@@ -32,7 +32,6 @@ const CLOTH_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 140,
     table_i_length: 60,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 /// Particles per side.

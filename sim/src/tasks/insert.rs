@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
-    placed_by_hand, planar_distance, x_yaw,
+    planar_distance, x_yaw,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -31,7 +31,6 @@ const CUBE_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 110,
     table_i_length: 37,
     uses_left_arm: true,
-    placed_by_hand: &["cube", "block"],
 };
 
 /// The cube's two training positions (x, y), 14 cm apart.
@@ -152,8 +151,6 @@ fn build_cube(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<Tas
         Split::Train => drawn,
         Split::Test => super::test_state_index(world, states.len()),
     }];
-    let cube = placed_by_hand(rng, split, cube);
-    let block = placed_by_hand(rng, split, block);
     let top = world.table_height();
     let block_id = world.add_box(
         "block",
@@ -517,7 +514,6 @@ const PLANE_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 120,
     table_i_length: 47,
     uses_left_arm: true,
-    placed_by_hand: &["plane", "wheels"],
 };
 
 /// Plane centre positions: the corners of a 5 x 8 cm rectangle.
@@ -742,8 +738,8 @@ fn build_plane(world: &mut World, split: Split, rng: &mut Pcg64Mcg) -> Result<Ta
         let i = super::test_state_index(world, 4);
         (pk, wk) = ((i & 1) * 2, i >> 1);
     }
-    let mut plane = placed_by_hand(rng, split, corner(PLANE_AT, pk));
-    let mut wheels = placed_by_hand(rng, split, corner(WHEELS_AT, wk));
+    let mut plane = corner(PLANE_AT, pk);
+    let mut wheels = corner(WHEELS_AT, wk);
     if split == Split::Test {
         // Midpoints of two neighbouring corners.
         let p2 = corner(PLANE_AT, pk ^ 1);

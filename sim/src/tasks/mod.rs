@@ -169,8 +169,6 @@ pub struct TaskInfo {
     /// Typical failures (paper section V-B) the task detects.
     pub typical_failures: &'static [&'static str],
     /// Number of distinct initial states per split, when finite (`None`: continuous).
-    /// In the train split, objects placed by hand vary around their marks by up to
-    /// [`HAND_PLACEMENT_M`]: this counts the marked states.
     pub train_states: Option<usize>,
     /// Same for the test split.
     pub test_states: Option<usize>,
@@ -180,9 +178,6 @@ pub struct TaskInfo {
     pub table_i_length: u32,
     /// Whether the left arm takes part (else it is parked).
     pub uses_left_arm: bool,
-    /// The roles a person puts back at their marks between demonstrations: in the train
-    /// split each lies within [`HAND_PLACEMENT_M`] of its mark (x and y), not on it.
-    pub placed_by_hand: &'static [&'static str],
 }
 
 /// A typical failure that happened.
@@ -883,33 +878,6 @@ pub(crate) fn grasp_segments(
 /// evenly over them). Train splits draw theirs at random.
 pub(crate) fn test_state_index(world: &World, n: usize) -> usize {
     (world.config().seed % n.max(1) as u64) as usize
-}
-
-/// How far from its mark a person puts an object by hand (m, uniform in x and in y):
-/// where the appendix fixes the training position of an object that every demonstration
-/// moves, or names a few (cube's two places and three block places, plane's and its
-/// wheels' corners, grasp-place-x2's fruits), the train split draws it this far around
-/// the mark, as the paper's people put those objects back by hand at markers between
-/// demonstrations and never twice on one point. What no demonstration moves stays put
-/// (the plate, the cup, the nail in its board), and the robot's own start poses are
-/// exact. Test states stay the appendix's: cube's and plane's midpoints exact, x2's
-/// fruits with their local variation. Before, every demonstration of a mark began from
-/// one exact state, and the cube policy solved the states it was shown (28 of 48) but
-/// not the test's states between them (1 of 50; placed by hand 8 of 100 over two
-/// training runs, README).
-pub const HAND_PLACEMENT_M: f64 = 0.01;
-
-/// `mark` as a person's hand puts an object there: within [`HAND_PLACEMENT_M`] of it in
-/// the train split, exactly on it in the test split (no draw).
-pub(crate) fn placed_by_hand(rng: &mut Pcg64Mcg, split: Split, mark: [f64; 2]) -> [f64; 2] {
-    use rand::Rng;
-    match split {
-        Split::Train => [
-            mark[0] + rng.random_range(-HAND_PLACEMENT_M..=HAND_PLACEMENT_M),
-            mark[1] + rng.random_range(-HAND_PLACEMENT_M..=HAND_PLACEMENT_M),
-        ],
-        Split::Test => mark,
-    }
 }
 
 /// A point of `region`: uniform in it (train); uniform with a local variation of up to

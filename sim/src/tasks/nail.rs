@@ -21,7 +21,6 @@ const NAIL_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 100,
     table_i_length: 38,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 /// The nail's fixed place (x, y).

@@ -7,7 +7,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{
     Episode, Failure, Outcome, Region, Split, TaskFns, TaskInfo, TaskState, down, grasp_segments,
-    placed_by_hand, planar_distance, point_region, sample_region, table_marker, tilt_deg,
+    planar_distance, point_region, sample_region, table_marker, tilt_deg,
 };
 use crate::SimError;
 use crate::kinematics::Arm;
@@ -24,7 +24,6 @@ const GRASPING_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 100,
     table_i_length: 37,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
@@ -41,7 +40,6 @@ const GRASP_AND_PLACE_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 160,
     table_i_length: 68,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
@@ -58,7 +56,6 @@ const GRASP_PLACE_X2_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 220,
     table_i_length: 116,
     uses_left_arm: false,
-    placed_by_hand: &["orange", "apple"],
 };
 
 const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
@@ -75,7 +72,6 @@ const GRASP_DROP_PUSH_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 220,
     table_i_length: 87,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 const RED: [f32; 4] = [0.85, 0.1, 0.1, 1.0];
@@ -439,18 +435,28 @@ fn build_grasp_place_x2(
     split: Split,
     rng: &mut Pcg64Mcg,
 ) -> Result<TaskState, SimError> {
-    // Positions are fixed: placed by hand at their marks (train), with a local
-    // variation of up to 1.5 cm (test).
-    let mut place = |mark: [f64; 2]| match split {
-        Split::Train => placed_by_hand(rng, split, mark),
-        Split::Test => [
-            mark[0] + rng.random_range(-0.015..0.015),
-            mark[1] + rng.random_range(-0.015..0.015),
-        ],
+    // Positions are fixed; the test split adds a local variation of up to 1.5 cm.
+    let jitter = |rng: &mut Pcg64Mcg| {
+        if split == Split::Test {
+            rng.random_range(-0.015..0.015)
+        } else {
+            0.0
+        }
     };
-    let (o, a) = (place(X2_ORANGE), place(X2_APPLE));
-    let orange = fruit(world, "orange", o[0], o[1], ORANGE)?;
-    let apple = fruit(world, "apple", a[0], a[1], RED)?;
+    let orange = fruit(
+        world,
+        "orange",
+        X2_ORANGE[0] + jitter(rng),
+        X2_ORANGE[1] + jitter(rng),
+        ORANGE,
+    )?;
+    let apple = fruit(
+        world,
+        "apple",
+        X2_APPLE[0] + jitter(rng),
+        X2_APPLE[1] + jitter(rng),
+        RED,
+    )?;
     let top = world.table_height();
     world.set_markers(vec![
         table_marker(

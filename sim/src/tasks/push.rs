@@ -27,7 +27,6 @@ const PUSHING_INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 160,
     table_i_length: 58,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 /// The target zone's centre (x, y).

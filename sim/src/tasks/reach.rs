@@ -22,7 +22,6 @@ const INFO: TaskInfo = TaskInfo {
     time_limit_ticks: 100,
     table_i_length: 41,
     uses_left_arm: false,
-    placed_by_hand: &[],
 };
 
 /// Bottle region (x range, y range), base frame: 30 cm deep, 50 cm wide, left (+y) of the
